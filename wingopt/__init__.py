@@ -1,0 +1,3 @@
+"""wingopt: surrogate-driven, conformally certified glider-wing design study."""
+
+__version__ = "0.1.0"

@@ -1,0 +1,3 @@
+from wingopt.cli.main import app
+
+app(prog_name="wingopt")

@@ -1,0 +1,146 @@
+"""wingopt command line (Typer). Parses arguments and shows progress; no numerics here."""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+from rich.table import Table
+
+from wingopt.conventions import INPUT_COLUMNS, INPUT_UNITS, OUTPUT_COLUMNS, OUTPUT_UNITS
+from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, solve
+
+app = typer.Typer(add_completion=False, no_args_is_help=True,
+                  help="wingopt: surrogate-driven, conformally certified glider-wing design study.")
+err = Console(stderr=True)
+out = Console()
+
+_FORMATS = {".csv", ".parquet", ".pq"}
+
+
+def _version(value: bool):
+    if value:
+        from wingopt import __version__
+
+        out.print(f"wingopt {__version__}")
+        raise typer.Exit()
+
+
+@app.callback()
+def _root(version: bool = typer.Option(False, "--version", callback=_version, is_eager=True,
+                                       help="Print the version and exit.")):
+    """wingopt: surrogate-driven, conformally certified glider-wing design study."""
+
+
+def _fail(message: str, code: int = 2):
+    err.print(f"[bold red]error:[/] {message}", highlight=False, soft_wrap=True)
+    raise typer.Exit(code)
+
+
+def _read_table(path: Path) -> pa.Table:
+    if not path.is_file():
+        _fail(f"input file not found: {path}")
+    suffix = path.suffix.lower()
+    if suffix not in _FORMATS:
+        _fail(f"input {path}: unknown format '{suffix}' (use .csv or .parquet)")
+    try:
+        return pacsv.read_csv(path) if suffix == ".csv" else pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as exc:
+        _fail(f"input {path}: cannot be read ({str(exc).splitlines()[0]})")
+
+
+def write_table_atomic(table: pa.Table, path: Path) -> None:
+    """Write CSV or Parquet through a temporary file in the same folder, then rename."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    try:
+        if path.suffix.lower() == ".csv":
+            pacsv.write_csv(table, tmp)
+        else:
+            pq.write_table(table, tmp, compression="zstd")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+@app.command("solve")
+def solve_cmd(
+    input: Path = typer.Option(None, "--input", "-i", help="CSV or Parquet with the eight input columns."),
+    output: Path = typer.Option(None, "--output", "-o", help="Where to write results (.csv or .parquet)."),
+    c_r: float = typer.Option(None, "--c-r", help="Root chord [m]."),
+    alpha: float = typer.Option(None, "--alpha", help="Angle of attack [deg]."),
+    sweep: float = typer.Option(None, "--sweep", help="Quarter-chord sweep [deg]."),
+    b: float = typer.Option(None, "--b", help="Semi-span along the dihedral line [m]."),
+    twist: float = typer.Option(None, "--twist", help="Washout: tip incidence below the root [deg]."),
+    taper: float = typer.Option(None, "--taper", help="Taper ratio c_t/c_r [-]."),
+    dihedral: float = typer.Option(None, "--dihedral", help="Dihedral [deg]."),
+    V: float = typer.Option(None, "--V", help="Freestream speed [m/s]."),
+    n_chord: int = typer.Option(20, help="Chordwise panels."),
+    n_span: int = typer.Option(40, help="Spanwise panels per semi-span."),
+    batch_size: int = typer.Option(8, help="Cases per solver batch (memory ~60 MB per case)."),
+    allow_outside_bounds: bool = typer.Option(False, help="Accept cases outside the design box of paper Table 1."),
+):
+    """Run the vortex-lattice solver on one wing (flags) or a table of wings (--input)."""
+    flags = dict(c_r=c_r, alpha=alpha, sweep=sweep, b=b, twist=twist, taper=taper, dihedral=dihedral, V=V)
+    given = {k: v for k, v in flags.items() if v is not None}
+    if input is not None and given:
+        _fail("give either --input or the wing flags, not both")
+    if input is None:
+        missing = [k for k in INPUT_COLUMNS if k not in given]
+        if missing:
+            _fail("missing wing flag(s): " + ", ".join("--" + k.replace("_", "-") for k in missing)
+                  + " (or use --input cases.csv)")
+        table = pa.table({k: [float(given[k])] for k in INPUT_COLUMNS})
+    else:
+        table = _read_table(input)
+    if output is not None and output.suffix.lower() not in _FORMATS:
+        _fail(f"output {output}: unknown format '{output.suffix}' (use .csv or .parquet)")
+    try:
+        config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span))
+        if table.num_rows > 1 or output is not None:
+            with Progress(TextColumn("solving"), BarColumn(), MofNCompleteColumn(), TimeRemainingColumn(),
+                          console=err, transient=True) as bar:
+                task = bar.add_task("solve", total=table.num_rows)
+                result = solve(table, config=config, batch_size=batch_size, check_bounds=not allow_outside_bounds,
+                               progress=lambda done, total: bar.update(task, completed=done))
+        else:
+            result = solve(table, config=config, batch_size=batch_size, check_bounds=not allow_outside_bounds)
+    except (CaseError, GeometryError) as exc:
+        src = f"input {input}: " if input is not None else ""
+        _fail(src + str(exc))
+    if output is not None:
+        write_table_atomic(result, output)
+        err.print(f"wrote {result.num_rows} case(s) x {result.num_columns} columns to {output}")
+    if output is None or table.num_rows == 1:
+        _print_cases(result)
+
+
+def _print_cases(result: pa.Table, max_rows: int = 5) -> None:
+    show = min(result.num_rows, max_rows)
+    t = Table(title="wingopt solve", show_lines=False)
+    t.add_column("quantity")
+    t.add_column("unit")
+    for i in range(show):
+        t.add_column(f"case {i}", justify="right")
+    for name in INPUT_COLUMNS + OUTPUT_COLUMNS:
+        if name not in result.column_names:
+            continue
+        unit = INPUT_UNITS.get(name) or OUTPUT_UNITS.get(name, "")
+        vals = result.column(name).to_pylist()[:show]
+        t.add_row(name, unit, *(f"{v:.6g}" for v in vals))
+    out.print(t)
+    if result.num_rows > show:
+        out.print(f"({result.num_rows - show} more case(s) not shown; use --output)")
+
+
+def main() -> None:  # pragma: no cover
+    app()

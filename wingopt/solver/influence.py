@@ -1,0 +1,143 @@
+"""Compiled assembly of the half-system influence matrices (numba).
+
+For the mirrored surfaces only the right half is stored; for source horseshoe ``j`` the
+kernel evaluates both the right horseshoe and its mirror image (nodes ``(x, -y, z)``,
+traversed ``M b -> M a`` so that positive circulation still lifts) and returns
+
+* ``sum  = v_right + v_left`` — the influence of ``j`` in a symmetric solution
+  (left circulation = right circulation), and
+* ``diff = v_right - v_left`` — its influence in an antisymmetric solution.
+
+Fin horseshoes have no image; both outputs hold their plain influence. Legs are computed
+once per node and shared by the two horseshoes that meet there. The formulas are
+those of :mod:`wingopt.solver.kernels` (same operation order), without ``fastmath``
+so that the result does not depend on the SIMD width of the machine.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+from wingopt.solver.kernels import CORE2_FLOOR, FOUR_PI
+
+
+@njit(cache=True, inline="always")
+def _segment(px, py, pz, ax, ay, az, bx, by, bz, c2):
+    r1x, r1y, r1z = px - ax, py - ay, pz - az
+    r2x, r2y, r2z = px - bx, py - by, pz - bz
+    r0x, r0y, r0z = bx - ax, by - ay, bz - az
+    cx = r1y * r2z - r1z * r2y
+    cy = r1z * r2x - r1x * r2z
+    cz = r1x * r2y - r1y * r2x
+    i1 = 1.0 / math.sqrt(r1x * r1x + r1y * r1y + r1z * r1z)
+    i2 = 1.0 / math.sqrt(r2x * r2x + r2y * r2y + r2z * r2z)
+    k = (r0x * r1x + r0y * r1y + r0z * r1z) * i1 - (r0x * r2x + r0y * r2y + r0z * r2z) * i2
+    den = (cx * cx + cy * cy + cz * cz) + c2 * (r0x * r0x + r0y * r0y + r0z * r0z)
+    f = k / (FOUR_PI * den)
+    return cx * f, cy * f, cz * f
+
+
+@njit(cache=True, inline="always")
+def _leg(px, py, pz, ax, ay, az, c2):
+    rx, ry, rz = px - ax, py - ay, pz - az
+    f = (1.0 + rx / math.sqrt(rx * rx + ry * ry + rz * rz)) / (FOUR_PI * (ry * ry + rz * rz + c2))
+    return -rz * f, ry * f
+
+
+@njit(parallel=True, cache=True)
+def _assemble(targets, normals, use_normals, skip_self, tsurf, nodes, nsurf, ia, ib, groups, n_mirrored,
+              core2, A, E, out_s, out_d):
+    """One prange iteration per (case, target); sources looped in SIMD-friendly runs.
+
+    A[B, 3, S], E[B, 3, S] : bound-leg start and end points, component-major.
+    groups[G, 3] : (first, end, surface) of the contiguous runs of sources by surface.
+    out_s, out_d : [B, P, S] (normal wash) or [B, P, 3, S] (velocity), component-major.
+    """
+    B, P = targets.shape[0], targets.shape[1]
+    K, S = nodes.shape[1], ia.shape[0]
+    for t in prange(B * P):
+        b = t // P
+        i = t - b * P
+        px, py, pz = targets[b, i, 0], targets[b, i, 1], targets[b, i, 2]
+        ts = tsurf[i]
+        ly, lz, my, mz = np.empty(K), np.empty(K), np.empty(K), np.empty(K)
+        for k in range(K):
+            c2 = max(core2[b, ts, nsurf[k]], CORE2_FLOOR)
+            nx_, ny_, nz_ = nodes[b, k, 0], nodes[b, k, 1], nodes[b, k, 2]
+            ly[k], lz[k] = _leg(px, py, pz, nx_, ny_, nz_, c2)
+            my[k], mz[k] = _leg(px, py, pz, nx_, -ny_, nz_, c2)
+        # horseshoe = segment + leg(end) - leg(start); image: segment(M e -> M a) + leg(M a) - leg(M e)
+        ry_, rz_, qy_, qz_ = np.empty(S), np.empty(S), np.empty(S), np.empty(S)
+        for j in range(S):
+            a, e = ia[j], ib[j]
+            ry_[j], rz_[j] = ly[e] - ly[a], lz[e] - lz[a]
+            qy_[j], qz_[j] = my[a] - my[e], mz[a] - mz[e]
+        nx, ny, nz = normals[b, i, 0], normals[b, i, 1], normals[b, i, 2]
+        vx, vy, vz = np.empty(S), np.empty(S), np.empty(S)
+        wx, wy, wz = np.zeros(S), np.zeros(S), np.zeros(S)
+        for g in range(groups.shape[0]):
+            j0, j1 = groups[g, 0], groups[g, 1]
+            c2 = max(core2[b, ts, groups[g, 2]], CORE2_FLOOR)
+            for j in range(j0, j1):
+                sx, sy, sz = _segment(px, py, pz, A[b, 0, j], A[b, 1, j], A[b, 2, j],
+                                      E[b, 0, j], E[b, 1, j], E[b, 2, j], c2)
+                vx[j], vy[j], vz[j] = sx, sy + ry_[j], sz + rz_[j]
+            if j1 <= n_mirrored:
+                for j in range(j0, j1):
+                    sx, sy, sz = _segment(px, py, pz, E[b, 0, j], -E[b, 1, j], E[b, 2, j],
+                                          A[b, 0, j], -A[b, 1, j], A[b, 2, j], c2)
+                    wx[j], wy[j], wz[j] = sx, sy + qy_[j], sz + qz_[j]
+        if skip_self:  # a straight segment induces nothing at its own midpoint
+            vx[i], vy[i], vz[i] = 0.0, ry_[i], rz_[i]
+        if use_normals:
+            for j in range(S):
+                vr = vx[j] * nx + vy[j] * ny + vz[j] * nz
+                vl = wx[j] * nx + wy[j] * ny + wz[j] * nz
+                out_s[b, i, 0, j] = vr + vl
+                out_d[b, i, 0, j] = vr - vl
+        else:
+            for j in range(S):
+                out_s[b, i, 0, j], out_s[b, i, 1, j], out_s[b, i, 2, j] = vx[j] + wx[j], vy[j] + wy[j], vz[j] + wz[j]
+                out_d[b, i, 0, j], out_d[b, i, 1, j], out_d[b, i, 2, j] = vx[j] - wx[j], vy[j] - wy[j], vz[j] - wz[j]
+
+
+def _node_surface(lattice) -> np.ndarray:
+    nsurf = np.zeros(lattice.nodes.shape[1], dtype=np.int64)
+    nsurf[lattice.ia] = lattice.surface
+    nsurf[lattice.ib] = lattice.surface
+    return nsurf
+
+
+def _source_groups(surface: np.ndarray) -> np.ndarray:
+    edges = np.flatnonzero(np.diff(surface)) + 1
+    first = np.concatenate([[0], edges])
+    end = np.concatenate([edges, [surface.size]])
+    return np.stack([first, end, surface[first]], axis=1).astype(np.int64)
+
+
+def influence_matrices(lattice):
+    """Normal-wash at control points and velocity at bound midpoints, sym and anti.
+
+    Returns
+    -------
+    An_s[B, P, P], An_d[B, P, P] : normal velocity at control point i per unit
+        circulation of horseshoe j (with image: symmetric / antisymmetric) [1/m]
+    W_s[B, P, 3, P], W_d[B, P, 3, P] : velocity at bound midpoint i, same meaning [1/m]
+        (component-major, so that ``W[:, :, c, :] @ gamma`` is a plain matrix product).
+        A bound leg contributes nothing at its own midpoint.
+    """
+    B, P = lattice.cp.shape[:2]
+    surf = lattice.surface.astype(np.int64)
+    A = np.ascontiguousarray(lattice.nodes[:, lattice.ia].transpose(0, 2, 1))
+    E = np.ascontiguousarray(lattice.nodes[:, lattice.ib].transpose(0, 2, 1))
+    args = (surf, np.ascontiguousarray(lattice.nodes), _node_surface(lattice), lattice.ia, lattice.ib,
+            _source_groups(surf), lattice.n_mirrored, np.ascontiguousarray(lattice.core2), A, E)
+    normals = np.ascontiguousarray(lattice.normal)
+    An_s, An_d = np.empty((B, P, 1, P)), np.empty((B, P, 1, P))
+    _assemble(np.ascontiguousarray(lattice.cp), normals, True, False, *args, An_s, An_d)
+    W_s, W_d = np.empty((B, P, 3, P)), np.empty((B, P, 3, P))
+    _assemble(np.ascontiguousarray(lattice.mid), normals, False, True, *args, W_s, W_d)
+    return An_s[:, :, 0], An_d[:, :, 0], W_s, W_d

@@ -1,0 +1,131 @@
+"""Table-level solver API: validate the eight input columns, solve in batches."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+
+import numpy as np
+import pyarrow as pa
+
+from wingopt.conventions import BOUNDS, INPUT_COLUMNS, OUTPUT_COLUMNS
+from wingopt.solver.geometry import WingBatch
+from wingopt.solver.vlm import SolverConfig, analyse
+
+
+class CaseError(ValueError):
+    """Invalid solver input; the message names the row and column."""
+
+
+#: Physical limits that hold even when the design box is not enforced.
+_POSITIVE = ("c_r", "b", "taper", "V")
+_MAX_ABS_DEG = 60.0
+_ANGLES = ("alpha", "sweep", "twist", "dihedral")
+
+
+def _columns_of(cases) -> dict[str, np.ndarray]:
+    if isinstance(cases, pa.Table):
+        return {n: cases.column(n).to_numpy(zero_copy_only=False) for n in cases.column_names}
+    if hasattr(cases, "columns") and hasattr(cases, "to_numpy") and not isinstance(cases, Mapping):  # pandas
+        return {str(n): cases[n].to_numpy() for n in cases.columns}
+    if isinstance(cases, Mapping):
+        return {str(k): np.atleast_1d(np.asarray(v)) for k, v in cases.items()}
+    raise CaseError(f"cases must be a pyarrow Table, a pandas DataFrame or a mapping of columns, not {type(cases).__name__}")
+
+
+def _row_label(i: int, ids) -> str:
+    return f"row {i}" + (f" (id {ids[i]})" if ids is not None else "")
+
+
+def validate_cases(cases, check_bounds: bool = True) -> WingBatch:
+    """Check the eight input columns and build the batch (angles converted to radians).
+
+    Raises :class:`CaseError` with a one-line message naming the first bad row and
+    column: missing column, non-numeric, NaN/inf, non-positive chord/span/taper/speed,
+    an angle beyond 60 deg, or (``check_bounds``) a value outside paper Table 1.
+    """
+    cols = _columns_of(cases)
+    missing = [c for c in INPUT_COLUMNS if c not in cols]
+    if missing:
+        raise CaseError(f"missing input column(s): {', '.join(missing)} (expected {', '.join(INPUT_COLUMNS)})")
+    ids = cols.get("id", cols.get("case_id"))
+    n = len(cols[INPUT_COLUMNS[0]])
+    if n == 0:
+        raise CaseError("no cases: the input table is empty")
+    values = {}
+    for c in INPUT_COLUMNS:
+        raw = cols[c]
+        if len(raw) != n:
+            raise CaseError(f"column '{c}': {len(raw)} values, expected {n}")
+        try:
+            v = np.asarray(raw, dtype=float)
+        except (TypeError, ValueError):
+            bad = next(i for i, x in enumerate(raw) if not _is_number(x))
+            raise CaseError(f"{_row_label(bad, ids)}, column '{c}': not a number ({raw[bad]!r})") from None
+        checks = [(~np.isfinite(v), "not finite")]
+        if c in _POSITIVE:
+            checks.append((v <= 0, "must be positive"))
+        if c in _ANGLES:
+            checks.append((np.abs(v) >= _MAX_ABS_DEG, f"|angle| must be below {_MAX_ABS_DEG:g} deg"))
+        if check_bounds:
+            lo, hi = BOUNDS[c]
+            checks.append(((v < lo) | (v > hi), f"outside the design box [{lo:g}, {hi:g}]"))
+        for mask, why in checks:  # NaN compares False, so only the first check sees it
+            if mask.any():
+                i = int(np.argmax(mask))
+                raise CaseError(f"{_row_label(i, ids)}, column '{c}': {why} (got {v[i]:g})")
+        values[c] = v
+    return WingBatch.from_degrees(**values)
+
+
+def _is_number(x) -> bool:
+    try:
+        float(x)
+        return True
+    except (TypeError, ValueError):
+        return False
+
+
+def solve_batch(wing: WingBatch, config: SolverConfig = SolverConfig(), batch_size: int = 8,
+                progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
+    """All output columns for a validated batch, solved ``batch_size`` cases at a time."""
+    if batch_size < 1:
+        raise CaseError("batch_size must be at least 1")
+    n = len(wing)
+    parts = []
+    for start in range(0, n, batch_size):
+        idx = np.arange(start, min(n, start + batch_size))
+        parts.append(analyse(wing.take(idx), config).outputs())
+        if progress is not None:
+            progress(int(idx[-1]) + 1, n)
+    return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def solve(cases, *, config: SolverConfig = SolverConfig(), batch_size: int = 8, check_bounds: bool = True,
+          progress: Callable[[int, int], None] | None = None):
+    """Solve a table of cases; returns the input columns followed by every output column.
+
+    Parameters
+    ----------
+    cases : pyarrow.Table, pandas.DataFrame or mapping of columns
+        The eight inputs ``c_r [m], alpha [deg], sweep [deg], b [m, semi-span],
+        twist [deg, washout], taper [-], dihedral [deg], V [m/s]``; other columns
+        (e.g. ``id``) are passed through.
+    config : SolverConfig
+        Lattice, reference aircraft (None: wing alone, no dynamics columns), density.
+    check_bounds : bool
+        Refuse cases outside the design box of paper Table 1.
+
+    Returns
+    -------
+    The same kind of table as ``cases`` (a dict of arrays for a mapping).
+    """
+    cols = _columns_of(cases)
+    wing = validate_cases(cases, check_bounds=check_bounds)
+    out = solve_batch(wing, config, batch_size, progress)
+    merged = dict(cols)
+    merged.update({k: out[k] for k in OUTPUT_COLUMNS if k in out})
+    if isinstance(cases, pa.Table):
+        return pa.table(merged)
+    if isinstance(cases, Mapping):
+        return merged
+    return type(cases)(merged)

@@ -1,0 +1,148 @@
+"""The vortex-lattice analysis of a batch of wings: wing alone and reference aircraft.
+
+geometry -> lattice (mesh) -> influence matrices (influence) -> half-system solves
+(halfsystem) -> Kutta-Joukowski forces (forces) -> coefficients and exact derivatives.
+
+Derivatives are the exact linearisation at the case's own alpha: with
+``F_i = rho Gamma_i (V_i x l_i)`` and ``V_i = U_i + sum_j W_ij Gamma_j``,
+
+    dF_i = rho [dGamma_i (V_i x l_i) + Gamma_i ((dU_i + sum_j W_ij dGamma_j) x l_i)],
+
+where ``dGamma`` solves the same system with the perturbed onset as right-hand side, so
+the perturbed flow enters both the solve and the force evaluation (unlike Tornado's
+"frozen" derivatives). Longitudinal perturbations (alpha, q) are symmetric, lateral ones
+(beta, p, r) antisymmetric; each is solved on its own half system.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wingopt.conventions import RHO_1200M
+from wingopt.solver import forces as fz
+from wingopt.solver.fuselage import munk_derivatives
+from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft, WingBatch
+from wingopt.solver.halfsystem import HalfSystem
+from wingopt.solver.influence import influence_matrices
+from wingopt.solver.mesh import WING, build_lattice
+from wingopt.solver.onset import ANTI_VARS, SYM_VARS, FlightState, onset_derivative, onset_velocity
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    """Everything the solver needs besides the wings."""
+
+    lattice: LatticeSettings = LatticeSettings()
+    aircraft: ReferenceAircraft | None = ReferenceAircraft()
+    rho: float = RHO_1200M
+
+
+@dataclass
+class Coefficients:
+    """Base coefficients [B] and their derivatives ``d[var][coef]`` [B] (body axes).
+
+    ``base`` has CX, CY, CZ, Cl, Cm, Cn and the wind-axis CL, CD; ``d`` has, for each
+    perturbation variable (alpha, beta [per rad]; p, q, r [per unit nondimensional
+    rate]), the derivatives of CX ... Cn, plus CL and CD for alpha.
+    """
+
+    base: dict
+    d: dict
+    loads: dict | None = None
+
+
+def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, anti_vars, with_loads: bool):
+    mid, bound = system.all_points()
+    base_field = lambda x: onset_velocity(x, wing, FlightState(alpha=wing.alpha, V=wing.V))  # noqa: E731
+    sym_fields = [base_field] + [lambda x, v=v: onset_derivative(x, wing, v) for v in sym_vars]
+    rhs_s = np.stack([system.rhs_of_sym(f) for f in sym_fields], -1)
+    g_s = system.solve_sym(rhs_s)
+    gamma, v_ind = system.expand(g_s=g_s)
+    U0 = base_field(mid)
+    V0 = U0[:, :, None, :] + v_ind[:, :, :1]
+    G0 = gamma[:, :, :1]
+    F0 = fz.panel_forces(G0, V0, bound, rho)
+    dG, dV = [gamma[:, :, 1:]], [np.stack([onset_derivative(mid, wing, v) for v in sym_vars], 2) + v_ind[:, :, 1:]]
+    if anti_vars:
+        rhs_a = np.stack([system.rhs_of_anti(lambda x, v=v: onset_derivative(x, wing, v)) for v in anti_vars], -1)
+        ga, va = system.expand(g_av=system.solve_anti(rhs_a))
+        dG.append(ga)
+        dV.append(np.stack([onset_derivative(mid, wing, v) for v in anti_vars], 2) + va)
+    dG, dV = np.concatenate(dG, 2), np.concatenate(dV, 2)
+    dF = fz.panel_forces(dG, np.broadcast_to(V0, dV.shape), bound, rho) + fz.panel_forces(
+        np.broadcast_to(G0, dG.shape), dV, bound, rho)
+    q = 0.5 * rho * wing.V**2
+    S, c, B = wing.s_ref, wing.c_ref, wing.b_ref
+    F, M = fz.resultant(F0, mid)
+    dFt, dMt = fz.resultant(dF, mid)
+    base = {k: v[:, 0] for k, v in fz.body_coefficients(F, M, q, S, c, B).items()}
+    lift, drag = fz.wind_lift_drag(F, wing.alpha)
+    base["CL"], base["CD"] = lift[:, 0] / (q * S), drag[:, 0] / (q * S)
+    dco = fz.body_coefficients(dFt, dMt, q, S, c, B)
+    variables = list(sym_vars) + list(anti_vars)
+    d = {v: {k: a[:, i] for k, a in dco.items()} for i, v in enumerate(variables)}
+    if "alpha" in d:
+        i = variables.index("alpha")
+        dl, dd = fz.wind_lift_drag(dFt[:, i:i + 1], wing.alpha)
+        # the wind axes turn with alpha: de_L/da = -e_D, de_D/da = e_L
+        d["alpha"]["CL"] = (dl[:, 0] - drag[:, 0]) / (q * S)
+        d["alpha"]["CD"] = (dd[:, 0] + lift[:, 0]) / (q * S)
+    loads = None
+    if with_loads:
+        right_wing = np.flatnonzero(system.lattice.surface[system.R] == WING)
+        Fr, Mb, Mt = fz.root_loads(F0[:, right_wing], mid[:, right_wing])
+        loads = {"F_root": Fr[:, 0], "M_bend": Mb[:, 0], "M_twist": Mt[:, 0]}
+    return Coefficients(base=base, d=d, loads=loads)
+
+
+@dataclass
+class Analysis:
+    """Wing-alone and (optionally) whole-aircraft coefficients of a batch."""
+
+    wing: WingBatch
+    config: SolverConfig
+    wing_alone: Coefficients
+    aircraft: Coefficients | None
+
+    def outputs(self) -> dict[str, np.ndarray]:
+        """The named output columns of SPEC section 3 (derived, targets, dimensional)."""
+        w, cfg = self.wing, self.config
+        q = 0.5 * cfg.rho * w.V**2
+        S, c, B, V = w.s_ref, w.c_ref, w.b_ref, w.V
+        wa = self.wing_alone
+        out = {"S": S, "AR": B**2 / S, "mac": c, "q": q}
+        out.update(CL=wa.base["CL"], CD=wa.base["CD"], Cm=wa.base["Cm"], Cm_alpha=wa.d["alpha"]["Cm"],
+                   Cl_p=wa.d["p"]["Cl"], Cm_q=wa.d["q"]["Cm"])
+        if self.aircraft is not None:
+            ac = self.aircraft
+            out.update(
+                F_YV=q * S / V * ac.d["beta"]["CY"], F_ZW=q * S / V * ac.d["alpha"]["CZ"],
+                M_alpha=q * S * c * ac.d["alpha"]["Cm"], L_beta=q * S * B * ac.d["beta"]["Cl"],
+                N_beta=q * S * B * ac.d["beta"]["Cn"], L_p=q * S * B * B / (2 * V) * ac.d["p"]["Cl"],
+                N_r=q * S * B * B / (2 * V) * ac.d["r"]["Cn"])
+        L = wa.loads
+        out.update(C_shear=L["F_root"] / (q * S), C_bend=L["M_bend"] / (q * S * B), C_twist=L["M_twist"] / (q * S * c))
+        out.update(L=q * S * wa.base["CL"], D=q * S * wa.base["CD"], F_root=L["F_root"], M_bend=L["M_bend"],
+                   M_twist=L["M_twist"])
+        return out
+
+
+def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
+    """Run the VLM on a batch: wing-alone targets and, with an aircraft, its derivatives."""
+    lattice = build_lattice(wing, config.lattice, config.aircraft)
+    mats = influence_matrices(lattice)
+    n_w = int(np.sum(lattice.surface == WING))
+    wing_sys = HalfSystem.of(lattice, mats, np.arange(n_w), [])
+    wing_alone = _analyse_system(wing_sys, wing, config.rho, SYM_VARS, ("beta", "p", "r"), with_loads=True)
+    aircraft = None
+    if config.aircraft is not None:
+        ac_sys = HalfSystem.of(lattice, mats, np.arange(lattice.n_mirrored),
+                               np.arange(lattice.n_mirrored, lattice.n_panels))
+        aircraft = _analyse_system(ac_sys, wing, config.rho, ("alpha",), ANTI_VARS, with_loads=False)
+        fus = config.aircraft
+        dm, dn = munk_derivatives(wing.alpha, fus.fuselage_length, fus.fuselage_diameter)
+        aircraft.d["alpha"]["Cm"] = aircraft.d["alpha"]["Cm"] + dm / (wing.s_ref * wing.c_ref)
+        aircraft.d["beta"]["Cn"] = aircraft.d["beta"]["Cn"] + dn / (wing.s_ref * wing.b_ref)
+    return Analysis(wing=wing, config=config, wing_alone=wing_alone, aircraft=aircraft)
