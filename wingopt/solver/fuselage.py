@@ -36,3 +36,14 @@ def munk_derivatives(alpha, length: float, diameter: float):
     """
     K = munk_constant(length, diameter)
     return 2 * K * np.cos(2 * alpha), -2 * K * np.cos(alpha)
+
+
+def munk_moment(alpha, beta, q, length: float, diameter: float):
+    """Munk couple in body axes [B, 3] at (alpha, beta) and dynamic pressure q [N m].
+
+    With ``(u, v, w) = (cos a cos b, sin b, sin a cos b)`` the body-axis velocity
+    direction: pitch ``M = 2 q K u w`` (nose-up for w > 0), yaw ``N = -2 q K u v``.
+    """
+    K = munk_constant(length, diameter)
+    u, v, w = np.cos(alpha) * np.cos(beta), np.sin(beta), np.sin(alpha) * np.cos(beta)
+    return np.stack([np.zeros_like(u), 2 * q * K * u * w, -2 * q * K * u * v], -1)

@@ -20,9 +20,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wingopt.conventions import RHO_1200M
+from wingopt.conventions import G2B, RHO_1200M
 from wingopt.solver import forces as fz
-from wingopt.solver.fuselage import munk_derivatives
+from wingopt.solver.fuselage import munk_derivatives, munk_moment
 from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft, WingBatch
 from wingopt.solver.halfsystem import HalfSystem
 from wingopt.solver.influence import influence_matrices
@@ -146,3 +146,31 @@ def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
         aircraft.d["alpha"]["Cm"] = aircraft.d["alpha"]["Cm"] + dm / (wing.s_ref * wing.c_ref)
         aircraft.d["beta"]["Cn"] = aircraft.d["beta"]["Cn"] + dn / (wing.s_ref * wing.b_ref)
     return Analysis(wing=wing, config=config, wing_alone=wing_alone, aircraft=aircraft)
+
+
+def state_coefficients(wing: WingBatch, state: FlightState, config: SolverConfig = SolverConfig(),
+                       whole_aircraft: bool = False) -> dict[str, np.ndarray]:
+    """Body-axis coefficients [B] of one general flight state, solved afresh.
+
+    Any combination of alpha, beta and rates: the onset is split into its symmetric and
+    antisymmetric parts and both half systems are solved. This is the "plain re-solve"
+    that the exact derivatives of :func:`analyse` are checked against.
+    """
+    lattice = build_lattice(wing, config.lattice, config.aircraft if whole_aircraft else None)
+    mats = influence_matrices(lattice)
+    R = np.arange(lattice.n_mirrored) if whole_aircraft else np.flatnonzero(lattice.surface == WING)
+    system = HalfSystem.of(lattice, mats, R, np.arange(lattice.n_mirrored, lattice.n_panels))
+    field = lambda x: onset_velocity(x, wing, state)  # noqa: E731
+    rhs_s, rhs_a = system.rhs(field)
+    gamma, v_ind = system.expand(g_s=system.solve_sym(rhs_s), g_av=system.solve_anti(rhs_a))
+    mid, bound = system.all_points()
+    F, M = fz.resultant(fz.panel_forces(gamma, field(mid)[:, :, None, :] + v_ind, bound, config.rho), mid)
+    q = 0.5 * config.rho * wing.V**2
+    if whole_aircraft:
+        fus = config.aircraft
+        alpha, beta = (np.broadcast_to(v, wing.V.shape) for v in (state.alpha, state.beta))
+        M = M + (munk_moment(alpha, beta, q, fus.fuselage_length, fus.fuselage_diameter) @ G2B)[:, None, :]
+    out = {k: v[:, 0] for k, v in fz.body_coefficients(F, M, q, wing.s_ref, wing.c_ref, wing.b_ref).items()}
+    lift, drag = fz.wind_lift_drag(F, np.broadcast_to(state.alpha, wing.V.shape))
+    out["CL"], out["CD"] = lift[:, 0] / (q * wing.s_ref), drag[:, 0] / (q * wing.s_ref)
+    return out
