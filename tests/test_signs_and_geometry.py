@@ -1,0 +1,92 @@
+"""Sign conventions of a conventional aircraft, and the lattice geometry itself."""
+
+import numpy as np
+import pytest
+from conftest import random_wings
+
+from wingopt.conventions import reference_geometry
+from wingopt.solver import LatticeSettings, SolverConfig, WingBatch, analyse
+from wingopt.solver.mesh import HTAIL, VTAIL, WING, build_lattice, trapezoid_corners
+
+CONVENTIONAL = WingBatch.from_degrees(c_r=1.0, b=7.5, taper=0.45, sweep=3.0, twist=2.0, dihedral=4.0,
+                                      alpha=3.0, V=45.0)
+
+
+@pytest.fixture(scope="module")
+def conventional():
+    return analyse(CONVENTIONAL, SolverConfig(lattice=LatticeSettings(10, 20)))
+
+
+def test_expected_signs_of_a_conventional_aircraft(conventional):
+    wa, ac = conventional.wing_alone, conventional.aircraft
+    assert wa.d["alpha"]["Cm"][0] < 0  # Cm_alpha (swept wing about its root quarter chord)
+    assert wa.d["p"]["Cl"][0] < 0  # roll damping
+    assert wa.d["q"]["Cm"][0] < 0  # pitch damping
+    assert ac.d["beta"]["CY"][0] < 0  # side force opposes sideslip
+    assert ac.d["beta"]["Cl"][0] < 0  # dihedral effect
+    assert ac.d["beta"]["Cn"][0] > 0  # weathercock stability
+    assert ac.d["r"]["Cn"][0] < 0  # yaw damping
+    assert ac.d["alpha"]["Cm"][0] < wa.d["alpha"]["Cm"][0]  # the tail stabilises in pitch
+    assert ac.d["alpha"]["CZ"][0] < 0  # z down: lift grows with alpha
+
+
+def test_dihedral_effect_grows_with_dihedral():
+    w = WingBatch.from_degrees(c_r=1.0, b=7.5, taper=0.45, sweep=0.0, twist=0.0, dihedral=[0.0, 3.0, 6.0],
+                               alpha=3.0, V=45.0)
+    clb = analyse(w, SolverConfig(lattice=LatticeSettings(6, 12), aircraft=None)).wing_alone.d["beta"]["Cl"]
+    assert clb[0] < 0.005 and np.all(np.diff(clb) < 0)
+
+
+def test_dimensional_outputs_decode_from_coefficients(conventional):
+    out = conventional.outputs()
+    q, S, mac, B = out["q"], out["S"], out["mac"], 2 * CONVENTIONAL.b
+    np.testing.assert_allclose(out["L"], q * S * out["CL"], rtol=1e-14)
+    np.testing.assert_allclose(out["D"], q * S * out["CD"], rtol=1e-14)
+    np.testing.assert_allclose(out["F_root"], q * S * out["C_shear"], rtol=1e-14)
+    np.testing.assert_allclose(out["M_bend"], q * S * B * out["C_bend"], rtol=1e-14)
+    np.testing.assert_allclose(out["M_twist"], q * S * mac * out["C_twist"], rtol=1e-14)
+    # the right half carries half the lift-ish load, upward, bending the tip up
+    assert 0.4 < out["F_root"][0] / out["L"][0] < 0.6
+    assert out["M_bend"][0] > 0
+
+
+def test_reference_geometry_formulas():
+    S, AR, mac = reference_geometry(1.0, 7.5, 0.45)
+    assert S == pytest.approx(7.5 * 1.45)
+    assert AR == pytest.approx(15.0**2 / S)
+    # MAC by numerical integration of c^2 over the span
+    y = np.linspace(0, 7.5, 200001)
+    c = 1.0 * (1 - 0.55 * y / 7.5)
+    assert mac == pytest.approx(2 / S * np.trapezoid(c**2, y), rel=1e-9)
+
+
+def test_lattice_tip_position_area_and_linear_twist():
+    w = random_wings(3, seed=2)
+    cor = trapezoid_corners(np.zeros((3, 3)), w.b, w.c_r, w.c_r * w.taper, w.sweep, w.dihedral, w.twist, 20, 40)
+    tip_qc = cor[:, 0, -1] + 0.25 * (cor[:, -1, -1] - cor[:, 0, -1])
+    np.testing.assert_allclose(tip_qc[:, 1], w.b * np.cos(w.dihedral), rtol=1e-14)
+    np.testing.assert_allclose(tip_qc[:, 2], w.b * np.sin(w.dihedral), rtol=1e-14)
+    np.testing.assert_allclose(tip_qc[:, 0], w.b * np.tan(w.sweep), rtol=1e-14)
+    # section incidence along the span is exactly -twist * eta
+    chord_vec = cor[:, -1] - cor[:, 0]  # [B, S+1, 3]
+    n0 = np.stack([np.zeros(3), -np.sin(w.dihedral), np.cos(w.dihedral)], -1)
+    inc = np.arctan2(-np.einsum("bsk,bk->bs", chord_vec, n0), chord_vec[..., 0])
+    np.testing.assert_allclose(inc, -w.twist[:, None] * np.linspace(0, 1, 41)[None], atol=1e-14)
+    # planform area projected on the dihedral plane equals S (untwisted check)
+    flat = trapezoid_corners(np.zeros((3, 3)), w.b, w.c_r, w.c_r * w.taper, w.sweep, w.dihedral, 0 * w.twist, 20, 40)
+    d1, d2 = flat[:, 1:, 1:] - flat[:, :-1, :-1], flat[:, :-1, 1:] - flat[:, 1:, :-1]
+    area = 0.5 * np.linalg.norm(np.cross(d1, d2), axis=-1).sum((1, 2))
+    np.testing.assert_allclose(2 * area, w.s_ref, rtol=1e-12)
+
+
+def test_reference_aircraft_lattice_placement():
+    w = WingBatch.from_degrees(c_r=0.8, b=6.0, taper=0.4, sweep=0, twist=0, dihedral=0, alpha=0, V=40)
+    lat = build_lattice(w, LatticeSettings(4, 8), SolverConfig().aircraft)
+    ht, vt = lat.panels(HTAIL), lat.panels(VTAIL)
+    assert len(lat.panels(WING)) == 32 and len(ht) == 64 and len(vt) == 64
+    assert lat.n_mirrored == 32 + 64
+    # tail leading edge 4.05 m from the nose, wing root quarter chord at 1.75 + c_r/4
+    x_le_ht = 4.05 - (1.75 + 0.2)
+    assert lat.nodes[0, lat.ia[ht], 0].min() == pytest.approx(x_le_ht + 1.95 / 8 / 4, abs=1e-12)
+    assert np.all(np.abs(lat.normal[0, vt, 1]) == pytest.approx(1.0))
+    assert lat.cp[0, vt, 2].max() < 1.3 and lat.cp[0, vt, 2].min() > 0
