@@ -106,7 +106,7 @@ def test_circulation_is_linear_in_the_onset(small_config):
 
     w = random_wings(1, seed=9)
     lat = build_lattice(w, small_config.lattice)
-    sys_ = HalfSystem.of(lat, influence_matrices(lat), np.arange(lat.n_panels), [])
+    sys_ = HalfSystem.of(lat, influence_matrices(lat), lat.n_panels)
     unit = lambda d: (lambda x: np.broadcast_to(np.asarray(d, float), x.shape))  # noqa: E731
     gx = sys_.solve_sym(sys_.rhs_of_sym(unit([1, 0, 0]))[..., None])
     gz = sys_.solve_sym(sys_.rhs_of_sym(unit([0, 0, 1]))[..., None])

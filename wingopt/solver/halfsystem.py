@@ -23,24 +23,39 @@ from wingopt.conventions import MIRROR
 
 @dataclass(frozen=True)
 class HalfSystem:
-    """The half systems of the panels ``R`` (mirrored) and ``V`` (fin) of a lattice."""
+    """The half systems of the panels ``R`` (mirrored) and ``V`` (fin) of a lattice.
+
+    ``R`` is the panel range ``[0, n_R)`` and ``V`` the range ``[n_R, n_R + n_V)``, so
+    every block of the influence matrices is a view, never a copy.
+    """
 
     lattice: object
-    R: np.ndarray
-    V: np.ndarray
+    R: slice
+    V: slice
     An_s: np.ndarray
     An_d: np.ndarray
     W_s: np.ndarray
     W_d: np.ndarray
 
     @classmethod
-    def of(cls, lattice, matrices, R, V):
+    def of(cls, lattice, matrices, n_R: int, n_V: int = 0):
+        """Half systems of the first ``n_R`` (mirrored) panels and the next ``n_V`` (fin)."""
+        if n_V and n_R != lattice.n_mirrored:
+            raise ValueError("fin panels must follow all mirrored panels")
         An_s, An_d, W_s, W_d = matrices
-        return cls(lattice, np.asarray(R), np.asarray(V, dtype=np.int64), An_s, An_d, W_s, W_d)
+        return cls(lattice, slice(0, n_R), slice(n_R, n_R + n_V), An_s, An_d, W_s, W_d)
 
     @property
-    def RV(self) -> np.ndarray:
-        return np.concatenate([self.R, self.V])
+    def RV(self) -> slice:
+        return slice(0, self.V.stop)
+
+    @property
+    def n_R(self) -> int:
+        return self.R.stop
+
+    @property
+    def n_V(self) -> int:
+        return self.V.stop - self.V.start
 
     # --- panel geometry of the whole (R, L, V) set ---------------------------------
     def all_points(self):
@@ -76,16 +91,15 @@ class HalfSystem:
     # --- solves ---------------------------------------------------------------------
     def solve_sym(self, rhs):
         """g_s[B, nR, k] for rhs[B, nR, k]."""
-        return np.linalg.solve(self.An_s[:, self.R[:, None], self.R[None, :]], rhs)
+        return np.linalg.solve(self.An_s[:, self.R, self.R], rhs)
 
     def solve_anti(self, rhs):
         """[g_a; g_v][B, nR + nV, k] for rhs[B, nR + nV, k]."""
-        RV = self.RV
-        return np.linalg.solve(self.An_d[:, RV[:, None], RV[None, :]], rhs)
+        return np.linalg.solve(self.An_d[:, self.RV, self.RV], rhs)
 
     # --- circulation and induced velocity of all panels -----------------------------
     def _apply(self, W, rows, cols, g):
-        Wb = W[:, rows][:, :, :, cols]  # [B, nT, 3, nS]
+        Wb = W[:, rows, :, cols]  # [B, nT, 3, nS] view; rows of stride P stay BLAS-friendly
         B, nT, _, nS = Wb.shape
         return (Wb.reshape(B, nT * 3, nS) @ g).reshape(B, nT, 3, -1).transpose(0, 1, 3, 2)
 
@@ -95,7 +109,7 @@ class HalfSystem:
         g_s[B, nR, k] and/or g_av[B, nR + nV, k]. Returns gamma[B, N, k],
         v_ind[B, N, k, 3].
         """
-        nR, nV = self.R.size, self.V.size
+        nR, nV = self.n_R, self.n_V
         ref = g_s if g_s is not None else g_av
         B, k = ref.shape[0], ref.shape[2]
         zR = np.zeros((B, nR, k))

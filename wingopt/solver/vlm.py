@@ -134,12 +134,11 @@ def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
     lattice = build_lattice(wing, config.lattice, config.aircraft)
     mats = influence_matrices(lattice)
     n_w = int(np.sum(lattice.surface == WING))
-    wing_sys = HalfSystem.of(lattice, mats, np.arange(n_w), [])
+    wing_sys = HalfSystem.of(lattice, mats, n_w)
     wing_alone = _analyse_system(wing_sys, wing, config.rho, SYM_VARS, ("beta", "p", "r"), with_loads=True)
     aircraft = None
     if config.aircraft is not None:
-        ac_sys = HalfSystem.of(lattice, mats, np.arange(lattice.n_mirrored),
-                               np.arange(lattice.n_mirrored, lattice.n_panels))
+        ac_sys = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
         aircraft = _analyse_system(ac_sys, wing, config.rho, ("alpha",), ANTI_VARS, with_loads=False)
         fus = config.aircraft
         dm, dn = munk_derivatives(wing.alpha, fus.fuselage_length, fus.fuselage_diameter)
@@ -158,8 +157,7 @@ def state_coefficients(wing: WingBatch, state: FlightState, config: SolverConfig
     """
     lattice = build_lattice(wing, config.lattice, config.aircraft if whole_aircraft else None)
     mats = influence_matrices(lattice)
-    R = np.arange(lattice.n_mirrored) if whole_aircraft else np.flatnonzero(lattice.surface == WING)
-    system = HalfSystem.of(lattice, mats, R, np.arange(lattice.n_mirrored, lattice.n_panels))
+    system = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
     field = lambda x: onset_velocity(x, wing, state)  # noqa: E731
     rhs_s, rhs_a = system.rhs(field)
     gamma, v_ind = system.expand(g_s=system.solve_sym(rhs_s), g_av=system.solve_anti(rhs_a))
