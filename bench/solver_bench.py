@@ -61,7 +61,7 @@ def time_floor(wings, aircraft, batch):
     systems = [(An_s[:, :nw, :nw], 3), (An_d[:, :nw, :nw], 3)]  # wing alone: base, alpha, q | beta, p, r
     if aircraft:
         nm = lat.n_mirrored
-        systems += [(An_s[:, :nm, :nm], 2), (An_d, 3)]  # aircraft: base, alpha | beta, p, r
+        systems += [(An_s[:, :nm, :nm], 3), (An_d, 3)]  # aircraft: base, alpha, q | beta, p, r
     systems = [(np.ascontiguousarray(A), rng.standard_normal((batch, A.shape[1], k))) for A, k in systems]
     return best_of(lambda: [np.linalg.solve(A, r) for A, r in systems], 3) / batch
 

@@ -75,27 +75,27 @@ def _central_difference(w, config, var, coef, whole_aircraft, h=1e-4):
     return (at(h) - at(-h)) / (2 * h)
 
 
-# every derivative behind a learned target, plus the lift slope
-WING_DERIVATIVES = [("alpha", "CL"), ("alpha", "Cm"), ("alpha", "CD"), ("p", "Cl"), ("q", "Cm"),
-                    ("beta", "Cl"), ("r", "Cl")]
-AIRCRAFT_DERIVATIVES = [("beta", "CY"), ("alpha", "CZ"), ("alpha", "Cm"), ("beta", "Cl"), ("beta", "Cn"),
-                        ("p", "Cl"), ("r", "Cn")]
+VARS = ("alpha", "beta", "p", "q", "r")
+COEF_NAMES = ("CX", "CY", "CZ", "Cl", "Cm", "Cn")
 
 
-@pytest.mark.parametrize("var,coef", WING_DERIVATIVES)
-def test_wing_derivative_matches_resolve_central_difference(small_config, var, coef):
-    w = random_wings(3, seed=21)
-    exact = analyse(w, small_config).wing_alone.d[var][coef]
-    fd = _central_difference(w, small_config, var, coef, whole_aircraft=False)
-    assert _rel(exact, fd) < 1e-4
-
-
-@pytest.mark.parametrize("var,coef", AIRCRAFT_DERIVATIVES)
-def test_aircraft_derivative_matches_resolve_central_difference(small_config, var, coef):
-    w = random_wings(3, seed=22)
-    exact = analyse(w, small_config).aircraft.d[var][coef]
-    fd = _central_difference(w, small_config, var, coef, whole_aircraft=True)
-    assert _rel(exact, fd) < 1e-4
+@pytest.mark.parametrize("whole_aircraft", [False, True])
+@pytest.mark.parametrize("var", VARS)
+def test_every_derivative_matches_a_resolve_central_difference(small_config, whole_aircraft, var):
+    """All body-axis derivatives (and CL, CD w.r.t. alpha) of wing and aircraft, 1e-4 relative."""
+    w = random_wings(3, seed=21 + whole_aircraft)
+    co = analyse(w, small_config)
+    co = co.aircraft if whole_aircraft else co.wing_alone
+    names = COEF_NAMES + (("CL", "CD") if var == "alpha" else ())
+    checked = 0
+    for coef in names:
+        exact = co.d[var][coef]
+        if np.max(np.abs(exact)) < 1e-9:  # zero by symmetry (asserted elsewhere)
+            continue
+        fd = _central_difference(w, small_config, var, coef, whole_aircraft)
+        assert _rel(exact, fd) < 1e-4, coef
+        checked += 1
+    assert checked >= 2
 
 
 def test_circulation_is_linear_in_the_onset(small_config):

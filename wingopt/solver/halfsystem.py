@@ -126,7 +126,7 @@ class HalfSystem:
             if nV:
                 va_V = self._apply(self.W_d, self.V, self.RV, g_av)
         v_R = np.broadcast_to(vs_R + va_R, (B, nR, k, 3))
-        v_L = np.broadcast_to((vs_R - va_R) * MIRROR if (g_s is not None or g_av is not None) else 0.0, (B, nR, k, 3))
+        v_L = np.broadcast_to((vs_R - va_R) * MIRROR, (B, nR, k, 3))  # sym mirrors, anti flips
         v_V = np.broadcast_to(vs_V + va_V, (B, nV, k, 3))
         gamma = np.concatenate([gs + ga, gs - ga, gv], 1)
         return gamma, np.concatenate([v_R, v_L, v_V], 1)

@@ -139,7 +139,7 @@ def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
     aircraft = None
     if config.aircraft is not None:
         ac_sys = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
-        aircraft = _analyse_system(ac_sys, wing, config.rho, ("alpha",), ANTI_VARS, with_loads=False)
+        aircraft = _analyse_system(ac_sys, wing, config.rho, SYM_VARS, ANTI_VARS, with_loads=False)
         fus = config.aircraft
         dm, dn = munk_derivatives(wing.alpha, fus.fuselage_length, fus.fuselage_diameter)
         aircraft.d["alpha"]["Cm"] = aircraft.d["alpha"]["Cm"] + dm / (wing.s_ref * wing.c_ref)
