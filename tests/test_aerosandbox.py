@@ -63,3 +63,23 @@ def test_lift_and_drag_agree_at_flight_lift_coefficients(both):
     assert lifting.sum() >= 6
     assert _rel(ours.base["CL"][lifting], theirs["CL"][lifting]).max() < 0.03
     assert _rel(ours.base["CD"][lifting], theirs["CD"][lifting]).max() < 0.06
+
+
+@pytest.fixture(scope="module")
+def lateral():
+    wings = random_wings(5, seed=77)
+    ours = analyse(wings, SolverConfig(aircraft=None)).wing_alone
+    runs = [asb_vlm(wings, i).run_with_stability_derivatives(alpha=False, beta=True, p=False, q=True, r=True)
+            for i in range(len(wings))]
+    return ours, {k: np.array([float(r[k]) for r in runs]) for k in ("Clb", "Clr", "Cnb", "Cmq")}
+
+
+def test_lateral_and_pitch_rate_derivatives_agree_with_aerosandbox(lateral):
+    """Pitch damping within 3%; dihedral effect and roll due to yaw rate within 3% or
+    0.002, whichever is larger (the floor matters only at near-zero dihedral and lift,
+    where these derivatives are themselves ~0.01)."""
+    ours, theirs = lateral
+    assert _rel(ours.d["q"]["Cm"], theirs["Cmq"]).max() < 0.03
+    for mine, key in ((ours.d["beta"]["Cl"], "Clb"), (ours.d["r"]["Cl"], "Clr")):
+        assert np.all(np.abs(mine - theirs[key]) < np.maximum(0.03 * np.abs(theirs[key]), 0.002)), key
+    assert np.all(np.sign(ours.d["beta"]["Cn"]) == np.sign(theirs["Cnb"]))

@@ -57,6 +57,39 @@ def test_bad_input_names_row_and_column(mutate, message):
     assert "\n" not in str(exc.value)
 
 
+@pytest.mark.parametrize("column,value,message", [
+    ("c_r", [True, False, True], "column 'c_r': not a number (true/false values)"),
+    ("alpha", ["3.0", "1", "2"], "column 'alpha': not a number (text values)"),
+    ("V", [45 + 1j, 40, 50], "column 'V': not a number (complex values)"),
+    ("b", np.array([[7.0], [7.0], [7.0]]), "column 'b': expected one value per row"),
+    ("id", [1, 2], "id column: 2 values, expected 3"),
+])
+def test_values_that_are_not_real_numbers_are_refused(column, value, message):
+    t = good_table()
+    cols = {c: t.column(c).to_numpy().copy() for c in t.column_names}
+    cols[column] = value
+    with pytest.raises(CaseError) as exc:
+        solve(cols, config=SMALL)
+    assert message in str(exc.value)
+
+
+def test_object_columns_of_numbers_are_accepted_and_mixed_ones_refused():
+    t = good_table()
+    cols = {c: t.column(c).to_numpy().copy() for c in t.column_names}
+    cols["alpha"] = np.array(list(cols["alpha"]), dtype=object)
+    assert np.isfinite(solve(cols, config=SMALL)["CL"]).all()
+    cols["alpha"][2] = "x"
+    with pytest.raises(CaseError, match=r"row 2 \(id 102\), column 'alpha': not a number \('x'\)"):
+        solve(cols, config=SMALL)
+
+
+def test_duplicate_columns_are_refused(tmp_path):
+    src = tmp_path / "dup.csv"
+    src.write_text("id,id,c_r\n1,2,0.9\n")
+    res = runner.invoke(app, ["solve", "--input", str(src)])
+    assert res.exit_code == 2 and "duplicate column name(s): id" in res.output
+
+
 def test_outside_the_box_is_allowed_on_request_but_physics_is_still_checked():
     cols = random_cases(1, 3)
     cols["b"][:] = 12.0
@@ -99,6 +132,32 @@ def test_cli_bad_file_writes_nothing(tmp_path):
     assert res.exit_code == 2
     assert "row 1 (id 101), column 'twist': outside the design box [0, 5]" in res.output
     assert not dst.exists()
+
+
+def test_cli_output_that_cannot_be_written_is_a_one_line_error(tmp_path):
+    src = tmp_path / "cases.csv"
+    pacsv.write_csv(good_table(2), src)
+    (tmp_path / "taken.csv").mkdir()
+    for target, message in ((tmp_path / "taken.csv", "is a directory"),
+                            (tmp_path / "file.csv" / "below.csv", "cannot be written")):
+        if message == "cannot be written":
+            (tmp_path / "file.csv").write_text("a file, not a folder")
+        res = runner.invoke(app, ["solve", "--input", str(src), "--output", str(target), "--n-chord", "2",
+                                  "--n-span", "4"])
+        assert res.exit_code == 2, res.output
+        assert message in res.output and "Traceback" not in res.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["cases.csv", "file.csv", "taken.csv"]
+
+
+def test_cli_output_has_a_normal_file_mode(tmp_path):
+    import os
+
+    src, dst = tmp_path / "cases.csv", tmp_path / "out.parquet"
+    pacsv.write_csv(good_table(1), src)
+    assert runner.invoke(app, ["solve", "-i", str(src), "-o", str(dst), "--n-chord", "2", "--n-span", "4"]).exit_code == 0
+    umask = os.umask(0)
+    os.umask(umask)
+    assert dst.stat().st_mode & 0o777 == 0o666 & ~umask
 
 
 @pytest.mark.parametrize("args,message", [

@@ -90,3 +90,55 @@ def test_reference_aircraft_lattice_placement():
     assert lat.nodes[0, lat.ia[ht], 0].min() == pytest.approx(x_le_ht + 1.95 / 8 / 4, abs=1e-12)
     assert np.all(np.abs(lat.normal[0, vt, 1]) == pytest.approx(1.0))
     assert lat.cp[0, vt, 2].max() < 1.3 and lat.cp[0, vt, 2].min() > 0
+
+
+def test_tail_derivatives_are_smooth_in_span():
+    """The wing wake lies in the tail plane; the core keeps the tail's response smooth."""
+    b = np.linspace(5.0, 10.0, 41)
+    w = WingBatch.from_degrees(c_r=0.9, b=b, taper=0.45, sweep=2.0, twist=0.0, dihedral=0.0, alpha=3.0, V=45.0)
+    out = analyse(w).outputs()
+    for name in ("M_alpha", "N_beta", "F_YV"):
+        v = out[name]
+        assert np.max(np.abs(np.diff(v, 2)) / np.abs(v[1:-1])) < 0.01, name
+
+
+def test_half_wing_loads_are_consistent_with_the_whole_wing(conventional):
+    """Right-half root loads against whole-wing resultants (symmetric flight)."""
+    out, wa = conventional.outputs(), conventional.wing_alone
+    q, S = out["q"][0], out["S"][0]
+    # normal force of the whole wing along z_g (body -CZ), half of it through the right root
+    assert out["F_root"][0] == pytest.approx(-0.5 * q * S * wa.base["CZ"][0], rel=1e-12)
+    # the right half's pitching moment about the root c/4 is half the wing's
+    assert 2 * out["C_twist"][0] == pytest.approx(wa.base["Cm"][0], rel=1e-12)
+    # lift acts aft of the root quarter chord of a swept wing: nose-down twist at the root
+    assert out["M_twist"][0] < 0
+
+
+def test_fuselage_adds_its_munk_moments_and_nothing_else():
+    from dataclasses import replace
+
+    from wingopt.solver.fuselage import lamb_factors, munk_constant
+
+    k1, k2 = lamb_factors(6.0, 0.5)
+    assert (k1, k2) == pytest.approx((0.01553, 0.96987), abs=2e-5)
+    cfg = SolverConfig(lattice=LatticeSettings(6, 10))
+    slim = replace(cfg, aircraft=replace(cfg.aircraft, fuselage_diameter=1e-6))
+    w = CONVENTIONAL
+    full, none = analyse(w, cfg).aircraft, analyse(w, slim).aircraft
+    K = munk_constant(6.0, 0.5)
+    S, c, B = w.s_ref[0], w.c_ref[0], w.b_ref[0]
+    assert full.d["alpha"]["Cm"][0] - none.d["alpha"]["Cm"][0] == pytest.approx(
+        2 * K * np.cos(2 * w.alpha[0]) / (S * c), rel=1e-6)  # destabilising: positive
+    assert full.d["beta"]["Cn"][0] - none.d["beta"]["Cn"][0] == pytest.approx(
+        -2 * K * np.cos(w.alpha[0]) / (S * B), rel=1e-6)  # destabilising: negative
+    for v, k in (("beta", "CY"), ("p", "Cl"), ("r", "Cn"), ("alpha", "CZ")):
+        assert full.d[v][k][0] == none.d[v][k][0]
+
+
+def test_reference_aircraft_refuses_a_fin_outside_the_plane_of_symmetry():
+    from wingopt.solver import GeometryError, ReferenceAircraft, TailSurface
+
+    with pytest.raises(GeometryError, match="plane of symmetry"):
+        ReferenceAircraft(vtail=TailSurface(1.95, 1.0, 1.3, 4.05, 1.9, 80.0))
+    with pytest.raises(GeometryError, match="horizontal tail"):
+        ReferenceAircraft(htail=TailSurface(1.95, 0.6, 1.0, 4.05, 1.9, 90.0))

@@ -44,7 +44,7 @@ def test_lateral_forces_and_moments_vanish_at_zero_beta_and_rates(small_config):
         for k in ("CY", "Cl", "Cn"):
             assert np.max(np.abs(co.base[k])) <= 1e-12, k
         # longitudinal perturbations create no lateral response, and vice versa
-        for v in ("alpha",):
+        for v in ("alpha", "q"):
             for k in ("CY", "Cl", "Cn"):
                 assert np.max(np.abs(co.d[v][k])) <= 1e-12
         for v in ("beta", "p", "r"):

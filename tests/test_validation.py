@@ -83,9 +83,13 @@ def test_grid_convergence_of_the_lift_slope():
 
 def test_naca2412_zero_lift_angle_on_a_high_aspect_ratio_wing():
     assert np.rad2deg(thin_airfoil_zero_lift_angle()) == pytest.approx(-2.077, abs=0.002)
-    co = wing_alone(planar_wing(30.0, 1.0, camber=True, alpha_deg=0.0))
-    alpha_l0 = np.rad2deg(-co.base["CL"][0] / co.d["alpha"]["CL"][0])
-    assert alpha_l0 == pytest.approx(-2.08, abs=0.2)
+    l0 = {}
+    for AR in (30.0, 50.0):
+        co = wing_alone(planar_wing(AR, 1.0, camber=True, alpha_deg=0.0))
+        l0[AR] = np.rad2deg(-co.base["CL"][0] / co.d["alpha"]["CL"][0])
+    assert l0[30.0] == pytest.approx(-2.08, abs=0.2)  # the acceptance tolerance
+    assert l0[50.0] == pytest.approx(-2.077, abs=0.03)  # tends to thin-airfoil theory
+    assert abs(l0[50.0] + 2.077) < abs(l0[30.0] + 2.077)
 
 
 def test_camber_enters_through_the_normals_only():
@@ -95,3 +99,21 @@ def test_camber_enters_through_the_normals_only():
     assert abs(flat.base["CL"][0]) < 1e-12
     assert cambered.base["CL"][0] > 0.15
     assert cambered.d["alpha"]["CL"][0] == pytest.approx(flat.d["alpha"]["CL"][0], rel=0.01)
+    from wingopt.solver.mesh import build_lattice
+
+    lf = build_lattice(planar_wing(10.0, 0.5, camber=False), LatticeSettings(10, 20))
+    lc = build_lattice(planar_wing(10.0, 0.5, camber=True), LatticeSettings(10, 20))
+    np.testing.assert_array_equal(lf.nodes, lc.nodes)
+    np.testing.assert_array_equal(lf.cp, lc.cp)
+    assert np.max(np.abs(lf.normal - lc.normal)) > 0.05
+
+
+def test_lift_is_nearly_linear_in_alpha_over_the_design_range():
+    """Thin-wing theory: CL(alpha) is linear up to the small cos/sin and induced terms."""
+    w = WingBatch.from_degrees(c_r=0.9, b=7.0, taper=0.45, sweep=2.0, twist=2.0, dihedral=3.0,
+                               alpha=np.linspace(-2.5, 7.5, 5), V=45.0)
+    co = wing_alone(w, 10, 20)
+    cl, cla = co.base["CL"], co.d["alpha"]["CL"]
+    chord_slope = np.diff(cl) / np.diff(w.alpha)
+    assert np.max(np.abs(chord_slope / cla.mean() - 1)) < 0.01
+    assert np.max(np.abs(cla / cla.mean() - 1)) < 0.01

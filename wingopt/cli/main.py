@@ -61,6 +61,9 @@ def write_table_atomic(table: pa.Table, path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it owner-only; give it a normal file's mode
     try:
         if path.suffix.lower() == ".csv":
             pacsv.write_csv(table, tmp)
@@ -104,6 +107,8 @@ def solve_cmd(
         table = _read_table(input)
     if output is not None and output.suffix.lower() not in _FORMATS:
         _fail(f"output {output}: unknown format '{output.suffix}' (use .csv or .parquet)")
+    if output is not None and output.is_dir():
+        _fail(f"output {output}: is a directory")
     try:
         config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span))
         if table.num_rows > 1 or output is not None:
@@ -118,7 +123,10 @@ def solve_cmd(
         src = f"input {input}: " if input is not None else ""
         _fail(src + str(exc))
     if output is not None:
-        write_table_atomic(result, output)
+        try:
+            write_table_atomic(result, output)
+        except OSError as exc:
+            _fail(f"output {output}: cannot be written ({exc.strerror or exc})")
         err.print(f"wrote {result.num_rows} case(s) x {result.num_columns} columns to {output}")
     if output is None or table.num_rows == 1:
         _print_cases(result)

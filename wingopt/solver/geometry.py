@@ -144,6 +144,16 @@ class ReferenceAircraft:
     fuselage_length: float = 6.0
     fuselage_diameter: float = 0.5
 
+    def __post_init__(self):
+        # the symmetric/antisymmetric split needs a mirrored horizontal tail and a fin
+        # lying in the plane of symmetry
+        if not -60.0 < self.htail.dihedral_deg < 60.0:
+            raise GeometryError("the horizontal tail's dihedral must lie within (-60, 60) deg")
+        if self.vtail.dihedral_deg != 90.0:
+            raise GeometryError("the vertical tail must stand in the plane of symmetry (dihedral_deg = 90)")
+        if not 0 < self.fuselage_diameter < self.fuselage_length:
+            raise GeometryError("the fuselage diameter must be positive and below its length")
+
 
 @dataclass(frozen=True)
 class LatticeSettings:

@@ -24,12 +24,40 @@ _ANGLES = ("alpha", "sweep", "twist", "dihedral")
 
 def _columns_of(cases) -> dict[str, np.ndarray]:
     if isinstance(cases, pa.Table):
-        return {n: cases.column(n).to_numpy(zero_copy_only=False) for n in cases.column_names}
+        names = list(cases.column_names)
+        _no_duplicates(names)
+        return {n: cases.column(n).to_numpy(zero_copy_only=False) for n in names}
     if hasattr(cases, "columns") and hasattr(cases, "to_numpy") and not isinstance(cases, Mapping):  # pandas
+        names = [str(n) for n in cases.columns]
+        _no_duplicates(names)
         return {str(n): cases[n].to_numpy() for n in cases.columns}
     if isinstance(cases, Mapping):
-        return {str(k): np.atleast_1d(np.asarray(v)) for k, v in cases.items()}
+        cols = {str(k): np.atleast_1d(np.asarray(v)) for k, v in cases.items()}
+        for k, v in cols.items():
+            if v.ndim != 1:
+                raise CaseError(f"column '{k}': expected one value per row, got an array of shape {v.shape}")
+        return cols
     raise CaseError(f"cases must be a pyarrow Table, a pandas DataFrame or a mapping of columns, not {type(cases).__name__}")
+
+
+def _no_duplicates(names: list[str]) -> None:
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise CaseError(f"duplicate column name(s): {', '.join(dup)}")
+
+
+def _as_real(raw: np.ndarray, column: str, ids) -> np.ndarray:
+    """Float64 values of a column that holds real numbers only (no bool, text or complex)."""
+    kind = raw.dtype.kind
+    if kind in "iuf":
+        return raw.astype(float)
+    if kind == "O":
+        for i, x in enumerate(raw):
+            if isinstance(x, bool | np.bool_) or not isinstance(x, int | float | np.integer | np.floating):
+                raise CaseError(f"{_row_label(i, ids)}, column '{column}': not a number ({x!r})")
+        return raw.astype(float)
+    what = {"b": "true/false", "c": "complex", "U": "text", "S": "text"}.get(kind, f"dtype {raw.dtype}")
+    raise CaseError(f"column '{column}': not a number ({what} values)")
 
 
 def _row_label(i: int, ids) -> str:
@@ -49,6 +77,8 @@ def validate_cases(cases, check_bounds: bool = True) -> WingBatch:
         raise CaseError(f"missing input column(s): {', '.join(missing)} (expected {', '.join(INPUT_COLUMNS)})")
     ids = cols.get("id", cols.get("case_id"))
     n = len(cols[INPUT_COLUMNS[0]])
+    if ids is not None and len(ids) != n:
+        raise CaseError(f"id column: {len(ids)} values, expected {n}")
     if n == 0:
         raise CaseError("no cases: the input table is empty")
     values = {}
@@ -56,11 +86,7 @@ def validate_cases(cases, check_bounds: bool = True) -> WingBatch:
         raw = cols[c]
         if len(raw) != n:
             raise CaseError(f"column '{c}': {len(raw)} values, expected {n}")
-        try:
-            v = np.asarray(raw, dtype=float)
-        except (TypeError, ValueError):
-            bad = next(i for i, x in enumerate(raw) if not _is_number(x))
-            raise CaseError(f"{_row_label(bad, ids)}, column '{c}': not a number ({raw[bad]!r})") from None
+        v = _as_real(np.asarray(raw), c, ids)
         checks = [(~np.isfinite(v), "not finite")]
         if c in _POSITIVE:
             checks.append((v <= 0, "must be positive"))
@@ -75,14 +101,6 @@ def validate_cases(cases, check_bounds: bool = True) -> WingBatch:
                 raise CaseError(f"{_row_label(i, ids)}, column '{c}': {why} (got {v[i]:g})")
         values[c] = v
     return WingBatch.from_degrees(**values)
-
-
-def _is_number(x) -> bool:
-    try:
-        float(x)
-        return True
-    except (TypeError, ValueError):
-        return False
 
 
 def solve_batch(wing: WingBatch, config: SolverConfig = SolverConfig(), batch_size: int = 8,

@@ -129,6 +129,18 @@ class Analysis:
         return out
 
 
+def _add_fuselage(aircraft: Coefficients, wing: WingBatch, config: SolverConfig) -> None:
+    """Add the fuselage Munk couple to the aircraft's base Cm and its alpha/beta derivatives."""
+    fus = config.aircraft
+    S, c, B = wing.s_ref, wing.c_ref, wing.b_ref
+    q = 0.5 * config.rho * wing.V**2
+    m_b = munk_moment(wing.alpha, np.zeros_like(wing.alpha), q, fus.fuselage_length, fus.fuselage_diameter)
+    aircraft.base["Cm"] = aircraft.base["Cm"] + m_b[:, 1] / (q * S * c)
+    dm, dn = munk_derivatives(wing.alpha, fus.fuselage_length, fus.fuselage_diameter)
+    aircraft.d["alpha"]["Cm"] = aircraft.d["alpha"]["Cm"] + dm / (S * c)
+    aircraft.d["beta"]["Cn"] = aircraft.d["beta"]["Cn"] + dn / (S * B)
+
+
 def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
     """Run the VLM on a batch: wing-alone targets and, with an aircraft, its derivatives."""
     lattice = build_lattice(wing, config.lattice, config.aircraft)
@@ -140,10 +152,7 @@ def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
     if config.aircraft is not None:
         ac_sys = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
         aircraft = _analyse_system(ac_sys, wing, config.rho, SYM_VARS, ANTI_VARS, with_loads=False)
-        fus = config.aircraft
-        dm, dn = munk_derivatives(wing.alpha, fus.fuselage_length, fus.fuselage_diameter)
-        aircraft.d["alpha"]["Cm"] = aircraft.d["alpha"]["Cm"] + dm / (wing.s_ref * wing.c_ref)
-        aircraft.d["beta"]["Cn"] = aircraft.d["beta"]["Cn"] + dn / (wing.s_ref * wing.b_ref)
+        _add_fuselage(aircraft, wing, config)
     return Analysis(wing=wing, config=config, wing_alone=wing_alone, aircraft=aircraft)
 
 
