@@ -53,7 +53,17 @@ class Coefficients:
     loads: dict | None = None
 
 
+def _coefficients(F, M, wing: WingBatch, rho: float, alpha) -> dict[str, np.ndarray]:
+    """Body-axis coefficients and wind-axis CL, CD [B] of resultants F, M [B, 1, 3]."""
+    q = 0.5 * rho * wing.V**2
+    out = {k: v[:, 0] for k, v in fz.body_coefficients(F, M, q, wing.s_ref, wing.c_ref, wing.b_ref).items()}
+    lift, drag = fz.wind_lift_drag(F, alpha)
+    out["CL"], out["CD"] = lift[:, 0] / (q * wing.s_ref), drag[:, 0] / (q * wing.s_ref)
+    return out
+
+
 def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, anti_vars, with_loads: bool):
+    """Base state, exact derivatives w.r.t. ``sym_vars + anti_vars`` and (optionally) root loads."""
     mid, bound = system.all_points()
     base_field = lambda x: onset_velocity(x, wing, FlightState(alpha=wing.alpha, V=wing.V))  # noqa: E731
     sym_fields = [base_field] + [lambda x, v=v: onset_derivative(x, wing, v) for v in sym_vars]
@@ -77,9 +87,8 @@ def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, a
     S, c, B = wing.s_ref, wing.c_ref, wing.b_ref
     F, M = fz.resultant(F0, mid)
     dFt, dMt = fz.resultant(dF, mid)
-    base = {k: v[:, 0] for k, v in fz.body_coefficients(F, M, q, S, c, B).items()}
+    base = _coefficients(F, M, wing, rho, wing.alpha)
     lift, drag = fz.wind_lift_drag(F, wing.alpha)
-    base["CL"], base["CD"] = lift[:, 0] / (q * S), drag[:, 0] / (q * S)
     dco = fz.body_coefficients(dFt, dMt, q, S, c, B)
     variables = list(sym_vars) + list(anti_vars)
     d = {v: {k: a[:, i] for k, a in dco.items()} for i, v in enumerate(variables)}
@@ -177,7 +186,4 @@ def state_coefficients(wing: WingBatch, state: FlightState, config: SolverConfig
         fus = config.aircraft
         alpha, beta = (np.broadcast_to(v, wing.V.shape) for v in (state.alpha, state.beta))
         M = M + (munk_moment(alpha, beta, q, fus.fuselage_length, fus.fuselage_diameter) @ G2B)[:, None, :]
-    out = {k: v[:, 0] for k, v in fz.body_coefficients(F, M, q, wing.s_ref, wing.c_ref, wing.b_ref).items()}
-    lift, drag = fz.wind_lift_drag(F, np.broadcast_to(state.alpha, wing.V.shape))
-    out["CL"], out["CD"] = lift[:, 0] / (q * wing.s_ref), drag[:, 0] / (q * wing.s_ref)
-    return out
+    return _coefficients(F, M, wing, config.rho, np.broadcast_to(state.alpha, wing.V.shape))
