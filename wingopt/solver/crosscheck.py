@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from wingopt.conventions import RHO_1200M
 from wingopt.solver.mesh import trapezoid_corners
 
 
@@ -48,7 +47,3 @@ def asb_vlm(wing, i: int = 0, n_chord: int = 20, n_span: int = 40, camber: bool 
                                    spanwise_resolution=1, chordwise_resolution=n_chord,
                                    chordwise_spacing_function=np.linspace, spanwise_spacing_function=np.linspace)
 
-
-def asb_density() -> float:
-    """AeroSandbox's ISA density at 1200 m (wingopt uses the paper's RHO_1200M)."""
-    return float(_asb().Atmosphere(altitude=1200.0).density()), RHO_1200M

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wingopt.conventions import G2B, RHO_1200M
+from wingopt.conventions import G2B, RHO_1200M, dynamic_pressure
 from wingopt.solver import forces as fz
 from wingopt.solver.fuselage import munk_derivatives, munk_moment
 from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft, WingBatch
@@ -55,7 +55,7 @@ class Coefficients:
 
 def _coefficients(F, M, wing: WingBatch, rho: float, alpha) -> dict[str, np.ndarray]:
     """Body-axis coefficients and wind-axis CL, CD [B] of resultants F, M [B, 1, 3]."""
-    q = 0.5 * rho * wing.V**2
+    q = dynamic_pressure(wing.V, rho)
     out = {k: v[:, 0] for k, v in fz.body_coefficients(F, M, q, wing.s_ref, wing.c_ref, wing.b_ref).items()}
     lift, drag = fz.wind_lift_drag(F, alpha)
     out["CL"], out["CD"] = lift[:, 0] / (q * wing.s_ref), drag[:, 0] / (q * wing.s_ref)
@@ -83,7 +83,7 @@ def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, a
     dG, dV = np.concatenate(dG, 2), np.concatenate(dV, 2)
     dF = fz.panel_forces(dG, np.broadcast_to(V0, dV.shape), bound, rho) + fz.panel_forces(
         np.broadcast_to(G0, dG.shape), dV, bound, rho)
-    q = 0.5 * rho * wing.V**2
+    q = dynamic_pressure(wing.V, rho)
     S, c, B = wing.s_ref, wing.c_ref, wing.b_ref
     F, M = fz.resultant(F0, mid)
     dFt, dMt = fz.resultant(dF, mid)
@@ -118,7 +118,7 @@ class Analysis:
     def outputs(self) -> dict[str, np.ndarray]:
         """The named output columns of SPEC section 3 (derived, targets, dimensional)."""
         w, cfg = self.wing, self.config
-        q = 0.5 * cfg.rho * w.V**2
+        q = dynamic_pressure(w.V, cfg.rho)
         S, c, B, V = w.s_ref, w.c_ref, w.b_ref, w.V
         wa = self.wing_alone
         out = {"S": S, "AR": B**2 / S, "mac": c, "q": q}
@@ -142,7 +142,7 @@ def _add_fuselage(aircraft: Coefficients, wing: WingBatch, config: SolverConfig)
     """Add the fuselage Munk couple to the aircraft's base Cm and its alpha/beta derivatives."""
     fus = config.aircraft
     S, c, B = wing.s_ref, wing.c_ref, wing.b_ref
-    q = 0.5 * config.rho * wing.V**2
+    q = dynamic_pressure(wing.V, config.rho)
     m_b = munk_moment(wing.alpha, np.zeros_like(wing.alpha), q, fus.fuselage_length, fus.fuselage_diameter)
     aircraft.base["Cm"] = aircraft.base["Cm"] + m_b[:, 1] / (q * S * c)
     dm, dn = munk_derivatives(wing.alpha, fus.fuselage_length, fus.fuselage_diameter)
@@ -181,7 +181,7 @@ def state_coefficients(wing: WingBatch, state: FlightState, config: SolverConfig
     gamma, v_ind = system.expand(g_s=system.solve_sym(rhs_s), g_av=system.solve_anti(rhs_a))
     mid, bound = system.all_points()
     F, M = fz.resultant(fz.panel_forces(gamma, field(mid)[:, :, None, :] + v_ind, bound, config.rho), mid)
-    q = 0.5 * config.rho * wing.V**2
+    q = dynamic_pressure(wing.V, config.rho)
     if whole_aircraft:
         fus = config.aircraft
         alpha, beta = (np.broadcast_to(v, wing.V.shape) for v in (state.alpha, state.beta))
