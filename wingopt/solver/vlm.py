@@ -88,7 +88,7 @@ def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, a
     F, M = fz.resultant(F0, mid)
     dFt, dMt = fz.resultant(dF, mid)
     base = _coefficients(F, M, wing, rho, wing.alpha)
-    lift, drag = fz.wind_lift_drag(F, wing.alpha)
+    lift, drag = base["CL"] * q * S, base["CD"] * q * S
     dco = fz.body_coefficients(dFt, dMt, q, S, c, B)
     variables = list(sym_vars) + list(anti_vars)
     d = {v: {k: a[:, i] for k, a in dco.items()} for i, v in enumerate(variables)}
@@ -96,8 +96,8 @@ def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, a
         i = variables.index("alpha")
         dl, dd = fz.wind_lift_drag(dFt[:, i:i + 1], wing.alpha)
         # the wind axes turn with alpha: de_L/da = -e_D, de_D/da = e_L
-        d["alpha"]["CL"] = (dl[:, 0] - drag[:, 0]) / (q * S)
-        d["alpha"]["CD"] = (dd[:, 0] + lift[:, 0]) / (q * S)
+        d["alpha"]["CL"] = (dl[:, 0] - drag) / (q * S)
+        d["alpha"]["CD"] = (dd[:, 0] + lift) / (q * S)
     loads = None
     if with_loads:
         right_wing = np.flatnonzero(system.lattice.surface[system.R] == WING)
