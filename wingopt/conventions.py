@@ -103,3 +103,10 @@ def reference_geometry(c_r, b, taper):
 def dynamic_pressure(V, rho: float = RHO_1200M):
     """``q = rho V^2 / 2`` [Pa] for speed ``V`` [m/s]."""
     return 0.5 * rho * np.asarray(V, dtype=float) ** 2
+
+#: The 12 full features (paper Eq. 11) and the 6 similarity features of the aero head (Eq. 12).
+FEATURE_COLUMNS: tuple[str, ...] = INPUT_COLUMNS + DERIVED_COLUMNS
+SIMILARITY_COLUMNS: tuple[str, ...] = ("AR", "taper", "sweep", "twist", "dihedral", "alpha")
+
+#: Identifier column of every table keyed by case.
+ID_COLUMN = "case_id"

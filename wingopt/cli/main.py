@@ -150,5 +150,10 @@ def _print_cases(result: pa.Table, max_rows: int = 5) -> None:
         out.print(f"({result.num_rows - show} more case(s) not shown; use --output)")
 
 
+from wingopt.cli import study as _study  # noqa: E402
+
+_study.register(app)
+
+
 def main() -> None:  # pragma: no cover
     app()

@@ -1,0 +1,149 @@
+"""``wingopt run``, ``wingopt status`` and ``wingopt lock check``: argument parsing and
+display only; the runner (wingopt.pipeline) does the work."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
+from rich.table import Table
+
+from wingopt.pipeline import PipelineError, Runner, StageFailed
+
+err = Console(stderr=True)
+out = Console()
+
+WORKSPACE = typer.Option(Path("workspace"), "--workspace", "-w", help="Study folder (created if needed).")
+REPORT_LINES = 20
+
+lock_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Lockfile commands.")
+
+
+def _fail(exc: PipelineError):
+    err.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+    if isinstance(exc, StageFailed) and len(exc.report) > 1:
+        for line in exc.report[:REPORT_LINES]:
+            err.print(f"  {line}", highlight=False, soft_wrap=True)
+        if len(exc.report) > REPORT_LINES:
+            err.print(f"  ... and {len(exc.report) - REPORT_LINES} more")
+    raise typer.Exit(exc.exit_code)
+
+
+class _Bars:
+    """Rich progress bars driven by the runner's ``progress(task, done, total)`` callback."""
+
+    def __init__(self):
+        self.bar = Progress(TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
+                            TimeElapsedColumn(), TimeRemainingColumn(), console=err, transient=True)
+        self.tasks: dict[str, int] = {}
+
+    def __call__(self, task: str, done: int, total: int):
+        if task not in self.tasks:
+            self.tasks[task] = self.bar.add_task(task, total=total)
+        self.bar.update(self.tasks[task], completed=done, total=total)
+
+    def __enter__(self):
+        self.bar.__enter__()
+        return self
+
+    def __exit__(self, *exc):
+        return self.bar.__exit__(*exc)
+
+
+def register(app: typer.Typer) -> None:
+    app.command("run")(run_cmd)
+    app.command("status")(status_cmd)
+    app.add_typer(lock_app, name="lock")
+
+
+def run_cmd(
+    stage: str = typer.Argument(..., help="Stage name, or 'all' for every stage in order."),
+    workspace: Path = WORKSPACE,
+    preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper (default: the study's, else quick)."),
+    set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
+    input_: list[str] = typer.Option(None, "--input", help="Hand a stage input by path: name=PATH (audited, sealed)."),
+):
+    """Run one stage (or all of them, skipping those that are up to date)."""
+    try:
+        with _Bars() as bars:
+            runner = Runner(workspace, preset=preset, overrides=set_ or None, progress=bars,
+                            log=lambda m: err.print(m, highlight=False))
+            if stage == "all":
+                if input_:
+                    raise PipelineError("--input applies to a single stage, not 'all'")
+                results = runner.run_all()
+            else:
+                handed = {}
+                for item in input_ or []:
+                    if "=" not in item:
+                        raise PipelineError(f"--input {item}: expected name=PATH")
+                    k, v = item.split("=", 1)
+                    handed[k] = Path(v)
+                results = [runner.run(stage, handed)]
+    except PipelineError as exc:
+        _fail(exc)
+    for r in results:
+        out.print(f"[bold]{r.stage}[/]: {r.message}", highlight=False)
+    if results and not any(r.ran for r in results):
+        out.print("everything is up to date")
+
+
+def _status_rows(runner: Runner):
+    states = runner.states()
+    rows = []
+    for s in runner.definitions.stages:
+        st = states[s.name]
+        outs = st.entry.outs if st.entry else []
+        rows.append({
+            "stage": s.name, "state": st.state, "reason": st.reason,
+            "params_hash": st.entry.params_hash if st.entry else None,
+            "finished": st.entry.finished if st.entry else None,
+            "outputs": [{"artifact": o.artifact, "path": o.path, "sha256": o.sha256, "content_hash": o.content_hash,
+                         "seal": o.seal, "labels": o.labels} for o in outs],
+        })
+    return rows
+
+
+def status_cmd(workspace: Path = WORKSPACE,
+               as_json: bool = typer.Option(False, "--json", help="Print lock state and all metrics as JSON.")):
+    """Table of stages: done / stale / missing / tampered, short hashes and seals."""
+    try:
+        runner = Runner(workspace)
+        rows = _status_rows(runner)
+        metrics = runner.metrics() if as_json else {}
+    except PipelineError as exc:
+        _fail(exc)
+    if as_json:
+        doc = {"workspace": str(workspace), "preset": runner.preset_name, "overrides": runner.overrides,
+               "stages": rows, "metrics": metrics}
+        typer.echo(json.dumps(doc, indent=2, sort_keys=True))
+        return
+    colour = {"done": "green", "stale": "yellow", "missing": "dim", "tampered": "bold red"}
+    t = Table(title=f"wingopt study in {workspace} (preset {runner.preset_name})")
+    for c in ("stage", "state", "params", "outputs (content hash)", "seals", "note"):
+        t.add_column(c)
+    for r in rows:
+        seals = sorted({o["seal"] for o in r["outputs"]})
+        outs = "\n".join(f"{o['artifact'].split('.', 1)[1]} {o['content_hash'][:10]}" for o in r["outputs"])
+        t.add_row(r["stage"], f"[{colour[r['state']]}]{r['state']}[/]", (r["params_hash"] or "")[:10], outs,
+                  ", ".join(seals), r["reason"])
+    out.print(t)
+
+
+@lock_app.command("check")
+def lock_check_cmd(workspace: Path = WORKSPACE,
+                   against: Path = typer.Option(None, "--against", help="Compare content hashes with this lockfile.")):
+    """Re-hash every artifact against the lockfile (exit 1 naming each mismatch)."""
+    try:
+        problems = Runner(workspace).check(against)
+    except PipelineError as exc:
+        _fail(exc)
+    if problems:
+        for p in problems:
+            err.print(f"[bold red]lock check failed:[/] {p}", highlight=False, soft_wrap=True)
+        raise typer.Exit(1)
+    out.print("lock check passed: every recorded artifact matches its hash"
+              + (f" and the content hashes of {against}" if against else ""))

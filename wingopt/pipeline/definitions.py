@@ -1,0 +1,278 @@
+"""Stage definitions and presets (the TOML files in ``stages/``), validated with pydantic.
+
+``stages/stages.toml`` declares, per stage, its function, the parameter sections it
+depends on, its inputs and outputs with their seals, and the label partitions it may
+read. ``stages/presets/<name>.toml`` holds every parameter of a study; ``--set
+section.key=value`` overrides one of them. Both are data: the runner enforces them.
+"""
+
+from __future__ import annotations
+
+import importlib
+import json
+import os
+import tomllib
+from collections.abc import Iterable
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from wingopt.pipeline.errors import ConfigError
+from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, OPEN, SEALED_LABELS
+
+#: Sealed partitions whose labels no stage may ever declare it reads.
+NEVER_READ = ("hidden",)
+
+
+def stages_dir() -> Path:
+    """``$WINGOPT_STAGES`` or the repository's ``stages/`` folder."""
+    env = os.environ.get("WINGOPT_STAGES")
+    path = Path(env) if env else Path(__file__).resolve().parents[2] / "stages"
+    if not (path / "stages.toml").is_file():
+        raise ConfigError(f"stage definitions not found: {path / 'stages.toml'} (set WINGOPT_STAGES)")
+    return path
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+# ----------------------------------------------------------------------------- stages
+
+class OutputDef(_Strict):
+    name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
+    kind: Literal["table", "json"]
+    seal: Literal["open", "sealed-labels", "external-results"] = OPEN
+    #: Partitions whose labels this output holds; None: the union of the inputs' labels.
+    labels: list[str] | None = None
+    unseal: str | None = None
+
+    @model_validator(mode="after")
+    def _unseal_only_when_sealed(self):
+        if self.seal == SEALED_LABELS:
+            if self.unseal is None or not (self.unseal == "never" or self.unseal.startswith("after:")):
+                raise ValueError(f"output '{self.name}': sealed labels need unseal = 'never' or 'after:<stage>.<output>'")
+        elif self.unseal is not None:
+            raise ValueError(f"output '{self.name}': only sealed-labels outputs take an unseal policy")
+        return self
+
+
+class StageDef(_Strict):
+    name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
+    function: str = Field(pattern=r"^[\w.]+:\w+$")
+    description: str = ""
+    params: list[str] = []
+    resources: list[str] = []
+    inputs: list[str] = []
+    #: ``section.key`` of a parameter which, when non-empty, names a folder whose files
+    #: replace the declared inputs (ingest of an external solver's tables).
+    external_source: str | None = None
+    reads_labels: list[str] = []
+    unseals: list[str] = []
+    outputs: list[OutputDef]
+
+    @model_validator(mode="after")
+    def _checks(self):
+        names = [o.name for o in self.outputs]
+        if len(set(names)) != len(names):
+            raise ValueError(f"stage '{self.name}': duplicate output names")
+        bad = sorted(set(self.reads_labels) & set(NEVER_READ))
+        if bad:
+            raise ValueError(f"stage '{self.name}': labels of {', '.join(bad)} are never read by any stage")
+        for u in self.unseals:
+            if u not in self.inputs:
+                raise ValueError(f"stage '{self.name}': unseals '{u}', which is not one of its inputs")
+        return self
+
+    def artifact(self, output: str) -> str:
+        return f"{self.name}.{output}"
+
+    def output(self, name: str) -> OutputDef:
+        return next(o for o in self.outputs if o.name == name)
+
+    def load_function(self):
+        module, attr = self.function.split(":")
+        try:
+            return getattr(importlib.import_module(module), attr)
+        except (ImportError, AttributeError) as exc:
+            raise ConfigError(f"stage '{self.name}': function {self.function} cannot be loaded ({exc})") from None
+
+
+class Definitions(_Strict):
+    stages: list[StageDef]
+
+    @model_validator(mode="after")
+    def _graph(self):
+        seen: dict[str, OutputDef] = {}
+        names = set()
+        for s in self.stages:
+            if s.name in names:
+                raise ValueError(f"duplicate stage '{s.name}'")
+            names.add(s.name)
+            for i in s.inputs:
+                if i not in seen:
+                    raise ValueError(f"stage '{s.name}': input '{i}' is not an output of an earlier stage")
+                if seen[i].seal == EXTERNAL_RESULTS:
+                    raise ValueError(f"stage '{s.name}': input '{i}' is external results, which no stage reads")
+            for o in s.outputs:
+                seen[s.artifact(o.name)] = o
+        return self
+
+    def get(self, name: str) -> StageDef:
+        for s in self.stages:
+            if s.name == name:
+                return s
+        raise ConfigError(f"unknown stage '{name}' (stages: {', '.join(s.name for s in self.stages)})")
+
+    def names(self) -> list[str]:
+        return [s.name for s in self.stages]
+
+    def producer(self, artifact: str) -> StageDef:
+        return self.get(artifact.split(".", 1)[0])
+
+    def ancestors(self, name: str) -> set[str]:
+        """Stages whose outputs ``name`` reads, directly or through other stages."""
+        out: set[str] = set()
+        todo = [name]
+        while todo:
+            for i in self.get(todo.pop()).inputs:
+                p = i.split(".", 1)[0]
+                if p not in out:
+                    out.add(p)
+                    todo.append(p)
+        return out
+
+
+def load_definitions(path: Path | None = None) -> Definitions:
+    path = path or stages_dir() / "stages.toml"
+    try:
+        raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
+        return Definitions.model_validate({"stages": raw.get("stage", [])})
+    except (OSError, tomllib.TOMLDecodeError) as exc:
+        raise ConfigError(f"stage definitions {path}: {exc}") from None
+    except ValidationError as exc:
+        raise ConfigError(f"stage definitions {path}: {_first_error(exc)}") from None
+
+
+# ---------------------------------------------------------------------------- presets
+
+class StudyParams(_Strict):
+    seed: int = Field(ge=0)
+    n_cases: int = Field(ge=300, description="database size; partitions scale with it (paper Table 3)")
+
+
+class SolverParams(_Strict):
+    n_chord: int = Field(ge=2, le=40)
+    n_span: int = Field(ge=4, le=80)
+
+
+class GenerateParams(_Strict):
+    sampler: Literal["sobol", "lhs"] = "sobol"
+
+
+class ExecutionParams(_Strict):
+    executor: Literal["local", "inline", "dask"] = "local"
+    workers: int = Field(2, ge=1, le=256)
+    batch_size: int = Field(16, ge=1, le=4096)
+    chunk_size: int = Field(250, ge=1, le=100_000)
+    dask_scheduler: str = ""
+
+
+class IngestParams(_Strict):
+    source: str = ""
+    format: Literal["wingopt", "tornado"] = "wingopt"
+    rtol: float = Field(1e-9, gt=0, le=1e-3)
+
+
+class SplitParams(_Strict):
+    strata_bins: int = Field(4, ge=1, le=10)
+
+
+class Preset(_Strict):
+    name: str
+    description: str = ""
+    study: StudyParams
+    solver: SolverParams
+    generate: GenerateParams = GenerateParams()
+    execution: ExecutionParams = ExecutionParams()
+    ingest: IngestParams = IngestParams()
+    split: SplitParams = SplitParams()
+
+    def section(self, name: str) -> dict:
+        return getattr(self, name).model_dump(mode="json")
+
+
+PRESETS = ("smoke", "quick", "paper")
+DEFAULT_PRESET = "quick"
+
+
+def _first_error(exc: ValidationError) -> str:
+    e = exc.errors()[0]
+    where = ".".join(str(p) for p in e["loc"])
+    return f"'{where}': {e['msg']}" if where else e["msg"]
+
+
+def parse_override(item: str) -> tuple[str, str, object]:
+    """``section.key=value`` -> (section, key, value); the value is read as JSON if it parses."""
+    if "=" not in item:
+        raise ConfigError(f"--set {item}: expected section.key=value")
+    key, text = item.split("=", 1)
+    if key.count(".") != 1:
+        raise ConfigError(f"--set {item}: the key must be section.key (e.g. study.n_cases)")
+    section, name = key.strip().split(".")
+    try:
+        value = json.loads(text)
+    except ValueError:
+        value = text
+    return section, name, value
+
+
+def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
+    path = stages_dir() / "presets" / f"{name}.toml"
+    if not path.is_file():
+        known = sorted(p.stem for p in (stages_dir() / "presets").glob("*.toml"))
+        raise ConfigError(f"unknown preset '{name}' (presets: {', '.join(known)})")
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise ConfigError(f"preset {path}: {exc}") from None
+    raw["name"] = name
+    for item in overrides:
+        section, key, value = parse_override(item)
+        if section not in Preset.model_fields or section in ("name", "description"):
+            raise ConfigError(f"--set {item}: unknown section '{section}'")
+        fields = Preset.model_fields[section].annotation.model_fields
+        if key not in fields:
+            raise ConfigError(f"--set {item}: unknown parameter '{key}' (section {section} has {', '.join(fields)})")
+        raw.setdefault(section, {})[key] = value
+    try:
+        return Preset.model_validate(raw)
+    except ValidationError as exc:
+        raise ConfigError(f"preset '{name}': {_first_error(exc)}") from None
+
+
+# ---------------------------------------------------------------------- partitions
+
+#: Paper Table 3 (150,000 rows).
+PAPER_PARTITIONS = {"train": 73_000, "validation": 15_000, "calibration": 15_000, "id_test": 15_000,
+                    "hidden": 20_000, "ood": 12_000}
+PAPER_CASES = 150_000
+N_OOD_CATEGORIES = 6
+
+
+def partition_sizes(n_cases: int) -> dict[str, int]:
+    """Partition sizes in the proportions of paper Table 3; training takes the remainder.
+
+    The OOD size is a multiple of six (equal categories). 150,000 cases give exactly the
+    paper's 73,000 / 15,000 / 15,000 / 15,000 / 20,000 / 12,000.
+    """
+    f = {k: v / PAPER_CASES for k, v in PAPER_PARTITIONS.items()}
+    per_cat = max(1, round(n_cases * f["ood"] / N_OOD_CATEGORIES))
+    sizes = {"ood": per_cat * N_OOD_CATEGORIES}
+    for k in ("validation", "calibration", "id_test", "hidden"):
+        sizes[k] = max(1, round(n_cases * f[k]))
+    sizes["train"] = n_cases - sum(sizes.values())
+    if sizes["train"] < 1:
+        raise ConfigError(f"study.n_cases = {n_cases} is too small to partition")
+    return {k: sizes[k] for k in PAPER_PARTITIONS}

@@ -1,0 +1,127 @@
+"""The study lockfile (``wingopt.lock`` in the workspace), modelled on ``dvc.lock``.
+
+One entry per stage (its latest successful run): effective parameters and their hash,
+execution resources (recorded, not hashed: they do not change results), package version,
+``deps`` and ``outs`` as ``{path, sha256, size, ...}`` sorted by path, seal states, start
+and end time. Canonical JSON (sorted keys); validated on load; rewritten atomically and
+only when it changes. An entry is added only after every output has been written and
+re-read.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+
+from wingopt.pipeline.errors import LockfileError
+from wingopt.pipeline.hashing import canonical_json
+from wingopt.pipeline.seals import SEAL_CLASSES, Seal
+from wingopt.pipeline.store import write_text_atomic
+
+SCHEMA_VERSION = 1
+LOCK_NAME = "wingopt.lock"
+
+_HEX64 = r"^[0-9a-f]{64}$"
+
+
+class _Strict(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+
+class Dep(_Strict):
+    path: str
+    sha256: str = Field(pattern=_HEX64)
+    size: int = Field(ge=0)
+    content_hash: str = Field(pattern=_HEX64)
+    artifact: str
+
+
+class Out(Dep):
+    kind: Literal["table", "json"]
+    seal: str
+    labels: list[str] = []
+    unseal: str | None = None
+    ancestry: list[str] = []
+
+    @field_validator("seal")
+    @classmethod
+    def _known_seal(cls, v):
+        if v not in SEAL_CLASSES:
+            raise ValueError(f"unknown seal class '{v}'")
+        return v
+
+    def as_seal(self) -> Seal:
+        return Seal(artifact=self.artifact, seal=self.seal, labels=tuple(self.labels), unseal=self.unseal,
+                    ancestry=tuple(self.ancestry))
+
+
+class Entry(_Strict):
+    stage: str
+    params: dict
+    params_hash: str = Field(pattern=_HEX64)
+    resources: dict = {}
+    package_version: str
+    deps: list[Dep]
+    outs: list[Out]
+    started: str
+    finished: str
+
+    @field_validator("deps", "outs")
+    @classmethod
+    def _sorted(cls, v):
+        paths = [d.path for d in v]
+        if paths != sorted(paths) or len(set(paths)) != len(paths):
+            raise ValueError("entries must be unique and sorted by path")
+        return v
+
+
+class Lock(_Strict):
+    schema_version: Literal[1] = SCHEMA_VERSION
+    stages: dict[str, Entry] = {}
+
+    def outputs(self) -> dict[str, tuple[str, Out]]:
+        """Artifact id -> (producing stage, record)."""
+        return {o.artifact: (name, o) for name, e in self.stages.items() for o in e.outs}
+
+    def with_entry(self, entry: Entry) -> "Lock":
+        stages = dict(self.stages)
+        stages[entry.stage] = entry
+        return Lock(stages=dict(sorted(stages.items())))
+
+
+def to_text(lock: Lock) -> str:
+    return canonical_json(lock.model_dump(mode="json"))
+
+
+def load(workspace: Path) -> Lock:
+    """The workspace's lock (empty if there is none); a malformed one is refused."""
+    path = workspace / LOCK_NAME
+    if not path.exists():
+        return Lock()
+    return load_file(path)
+
+
+def load_file(path: Path) -> Lock:
+    """A lockfile at any path (e.g. a committed reference lock), validated."""
+    if not path.is_file():
+        raise LockfileError(f"lockfile {path} not found")
+    try:
+        return Lock.model_validate_json(path.read_text(encoding="utf-8"))
+    except ValidationError as exc:
+        first = exc.errors()[0]
+        where = ".".join(str(p) for p in first["loc"])
+        raise LockfileError(f"lockfile {path} is invalid at '{where}': {first['msg']}") from None
+    except (OSError, ValueError) as exc:
+        raise LockfileError(f"lockfile {path} cannot be read: {str(exc).splitlines()[0]}") from None
+
+
+def save(workspace: Path, lock: Lock) -> bool:
+    """Write the lock if it changed; returns whether it was written."""
+    path = workspace / LOCK_NAME
+    text = to_text(lock)
+    if path.exists() and path.read_text(encoding="utf-8") == text:
+        return False
+    write_text_atomic(path, text)
+    return True

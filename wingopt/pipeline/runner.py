@@ -1,0 +1,430 @@
+"""The runner: loads a stage's declared inputs, checks them, calls the pure stage
+function, saves and records its outputs. Stage code never touches files.
+
+Workspace layout::
+
+    wingopt.lock             the lockfile (lockfile.py)
+    study.json               preset and --set overrides of this study
+    artifacts/<stage>/...    outputs, one file per declared output
+    cache/<stage>/<hash>/    resumable chunks of a running stage (removed when it ends)
+    .wingopt-process         process lock (proclock.py)
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import time
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from wingopt import __version__
+from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline import store
+from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, StageDef, load_definitions,
+                                          load_preset)
+from wingopt.pipeline.errors import ConfigError, PipelineError, SealError, StageFailed, StaleError, TamperError
+from wingopt.pipeline.executor import Executor
+from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
+from wingopt.pipeline.proclock import WorkspaceLock
+from wingopt.pipeline.seals import (EXTERNAL_RESULTS, RULE_AFTER_VERIFY, RULE_UNRECORDED, Reader, Seal,
+                                    check_read)
+
+STUDY_NAME = "study.json"
+EXTENSION = {"table": ".parquet", "json": ".json"}
+
+Progress = Callable[[str, int, int], None]
+
+
+def _utc(t: float) -> str:
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(t)) + f".{int(t * 1000) % 1000:03d}Z"
+
+
+class ChunkCache:
+    """Resumable scratch space of one stage run: finished chunks survive an interruption."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+
+    def get(self, key: str) -> pa.Table | None:
+        path = self.folder / f"{key}.parquet"
+        if not path.is_file():
+            return None
+        try:
+            return pq.read_table(path)
+        except (pa.ArrowInvalid, OSError):
+            return None  # unreadable scratch is recomputed, never trusted
+
+    def put(self, key: str, table: pa.Table) -> None:
+        store._atomic(self.folder / f"{key}.parquet", lambda tmp: pq.write_table(table, tmp, **store.PARQUET_OPTIONS))
+
+    def clear(self) -> None:
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+@dataclass
+class Context:
+    """What a stage function may use besides its inputs and parameters."""
+
+    stage: str
+    params: dict
+    resources: dict
+    cache: ChunkCache
+    executor: Executor
+    progress: Progress = lambda task, done, total: None
+    log: Callable[[str], None] = lambda message: None
+
+
+@dataclass
+class StageState:
+    name: str
+    state: str  # done | stale | missing | tampered
+    reason: str = ""
+    entry: lf.Entry | None = None
+
+
+@dataclass
+class RunResult:
+    stage: str
+    ran: bool
+    message: str
+    seconds: float = 0.0
+    outputs: list[str] = field(default_factory=list)
+
+
+class Runner:
+    """Runs and inspects the stages of one workspace.
+
+    ``preset``/``overrides``: None uses the study's recorded settings (``study.json``;
+    the default preset for a new workspace). A run given either records both.
+    """
+
+    def __init__(self, workspace: Path, preset: str | None = None, overrides: Iterable[str] | None = None,
+                 definitions: Definitions | None = None, progress: Progress | None = None,
+                 log: Callable[[str], None] | None = None, clock: Callable[[], float] = time.time):
+        self.workspace = Path(workspace)
+        self.definitions = definitions or load_definitions()
+        recorded = self._recorded_study()
+        self.explicit = preset is not None or overrides is not None
+        self.preset_name = preset or recorded.get("preset", DEFAULT_PRESET)
+        self.overrides = list(overrides if overrides is not None else
+                              ([] if preset is not None else recorded.get("overrides", [])))
+        self.preset: Preset = load_preset(self.preset_name, self.overrides)
+        self.progress = progress or (lambda task, done, total: None)
+        self.log = log or (lambda message: None)
+        self.clock = clock
+
+    # ------------------------------------------------------------------ settings
+
+    def _recorded_study(self) -> dict:
+        path = self.workspace / STUDY_NAME
+        if not path.is_file():
+            return {}
+        try:
+            data = json.loads(path.read_text(encoding="utf-8"))
+        except ValueError:
+            raise ConfigError(f"{path} is not valid JSON; delete it or pass --preset") from None
+        return data if isinstance(data, dict) else {}
+
+    def _record_study(self) -> None:
+        text = canonical_json({"preset": self.preset_name, "overrides": self.overrides})
+        path = self.workspace / STUDY_NAME
+        if not path.is_file() or path.read_text(encoding="utf-8") != text:
+            store.write_text_atomic(path, text)
+
+    def params(self, stage: StageDef) -> dict:
+        return {s: self.preset.section(s) for s in stage.params}
+
+    def resources(self, stage: StageDef) -> dict:
+        return {s: self.preset.section(s) for s in stage.resources}
+
+    def _external_dir(self, stage: StageDef) -> Path | None:
+        if not stage.external_source:
+            return None
+        section, key = stage.external_source.split(".")
+        value = self.preset.section(section).get(key)
+        return Path(value).expanduser().resolve() if value else None
+
+    def input_ids(self, stage: StageDef) -> list[str]:
+        """Declared inputs, or ``source:`` ids when the stage reads an external folder."""
+        if self._external_dir(stage) is not None:
+            return [f"source:{i.split('.', 1)[1]}" for i in stage.inputs]
+        return list(stage.inputs)
+
+    def needed(self) -> list[StageDef]:
+        """Stages ``run all`` runs: all of them, except a stage whose every consumer reads
+        an external source instead (``generate`` when ``ingest.source`` is set)."""
+        stages = self.definitions.stages
+        need: set[str] = set()
+        for s in reversed(stages):
+            prefix = s.name + "."
+            consumers = [t for t in stages if any(i.startswith(prefix) for i in t.inputs)]
+            if not consumers or any(t.name in need and any(i.startswith(prefix) for i in self.input_ids(t))
+                                    for t in consumers):
+                need.add(s.name)
+        return [s for s in stages if s.name in need]
+
+    # -------------------------------------------------------------------- state
+
+    def _path(self, stage: str, output) -> Path:
+        return self.workspace / "artifacts" / stage / f"{output.name}{EXTENSION[output.kind]}"
+
+    def states(self, lock: lf.Lock | None = None) -> dict[str, StageState]:
+        lock = lock if lock is not None else lf.load(self.workspace)
+        out: dict[str, StageState] = {}
+        records = lock.outputs()
+        for s in self.definitions.stages:
+            out[s.name] = self._state(s, lock, records, out)
+        return out
+
+    def _state(self, s: StageDef, lock: lf.Lock, records, known: dict[str, StageState]) -> StageState:
+        e = lock.stages.get(s.name)
+        if e is None:
+            return StageState(s.name, "missing", "never run")
+        for o in e.outs:
+            p = self.workspace / o.path
+            if not p.is_file():
+                return StageState(s.name, "tampered", f"output {o.path} is missing", e)
+            if p.stat().st_size != o.size or sha256_file(p) != o.sha256:
+                return StageState(s.name, "tampered", f"output {o.path} was modified after it was recorded", e)
+        if {o.artifact for o in e.outs} != {s.artifact(o.name) for o in s.outputs}:
+            return StageState(s.name, "stale", "its declared outputs changed", e)
+        if params_hash(self.params(s)) != e.params_hash:
+            changed = sorted(f"{sec}.{k}" for sec, vals in self.params(s).items() for k, v in vals.items()
+                             if e.params.get(sec, {}).get(k, object()) != v)
+            return StageState(s.name, "stale", "parameters changed: " + (", ".join(changed) or "sections"), e)
+        wanted = self.input_ids(s)
+        deps = {d.artifact: d for d in e.deps}
+        if sorted(deps) != sorted(wanted):
+            return StageState(s.name, "stale", "its inputs changed: " + ", ".join(sorted(set(wanted) ^ set(deps))), e)
+        ext = self._external_dir(s)
+        for a in wanted:
+            d = deps[a]
+            if a.startswith("source:"):
+                p = Path(d.path)
+                if not p.is_file() or sha256_file(p) != d.sha256:
+                    return StageState(s.name, "stale", f"source file {d.path} changed", e)
+                if ext is not None and p.parent != ext:
+                    return StageState(s.name, "stale", f"source folder changed to {ext}", e)
+                continue
+            producer = a.split(".", 1)[0]
+            up = known.get(producer)
+            if up is None or up.state != "done":
+                return StageState(s.name, "stale", f"upstream stage '{producer}' is "
+                                  f"{up.state if up else 'missing'}", e)
+            rec = records.get(a)
+            if rec is None or rec[1].sha256 != d.sha256:
+                return StageState(s.name, "stale", f"input {a} was rewritten since this stage ran", e)
+        return StageState(s.name, "done", "", e)
+
+    # --------------------------------------------------------------------- runs
+
+    def run_all(self) -> list[RunResult]:
+        results = []
+        with WorkspaceLock(self.workspace) as wl:
+            self._note_stale(wl)
+            for s in self.needed():
+                state = self.states()[s.name]
+                if state.state == "done":
+                    results.append(RunResult(s.name, False, "up to date"))
+                    continue
+                results.append(self._run(s, None))
+        return results
+
+    def run(self, name: str, input_paths: Mapping[str, Path] | None = None) -> RunResult:
+        s = self.definitions.get(name)
+        with WorkspaceLock(self.workspace) as wl:
+            self._note_stale(wl)
+            return self._run(s, input_paths)
+
+    def _note_stale(self, wl: WorkspaceLock) -> None:
+        if wl.stale_record:
+            self.log(f"removed a stale workspace lock of pid {wl.stale_record.get('pid', '?')} (its process is gone)")
+        if self.explicit:
+            self._record_study()
+
+    def _run(self, s: StageDef, input_paths: Mapping[str, Path] | None) -> RunResult:
+        lock = lf.load(self.workspace)
+        self._refuse_after_verify(s, lock)
+        params, resources = self.params(s), self.resources(s)
+        phash = params_hash(params)
+        started = self.clock()
+        inputs, deps, seals = self._load_inputs(s, lock, dict(input_paths or {}))
+        cache = ChunkCache(self.workspace / "cache" / s.name / phash[:16])
+        ex = resources.get("execution", {})
+        ctx = Context(stage=s.name, params=params, resources=resources, cache=cache,
+                      executor=Executor(ex.get("executor", "inline"), ex.get("workers", 1), ex.get("dask_scheduler", "")),
+                      progress=self.progress, log=self.log)
+        t0 = time.perf_counter()
+        outputs = s.load_function()(inputs, params, ctx)
+        seconds = time.perf_counter() - t0
+        self._check_outputs(s, outputs)
+        # The old entry goes first: a kill while outputs are replaced leaves the stage
+        # missing, never an entry that points at half-replaced files.
+        if s.name in lock.stages:
+            lock = lf.Lock(stages={k: v for k, v in lock.stages.items() if k != s.name})
+            lf.save(self.workspace, lock)
+        outs = self._write_outputs(s, outputs, seals, started, seconds)
+        entry = lf.Entry(stage=s.name, params=params, params_hash=phash, resources=resources,
+                         package_version=__version__, deps=sorted(deps, key=lambda d: d.path),
+                         outs=sorted(outs, key=lambda o: o.path), started=_utc(started), finished=_utc(self.clock()))
+        lf.save(self.workspace, lock.with_entry(entry))
+        cache.clear()
+        return RunResult(s.name, True, f"done in {seconds:.1f} s", seconds, [o.path for o in outs])
+
+    def _refuse_after_verify(self, s: StageDef, lock: lf.Lock) -> None:
+        for producer, e in lock.stages.items():
+            if any(o.seal == EXTERNAL_RESULTS for o in e.outs):
+                if s.name == producer or s.name in self.definitions.ancestors(producer):
+                    raise SealError(RULE_AFTER_VERIFY, f"stage '{s.name}' may not run again: '{producer}' has "
+                                                       "written external verification results for this study; "
+                                                       "start a new study in a fresh workspace")
+
+    def _load_inputs(self, s: StageDef, lock: lf.Lock, overrides: dict[str, Path]):
+        states = self.states(lock)
+        records = lock.outputs()
+        recorded_ok = {a for a, (prod, _) in records.items() if states.get(prod) and states[prod].state == "done"}
+        external = {a for a, (_, o) in records.items() if o.seal == EXTERNAL_RESULTS}
+        reader = Reader(stage=s.name, reads_labels=tuple(s.reads_labels), unseals=tuple(s.unseals),
+                        input_artifacts=tuple(s.inputs))
+        unknown = sorted(set(overrides) - {i.split(".", 1)[1] for i in s.inputs})
+        if unknown:
+            raise ConfigError(f"stage '{s.name}' has no input named {', '.join(unknown)} "
+                              f"(inputs: {', '.join(i.split('.', 1)[1] for i in s.inputs) or 'none'})")
+        ext = self._external_dir(s)
+        inputs, deps, seals = {}, [], []
+        for a in s.inputs:
+            local = a.split(".", 1)[1]
+            prod_def = self.definitions.producer(a)
+            kind = prod_def.output(local).kind
+            if local in overrides:
+                obj, seal, dep = self._read_handed(Path(overrides[local]), kind, a, records)
+            elif ext is not None:
+                obj, seal, dep = self._read_source(ext, local, a)
+            else:
+                obj, seal, dep = self._read_recorded(a, kind, records, states)
+            check_read(reader, seal, recorded_ok, external)
+            inputs[local] = obj
+            deps.append(dep)
+            seals.append(seal)
+        return inputs, deps, seals
+
+    def _read_recorded(self, a: str, kind: str, records, states):
+        producer = a.split(".", 1)[0]
+        st = states[producer]
+        if st.state == "missing":
+            raise StaleError(f"input {a} does not exist yet: run `wingopt run {producer}` first")
+        if st.state == "tampered":
+            raise TamperError(f"input {a} cannot be used: stage '{producer}' {st.reason}")
+        if st.state == "stale":
+            raise StaleError(f"input {a} is stale ({st.reason}): run `wingopt run {producer}` first")
+        _, rec = records[a]
+        path = self.workspace / rec.path
+        obj, embedded, content = store.read_artifact(path, kind)
+        if sha256_file(path) != rec.sha256 or content != rec.content_hash:
+            raise TamperError(f"input {rec.path} changed while being read")
+        return obj, rec.as_seal(), lf.Dep(path=rec.path, sha256=rec.sha256, size=rec.size,
+                                          content_hash=rec.content_hash, artifact=a)
+
+    def _read_handed(self, path: Path, kind: str, a: str, records):
+        """A file handed by path: its seal comes from the lock (by hash) or its own metadata."""
+        if not path.is_file():
+            raise ConfigError(f"input file not found: {path}")
+        obj, embedded, content = store.read_artifact(path, kind)
+        sha = sha256_file(path)
+        match = next((o for _, o in records.values() if o.sha256 == sha or o.content_hash == content), None)
+        seal = match.as_seal() if match is not None else embedded
+        if seal is None:
+            raise SealError(RULE_UNRECORDED, f"input {path} is not an artifact of this workspace and carries no seal; "
+                                              "external data enters a study through `ingest` only")
+        rel = path.resolve().as_posix()
+        try:
+            rel = path.resolve().relative_to(self.workspace.resolve()).as_posix()
+        except ValueError:
+            pass
+        return obj, seal, lf.Dep(path=rel, sha256=sha, size=path.stat().st_size, content_hash=content,
+                                 artifact=seal.artifact)
+
+    def _read_source(self, folder: Path, local: str, a: str):
+        from wingopt.pipeline.sources import read_source
+
+        table, path = read_source(folder, local)
+        seal = Seal(artifact=f"source:{local}", labels=("all",))
+        content = store.table_content_hash(table)
+        return table, seal, lf.Dep(path=path.as_posix(), sha256=sha256_file(path), size=path.stat().st_size,
+                                   content_hash=content, artifact=f"source:{local}")
+
+    def _check_outputs(self, s: StageDef, outputs) -> None:
+        if not isinstance(outputs, Mapping):
+            raise PipelineError(f"stage '{s.name}' returned {type(outputs).__name__}, not a mapping of outputs")
+        want = {o.name for o in s.outputs}
+        if set(outputs) != want:
+            raise PipelineError(f"stage '{s.name}' returned outputs {sorted(outputs)}, declared {sorted(want)}")
+        for o in s.outputs:
+            expected = pa.Table if o.kind == "table" else dict
+            if not isinstance(outputs[o.name], expected):
+                raise PipelineError(f"stage '{s.name}' output '{o.name}' is {type(outputs[o.name]).__name__}, "
+                                    f"declared {o.kind}")
+
+    def _write_outputs(self, s: StageDef, outputs, in_seals: list[Seal], started: float, seconds: float):
+        labels = sorted({t for x in in_seals for t in x.labels})
+        ancestry = tuple(sorted({x.artifact for x in in_seals} | {a for x in in_seals for a in x.ancestry}))
+        outs = []
+        for o in s.outputs:
+            seal = Seal(artifact=s.artifact(o.name), seal=o.seal,
+                        labels=tuple(sorted(o.labels)) if o.labels is not None else tuple(labels),
+                        unseal=o.unseal, ancestry=ancestry)
+            path = self._path(s.name, o)
+            obj = outputs[o.name]
+            if o.kind == "table":
+                content = store.write_table(obj, path, seal)
+            else:
+                if o.name == "metrics":
+                    obj = dict(obj)
+                    timing = dict(obj.get("timing", {}))
+                    timing.update({"started": _utc(started), "seconds": round(seconds, 3)})
+                    obj["timing"] = timing
+                content = store.write_json(obj, path, seal)
+            w = store.describe(path, content, self.workspace)
+            outs.append(lf.Out(path=w.path, sha256=w.sha256, size=w.size, content_hash=w.content_hash,
+                               artifact=seal.artifact, kind=o.kind, seal=seal.seal, labels=list(seal.labels),
+                               unseal=seal.unseal, ancestry=list(seal.ancestry)))
+        return outs
+
+    # ------------------------------------------------------------------- checks
+
+    def check(self, against: Path | None = None) -> list[str]:
+        """Problems found re-hashing every recorded artifact (and comparing content hashes
+        with another lockfile ``against``); empty when all is well."""
+        lock = lf.load(self.workspace)
+        problems = []
+        for name, e in lock.stages.items():
+            for o in e.outs:
+                p = self.workspace / o.path
+                if not p.is_file():
+                    problems.append(f"{o.path}: missing (recorded by stage '{name}')")
+                elif sha256_file(p) != o.sha256:
+                    problems.append(f"{o.path}: sha256 differs from the lock (stage '{name}')")
+        if against is not None:
+            other = lf.load_file(Path(against))
+            mine = lock.outputs()
+            for a, (_, o) in sorted(other.outputs().items()):
+                if a not in mine:
+                    problems.append(f"{a}: in {against} but not in this workspace")
+                elif mine[a][1].content_hash != o.content_hash:
+                    problems.append(f"{a}: content hash {mine[a][1].content_hash[:12]} differs from "
+                                    f"{o.content_hash[:12]} in {against}")
+        return problems
+
+    def metrics(self) -> dict:
+        lock = lf.load(self.workspace)
+        out = {}
+        for name, e in lock.stages.items():
+            for o in e.outs:
+                if o.kind == "json" and o.artifact.endswith(".metrics") and (self.workspace / o.path).is_file():
+                    out[name], _, _ = store.read_json(self.workspace / o.path)
+        return out

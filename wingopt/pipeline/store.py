@@ -1,0 +1,133 @@
+"""Artifact store: atomic, deterministic writes and verified reads of tables and JSON.
+
+Tables are Parquet written with pinned options; JSON is canonical. Each artifact embeds
+its seal (class, label tags, unseal policy, ancestry) — in the Parquet schema metadata or
+under the ``_wingopt`` key of a JSON file — so a copied file keeps its seal. Writes go to
+a temporary file in the same folder, are re-read and checked, then renamed into place:
+an interrupted write leaves no file at the artifact's path.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from wingopt.pipeline.errors import PipelineError
+from wingopt.pipeline.hashing import canonical_json, finite_json, json_content_hash, sha256_file, table_content_hash
+from wingopt.pipeline.seals import Seal
+
+META_KEY = b"wingopt"
+JSON_META_KEY = "_wingopt"
+#: Top-level JSON keys excluded from the content hash: they differ between identical runs.
+VOLATILE_KEYS = ("timing",)
+
+#: Parquet writer options, pinned so the same table gives the same bytes with one pyarrow.
+PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=False, version="2.6",
+                       data_page_version="1.0", row_group_size=1 << 17, write_statistics=False)
+
+KINDS = ("table", "json")
+
+
+@dataclass(frozen=True)
+class Written:
+    """Record of an artifact on disk."""
+
+    path: str
+    sha256: str
+    size: int
+    content_hash: str
+
+
+def _atomic(path: Path, write) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    umask = os.umask(0)
+    os.umask(umask)
+    os.chmod(tmp, 0o666 & ~umask)
+    try:
+        write(Path(tmp))
+        with open(tmp, "rb") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def write_text_atomic(path: Path, text: str) -> None:
+    _atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+
+
+def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
+    """Write ``table`` as Parquet with ``seal`` embedded; returns its content hash."""
+    content = table_content_hash(table)
+    meta = dict(table.schema.metadata or {})
+    meta.pop(b"pandas", None)
+    meta[META_KEY] = json.dumps(seal.as_meta(), sort_keys=True).encode()
+    table = table.replace_schema_metadata(meta)
+
+    def write(tmp: Path):
+        pq.write_table(table, tmp, **PARQUET_OPTIONS)
+        back = pq.read_table(tmp)
+        if table_content_hash(back) != content:
+            raise PipelineError(f"artifact {path}: re-read content differs from what was written")
+
+    _atomic(path, write)
+    return content
+
+
+def write_json(obj: dict, path: Path, seal: Seal) -> str:
+    """Write ``obj`` as canonical JSON with ``seal`` under ``_wingopt``; returns its content hash."""
+    obj = finite_json(dict(obj))
+    content = json_content_hash(obj, VOLATILE_KEYS)
+    doc = dict(obj)
+    doc[JSON_META_KEY] = seal.as_meta()
+    _atomic(path, lambda tmp: tmp.write_text(canonical_json(doc), encoding="utf-8"))
+    return content
+
+
+def describe(path: Path, content_hash: str, root: Path) -> Written:
+    return Written(path=path.relative_to(root).as_posix(), sha256=sha256_file(path), size=path.stat().st_size,
+                   content_hash=content_hash)
+
+
+def _seal_from(meta: dict | None) -> Seal | None:
+    if not meta:
+        return None
+    return Seal(artifact=str(meta.get("artifact", "?")), seal=str(meta.get("seal", "open")),
+                labels=tuple(meta.get("labels") or ()), unseal=meta.get("unseal"),
+                ancestry=tuple(meta.get("ancestry") or ()))
+
+
+def read_table(path: Path) -> tuple[pa.Table, Seal | None, str]:
+    """The table at ``path``, its embedded seal (None if it has none) and its content hash."""
+    try:
+        table = pq.read_table(path)
+    except (pa.ArrowInvalid, OSError) as exc:
+        raise PipelineError(f"artifact {path}: cannot be read as Parquet ({str(exc).splitlines()[0]})") from None
+    meta = table.schema.metadata or {}
+    seal = _seal_from(json.loads(meta[META_KEY])) if META_KEY in meta else None
+    table = table.replace_schema_metadata(None)
+    return table, seal, table_content_hash(table)
+
+
+def read_json(path: Path) -> tuple[dict, Seal | None, str]:
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError) as exc:
+        raise PipelineError(f"artifact {path}: cannot be read as JSON ({str(exc).splitlines()[0]})") from None
+    if not isinstance(doc, dict):
+        raise PipelineError(f"artifact {path}: expected a JSON object")
+    seal = _seal_from(doc.pop(JSON_META_KEY, None))
+    return doc, seal, json_content_hash(doc, VOLATILE_KEYS)
+
+
+def read_artifact(path: Path, kind: str):
+    return read_table(path) if kind == "table" else read_json(path)

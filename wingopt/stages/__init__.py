@@ -1,0 +1,1 @@
+"""Stage functions: pure ``run(inputs, params, ctx) -> outputs`` (see wingopt.pipeline)."""
