@@ -64,7 +64,8 @@ def run_cmd(
     workspace: Path = WORKSPACE,
     preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper (default: the study's, else quick)."),
     set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
-    input_: list[str] = typer.Option(None, "--input", help="Hand a stage input by path: name=PATH (audited, sealed)."),
+    input_: list[str] = typer.Option(None, "--input", help="Hand a stage input by path: name=PATH (seals still apply)."),
+    force: bool = typer.Option(False, "--force", help="Run the stage even if it is up to date."),
 ):
     """Run one stage (or all of them, skipping those that are up to date)."""
     try:
@@ -82,9 +83,12 @@ def run_cmd(
                         raise PipelineError(f"--input {item}: expected name=PATH")
                     k, v = item.split("=", 1)
                     handed[k] = Path(v)
-                results = [runner.run(stage, handed)]
+                results = [runner.run(stage, handed, force=force)]
     except PipelineError as exc:
         _fail(exc)
+    except KeyboardInterrupt:
+        err.print("[bold red]interrupted:[/] nothing was recorded; finished chunks are kept and a rerun resumes")
+        raise typer.Exit(130) from None
     for r in results:
         out.print(f"[bold]{r.stage}[/]: {r.message}", highlight=False)
     if results and not any(r.ran for r in results):

@@ -10,6 +10,7 @@ never changes what a stage writes.
 
 from __future__ import annotations
 
+import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
@@ -85,7 +86,7 @@ class Executor:
         else:
             with _child_env(_SINGLE_THREAD_ENV):
                 cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None)
+                                       dashboard_address=None, silence_logs=logging.WARNING)
             client = Client(cluster)
         try:
             futures = {client.submit(fn, t, pure=False): i for i, t in enumerate(tasks)}

@@ -224,24 +224,34 @@ class Runner:
     # --------------------------------------------------------------------- runs
 
     def run_all(self) -> list[RunResult]:
+        """Every needed stage in order, skipping those that are up to date. A tampered
+        artifact stops it: redoing the stage would destroy the evidence, so that takes an
+        explicit ``run <stage>``."""
         results = []
         with WorkspaceLock(self.workspace) as wl:
-            self._note_stale(wl)
+            self._begin(wl)
+            tampered = [st for st in self.states().values() if st.state == "tampered"]
+            if tampered:
+                st = tampered[0]
+                raise TamperError(f"stage '{st.name}': {st.reason}; `wingopt lock check` lists every mismatch, "
+                                  f"`wingopt run {st.name}` redoes the stage")
             for s in self.needed():
-                state = self.states()[s.name]
-                if state.state == "done":
+                if self.states()[s.name].state == "done":
                     results.append(RunResult(s.name, False, "up to date"))
                     continue
                 results.append(self._run(s, None))
         return results
 
-    def run(self, name: str, input_paths: Mapping[str, Path] | None = None) -> RunResult:
+    def run(self, name: str, input_paths: Mapping[str, Path] | None = None, force: bool = False) -> RunResult:
+        """Run one stage; an up-to-date stage is skipped unless ``force`` or inputs are handed."""
         s = self.definitions.get(name)
         with WorkspaceLock(self.workspace) as wl:
-            self._note_stale(wl)
+            self._begin(wl)
+            if not force and not input_paths and self.states()[s.name].state == "done":
+                return RunResult(s.name, False, "up to date")
             return self._run(s, input_paths)
 
-    def _note_stale(self, wl: WorkspaceLock) -> None:
+    def _begin(self, wl: WorkspaceLock) -> None:
         if wl.stale_record:
             self.log(f"removed a stale workspace lock of pid {wl.stale_record.get('pid', '?')} (its process is gone)")
         if self.explicit:
@@ -259,9 +269,8 @@ class Runner:
         ctx = Context(stage=s.name, params=params, resources=resources, cache=cache,
                       executor=Executor(ex.get("executor", "inline"), ex.get("workers", 1), ex.get("dask_scheduler", "")),
                       progress=self.progress, log=self.log)
-        t0 = time.perf_counter()
         outputs = s.load_function()(inputs, params, ctx)
-        seconds = time.perf_counter() - t0
+        seconds = self.clock() - started
         self._check_outputs(s, outputs)
         # The old entry goes first: a kill while outputs are replaced leaves the stage
         # missing, never an entry that points at half-replaced files.
@@ -308,6 +317,9 @@ class Runner:
             else:
                 obj, seal, dep = self._read_recorded(a, kind, records, states)
             check_read(reader, seal, recorded_ok, external)
+            if not isinstance(obj, pa.Table if kind == "table" else dict):
+                raise ConfigError(f"input '{local}' of stage '{s.name}' must be a {kind}, "
+                                  f"got {seal.artifact} ({type(obj).__name__})")
             inputs[local] = obj
             deps.append(dep)
             seals.append(seal)
@@ -334,9 +346,12 @@ class Runner:
         """A file handed by path: its seal comes from the lock (by hash) or its own metadata."""
         if not path.is_file():
             raise ConfigError(f"input file not found: {path}")
-        obj, embedded, content = store.read_artifact(path, kind)
         sha = sha256_file(path)
-        match = next((o for _, o in records.values() if o.sha256 == sha or o.content_hash == content), None)
+        match = next((o for _, o in records.values() if o.sha256 == sha), None)
+        # a recognised file is read as what it is, so its seal is judged before its kind
+        obj, embedded, content = store.read_artifact(path, match.kind if match is not None else kind)
+        if match is None:
+            match = next((o for _, o in records.values() if o.content_hash == content), None)
         seal = match.as_seal() if match is not None else embedded
         if seal is None:
             raise SealError(RULE_UNRECORDED, f"input {path} is not an artifact of this workspace and carries no seal; "

@@ -109,8 +109,8 @@ def run(inputs, params, ctx):
         "n_cases": n,
         "sampler": gen["sampler"],
         "lattice": {"n_chord": solver["n_chord"], "n_span": solver["n_span"]},
-        "chunks": len(tasks),
-        "timing": {"chunks_reused": reused, "cases_solved": solved_cases, "solve_seconds": round(seconds, 3),
+        # how the work was cut and run changes nothing in the tables: volatile, not hashed
+        "timing": {"chunks": len(tasks), "chunks_reused": reused, "cases_solved": solved_cases, "solve_seconds": round(seconds, 3),
                    "cases_per_second": round(solved_cases / seconds, 2) if solved_cases and seconds > 0 else None,
                    "executor": ex["executor"], "workers": ex["workers"]},
     }

@@ -1,0 +1,348 @@
+"""Pipeline core on test-only stages: exact lock content, staleness, tampering, seals,
+the external-results rule, the process lock, hashing invariances."""
+
+from __future__ import annotations
+
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from wingopt.pipeline import (ConfigError, Definitions, LockfileError, Runner, SealError, StaleError, TamperError,
+                              WorkspaceBusy, load_preset, partition_sizes)
+from wingopt.pipeline import seals
+from wingopt.pipeline.hashing import json_content_hash, sha256_file, table_content_hash
+from wingopt.pipeline.proclock import PROCESS_LOCK_NAME, WorkspaceLock
+
+sys.path.insert(0, str(Path(__file__).parent))
+import pipeline_stages as ps  # noqa: E402
+
+T0 = 1_800_000_000.0  # 2027-01-15T08:00:00Z: a fixed clock makes the lock byte-exact
+
+# The whole lock of the tiny run alpha -> beta -> gamma. Parquet files' sha256 and size
+# depend on the pyarrow version (its name is in the footer) and are checked against the
+# files themselves; everything else, content hashes included, is pinned.
+EXPECTED_LOCK = {'schema_version': 1,
+                 'stages': {'alpha': {'deps': [],
+                                      'finished': '2027-01-15T08:00:00.000Z',
+                                      'outs': [{'ancestry': [],
+                                                'artifact': 'alpha.metrics',
+                                                'content_hash': '11a7bc4ee5438ac97a3f1a09ce0075976011bb1d2ed46758f1c405fe401a084d',
+                                                'kind': 'json',
+                                                'labels': [],
+                                                'path': 'artifacts/alpha/metrics.json',
+                                                'seal': 'open',
+                                                'sha256': 'ddaf760bca4433b597cbcf760eed9b61003e28e3551b629cb2d3f61d671c2c58',
+                                                'size': 252,
+                                                'unseal': None},
+                                               {'ancestry': [],
+                                                'artifact': 'alpha.numbers',
+                                                'content_hash': 'ac6354c4e7ba33303d2512482fc100bcb1b5b14fee375f3c03b2838084d59dbe',
+                                                'kind': 'table',
+                                                'labels': ['all'],
+                                                'path': 'artifacts/alpha/numbers.parquet',
+                                                'seal': 'open',
+                                                'sha256': '<file>',
+                                                'size': '<file>',
+                                                'unseal': None}],
+                                      'package_version': '0.1.0',
+                                      'params': {'study': {'n_cases': 2400, 'seed': 3}},
+                                      'params_hash': '104209fdf55ee156d3c57f9d1d977ad05189867f811badc44abbc8b50ae1ac9e',
+                                      'resources': {},
+                                      'stage': 'alpha',
+                                      'started': '2027-01-15T08:00:00.000Z'},
+                            'beta': {'deps': [{'artifact': 'alpha.numbers',
+                                               'content_hash': 'ac6354c4e7ba33303d2512482fc100bcb1b5b14fee375f3c03b2838084d59dbe',
+                                               'path': 'artifacts/alpha/numbers.parquet',
+                                               'sha256': '<file>',
+                                               'size': '<file>'}],
+                                     'finished': '2027-01-15T08:00:00.000Z',
+                                     'outs': [{'ancestry': ['alpha.numbers'],
+                                               'artifact': 'beta.hidden_labels',
+                                               'content_hash': 'f42050d854335e5c4ecc270539d230c27332fb3c907af9a94598a941010a6e10',
+                                               'kind': 'table',
+                                               'labels': ['hidden'],
+                                               'path': 'artifacts/beta/hidden_labels.parquet',
+                                               'seal': 'sealed-labels',
+                                               'sha256': '<file>',
+                                               'size': '<file>',
+                                               'unseal': 'never'},
+                                              {'ancestry': ['alpha.numbers'],
+                                               'artifact': 'beta.metrics',
+                                               'content_hash': 'b69b924194ce12d9cdde64fca4b9e6821469edf106759f995cbd22870b6b8e0a',
+                                               'kind': 'json',
+                                               'labels': [],
+                                               'path': 'artifacts/beta/metrics.json',
+                                               'seal': 'open',
+                                               'sha256': '7a7d89e8fb10ef6aca450a701e6bc113221a8274e1bab55764a214584f4218d7',
+                                               'size': 268,
+                                               'unseal': None},
+                                              {'ancestry': ['alpha.numbers'],
+                                               'artifact': 'beta.secret',
+                                               'content_hash': '96322b27f6908dfbfe499d1efecd4e7d4fac536978f3fb6d9be1399e7fef4744',
+                                               'kind': 'table',
+                                               'labels': ['id_test'],
+                                               'path': 'artifacts/beta/secret.parquet',
+                                               'seal': 'sealed-labels',
+                                               'sha256': '<file>',
+                                               'size': '<file>',
+                                               'unseal': 'after:gamma.model'},
+                                              {'ancestry': ['alpha.numbers'],
+                                               'artifact': 'beta.train_labels',
+                                               'content_hash': 'b1e5019186dd9a96dfcad7c3efd97c2b7ef39a44672a20c5c8945b890a6ab8a5',
+                                               'kind': 'table',
+                                               'labels': ['train'],
+                                               'path': 'artifacts/beta/train_labels.parquet',
+                                               'seal': 'open',
+                                               'sha256': '<file>',
+                                               'size': '<file>',
+                                               'unseal': None}],
+                                     'package_version': '0.1.0',
+                                     'params': {'split': {'strata_bins': 4}},
+                                     'params_hash': '2c58fbcaebb1f46157486080ec61019247fbf87adb46aae8f5d9e3281b6e0770',
+                                     'resources': {},
+                                     'stage': 'beta',
+                                     'started': '2027-01-15T08:00:00.000Z'},
+                            'gamma': {'deps': [{'artifact': 'beta.train_labels',
+                                                'content_hash': 'b1e5019186dd9a96dfcad7c3efd97c2b7ef39a44672a20c5c8945b890a6ab8a5',
+                                                'path': 'artifacts/beta/train_labels.parquet',
+                                                'sha256': '<file>',
+                                                'size': '<file>'}],
+                                      'finished': '2027-01-15T08:00:00.000Z',
+                                      'outs': [{'ancestry': ['alpha.numbers', 'beta.train_labels'],
+                                                'artifact': 'gamma.model',
+                                                'content_hash': '90c195ea3e9a976d91372e722a94d130bbe27c8ccb8ef6f40bef795e73478c60',
+                                                'kind': 'json',
+                                                'labels': ['train'],
+                                                'path': 'artifacts/gamma/model.json',
+                                                'seal': 'open',
+                                                'sha256': '1ee54f07da53230a0c7bf7fc45215cf7dd4819872cff4bc1cbfc2197daaf50cd',
+                                                'size': 254,
+                                                'unseal': None}],
+                                      'package_version': '0.1.0',
+                                      'params': {},
+                                      'params_hash': 'ca3d163bab055381827226140568f3bef7eaac187cebd76878e0b63e9e442356',
+                                      'resources': {},
+                                      'stage': 'gamma',
+                                      'started': '2027-01-15T08:00:00.000Z'}}}
+
+
+def runner(ws, *extra, overrides=("study.seed=3",), **kw):
+    return Runner(ws, preset="smoke", overrides=list(overrides), definitions=ps.definitions(*extra),
+                  clock=lambda: T0, **kw)
+
+
+def run_base(ws, **kw):
+    r = runner(ws, **kw)
+    for name in ("alpha", "beta", "gamma"):
+        assert r.run(name).ran
+    return r
+
+
+def test_exact_lockfile_of_a_tiny_run(tmp_path):
+    run_base(tmp_path)
+    text = (tmp_path / "wingopt.lock").read_text()
+    lock = json.loads(text)
+    for e in lock["stages"].values():
+        for o in e["deps"] + e["outs"]:
+            if o["path"].endswith(".parquet"):
+                assert o["sha256"] == sha256_file(tmp_path / o["path"])
+                assert o["size"] == (tmp_path / o["path"]).stat().st_size
+                o["sha256"] = o["size"] = "<file>"
+    assert lock == EXPECTED_LOCK
+    # canonical form: sorted keys, two-space indent, trailing newline
+    assert text == json.dumps(json.loads(text), sort_keys=True, indent=2, ensure_ascii=False) + "\n"
+
+
+def test_rerun_is_a_no_op_and_lock_is_not_rewritten(tmp_path):
+    r = run_base(tmp_path)
+    before = (tmp_path / "wingopt.lock").stat().st_mtime_ns
+    assert [x.ran for x in r.run_all()] == [False, False, False]
+    assert (tmp_path / "wingopt.lock").stat().st_mtime_ns == before
+    assert {s.state for s in r.states().values()} == {"done"}
+
+
+def test_changed_parameter_makes_stage_and_descendants_stale(tmp_path):
+    run_base(tmp_path)
+    st = runner(tmp_path, overrides=["study.seed=3", "split.strata_bins=3"]).states()
+    assert st["alpha"].state == "done"
+    assert st["beta"].state == "stale" and "split.strata_bins" in st["beta"].reason
+    assert st["gamma"].state == "stale" and "beta" in st["gamma"].reason
+    st = runner(tmp_path, overrides=["study.seed=4"]).states()
+    assert [st[n].state for n in ("alpha", "beta", "gamma")] == ["stale"] * 3
+    r = runner(tmp_path, overrides=["study.seed=3", "split.strata_bins=3"])
+    with pytest.raises(StaleError, match="beta"):
+        r.run("gamma")
+    # beta's rerun rewrites train_labels with the same bytes, so gamma is up to date again
+    assert [x.ran for x in r.run_all()] == [False, True, False]
+    assert {x.state for x in r.states().values()} == {"done"}
+
+
+def test_one_changed_byte_fails_check_and_downstream_runs(tmp_path):
+    r = run_base(tmp_path)
+    paths = sorted(p for p in (tmp_path / "artifacts").rglob("*") if p.is_file())
+    assert len(paths) == 7
+    for p in paths:
+        original = p.read_bytes()
+        data = bytearray(original)
+        data[len(data) // 2] ^= 0x01
+        p.write_bytes(bytes(data))
+        rel = p.relative_to(tmp_path).as_posix()
+        problems = r.check()
+        assert len(problems) == 1 and problems[0].startswith(rel), problems
+        with pytest.raises(TamperError, match=rel.split("/")[1]):
+            r.run_all()
+        p.write_bytes(original)
+    assert r.check() == []
+    (tmp_path / "artifacts/alpha/numbers.parquet").write_bytes(b"x" + paths[1].read_bytes()[1:])
+    with pytest.raises(TamperError, match="alpha"):
+        r.run("beta", force=True)
+    with pytest.raises(StaleError, match="upstream stage 'alpha' is tampered"):
+        r.run("gamma", force=True)
+
+
+def test_sealed_label_input_refused_by_rule(tmp_path):
+    run_base(tmp_path)
+    cases = [
+        (ps.stage("peek", "peek", inputs=["beta.secret"], reads_labels=["id_test"], outputs=[{"name": "out", "kind": "json"}]),
+         seals.RULE_UNDECLARED),
+        (ps.stage("peek", "peek", inputs=["beta.secret"], reads_labels=["id_test"], unseals=["beta.secret"],
+                  outputs=[{"name": "out", "kind": "json"}]), seals.RULE_UNSEAL),
+        (ps.stage("peek", "peek", inputs=["beta.hidden_labels"], unseals=["beta.hidden_labels"],
+                  outputs=[{"name": "out", "kind": "json"}]), seals.RULE_HIDDEN),
+        (ps.stage("peek", "peek", inputs=["alpha.numbers"], reads_labels=["train"], outputs=[{"name": "out", "kind": "json"}]),
+         seals.RULE_LABEL_ACCESS),
+    ]
+    for extra, rule in cases:
+        with pytest.raises(SealError, match=f"\\[{rule}\\]"):
+            runner(tmp_path, extra).run("peek")
+    # unsealed once the model is locked and read by the same stage
+    ok = ps.stage("peek", "peek", inputs=["gamma.model", "beta.secret"], reads_labels=["train", "id_test"],
+                  unseals=["beta.secret"], outputs=[{"name": "out", "kind": "json"}])
+    assert runner(tmp_path, ok).run("peek").ran
+
+
+def test_sealed_artifact_handed_by_path_is_refused(tmp_path):
+    run_base(tmp_path)
+    copy = tmp_path / "elsewhere" / "innocent.parquet"
+    copy.parent.mkdir()
+    copy.write_bytes((tmp_path / "artifacts/beta/secret.parquet").read_bytes())
+    r = runner(tmp_path)
+    with pytest.raises(SealError, match=seals.RULE_UNDECLARED):
+        r.run("gamma", {"train_labels": copy})
+    # rewritten without its metadata: the content hash still identifies it
+    pq.write_table(pq.read_table(copy).replace_schema_metadata(None), copy)
+    with pytest.raises(SealError, match=seals.RULE_UNDECLARED):
+        r.run("gamma", {"train_labels": copy})
+    hidden = tmp_path / "elsewhere" / "h.parquet"
+    hidden.write_bytes((tmp_path / "artifacts/beta/hidden_labels.parquet").read_bytes())
+    with pytest.raises(SealError, match=seals.RULE_HIDDEN):
+        r.run("gamma", {"train_labels": hidden})
+    stranger = tmp_path / "elsewhere" / "s.parquet"
+    pq.write_table(pa.table({"case_id": [9], "y": [1.0]}), stranger)
+    with pytest.raises(SealError, match=seals.RULE_UNRECORDED):
+        r.run("gamma", {"train_labels": stranger})
+    # an open artifact of the right partition may be handed
+    good = tmp_path / "elsewhere" / "t.parquet"
+    good.write_bytes((tmp_path / "artifacts/beta/train_labels.parquet").read_bytes())
+    assert r.run("gamma", {"train_labels": good}).ran
+
+
+def test_external_results_freeze_the_study(tmp_path):
+    verify = ps.stage("verify", "verify", inputs=["gamma.model"], reads_labels=["train"],
+                      outputs=[{"name": "results", "kind": "table", "seal": "external-results"}])
+    run_base(tmp_path)
+    r = runner(tmp_path, verify)
+    assert r.run("verify").ran
+    for name in ("alpha", "beta", "gamma", "verify"):
+        with pytest.raises(SealError, match=seals.RULE_AFTER_VERIFY):
+            r.run(name, force=True)
+    handed = tmp_path / "r.parquet"
+    handed.write_bytes((tmp_path / "artifacts/verify/results.parquet").read_bytes())
+    reader = ps.stage("late", "peek", inputs=["gamma.model"], reads_labels=["train"],
+                      outputs=[{"name": "out", "kind": "json"}])
+    with pytest.raises(SealError, match=seals.RULE_EXTERNAL):
+        runner(tmp_path, verify, reader).run("late", {"model": handed})
+    bad = ps.BASE + [verify, ps.stage("late", "peek", inputs=["verify.results"], outputs=[{"name": "o", "kind": "json"}])]
+    with pytest.raises(ValueError, match="external results"):
+        Definitions.model_validate({"stages": bad})
+
+
+def test_definitions_refuse_hidden_label_readers():
+    bad = ps.BASE + [ps.stage("x", "peek", inputs=["beta.hidden_labels"], reads_labels=["hidden"],
+                              outputs=[{"name": "o", "kind": "json"}])]
+    with pytest.raises(ValueError, match="never read"):
+        Definitions.model_validate({"stages": bad})
+
+
+def test_second_process_on_the_workspace_is_refused(tmp_path):
+    r = runner(tmp_path)
+    with WorkspaceLock(tmp_path):
+        with pytest.raises(WorkspaceBusy, match=f"pid {os.getpid()}"):
+            r.run("alpha")
+    assert not (tmp_path / "wingopt.lock").exists()
+    assert r.run("alpha").ran
+
+
+def test_stale_process_lock_is_detected_and_replaced(tmp_path):
+    (tmp_path / PROCESS_LOCK_NAME).write_text(json.dumps({"pid": 999999999, "host": "gone", "since": "then"}))
+    logs = []
+    assert runner(tmp_path, log=logs.append).run("alpha").ran
+    assert any("stale workspace lock of pid 999999999" in m for m in logs)
+    assert (tmp_path / PROCESS_LOCK_NAME).read_text() == ""
+
+
+def test_malformed_lockfile_is_refused_in_one_line(tmp_path):
+    run_base(tmp_path)
+    path = tmp_path / "wingopt.lock"
+    lock = json.loads(path.read_text())
+    lock["stages"]["alpha"]["outs"][0]["sha256"] = "xyz"
+    path.write_text(json.dumps(lock))
+    with pytest.raises(LockfileError, match="stages.alpha.outs.0.sha256") as exc:
+        runner(tmp_path).states()
+    assert "\n" not in str(exc.value)
+    path.write_text("{not json")
+    with pytest.raises(LockfileError, match="invalid"):
+        runner(tmp_path).states()
+
+
+def test_content_hash_ignores_writer_options_and_chunking(tmp_path):
+    t = pa.table({"case_id": np.arange(1000, dtype=np.int64), "x": np.linspace(-1, 1, 1000),
+                  "name": [f"w{i}" for i in range(1000)]})
+    h = table_content_hash(t)
+    chunked = pa.Table.from_batches(t.to_batches(max_chunksize=77))
+    assert table_content_hash(chunked) == h
+    for i, opts in enumerate([dict(compression="snappy", row_group_size=100), dict(compression="none")]):
+        pq.write_table(t, tmp_path / f"{i}.parquet", **opts)
+        assert table_content_hash(pq.read_table(tmp_path / f"{i}.parquet")) == h
+    assert table_content_hash(t.set_column(1, "x", pa.array(np.linspace(-1, 1, 1000) + 1e-16))) != h
+    assert table_content_hash(t.rename_columns(["case_id", "X", "name"])) != h
+    assert table_content_hash(pa.table({"v": [0.0]})) == table_content_hash(pa.table({"v": [-0.0]}))
+    assert json_content_hash({"a": 1, "timing": 3}, ("timing",)) == json_content_hash({"a": 1}, ("timing",))
+    assert json_content_hash({"a": 1}) != json_content_hash({"a": 2})
+
+
+def test_overrides_are_validated_in_one_line():
+    assert load_preset("smoke", ["study.n_cases=900"]).study.n_cases == 900
+    for item, msg in [("study.n_cases=ten", "n_cases"), ("study.nope=1", "unknown parameter 'nope'"),
+                      ("nosuch.x=1", "unknown section"), ("seed=1", "section.key"), ("study.seed", "section.key=value"),
+                      ("execution.executor=gpu", "executor")]:
+        with pytest.raises(ConfigError, match=msg):
+            load_preset("smoke", [item])
+    with pytest.raises(ConfigError, match="unknown preset 'huge'"):
+        load_preset("huge")
+
+
+def test_partition_sizes_follow_paper_table_3():
+    assert partition_sizes(150_000) == {"train": 73_000, "validation": 15_000, "calibration": 15_000,
+                                        "id_test": 15_000, "hidden": 20_000, "ood": 12_000}
+    assert load_preset("paper").study.n_cases == 150_000
+    for n in (300, 2400, 20_000, 77_777):
+        s = partition_sizes(n)
+        assert sum(s.values()) == n and s["ood"] % 6 == 0
+        assert abs(s["validation"] / n - 0.1) < 0.005 and abs(s["hidden"] / n - 2 / 15) < 0.005

@@ -1,0 +1,253 @@
+"""The real stages generate -> ingest -> split on the smoke preset, through the CLI."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+import pytest
+from typer.testing import CliRunner
+
+from wingopt.cli.main import app
+from wingopt.conventions import DYNAMICS_TARGETS, FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
+from wingopt.pipeline import Runner, partition_sizes
+from wingopt.pipeline.proclock import WorkspaceLock
+from wingopt.stages.split import OOD_CATEGORIES
+
+cli = CliRunner()
+SMALL = ["--set", "study.n_cases=600", "--set", "execution.chunk_size=100"]
+
+
+def invoke(*args):
+    return cli.invoke(app, [str(a) for a in args])
+
+
+def content_hashes(ws: Path) -> dict[str, str]:
+    lock = json.loads((ws / "wingopt.lock").read_text())
+    return {o["artifact"]: o["content_hash"] for e in lock["stages"].values() for o in e["outs"]}
+
+
+@pytest.fixture(scope="session")
+def smoke(tmp_path_factory) -> Path:
+    ws = tmp_path_factory.mktemp("smoke") / "ws"
+    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke")
+    assert res.exit_code == 0, res.output
+    return ws
+
+
+@pytest.fixture
+def copy(smoke, tmp_path) -> Path:
+    ws = tmp_path / "ws"
+    shutil.copytree(smoke, ws)
+    return ws
+
+
+def test_smoke_run_all_writes_every_artifact_and_then_does_nothing(smoke):
+    lock = json.loads((smoke / "wingopt.lock").read_text())
+    assert list(lock["stages"]) == ["generate", "ingest", "split"]
+    assert len(lock["stages"]["split"]["outs"]) == 13
+    for e in lock["stages"].values():
+        for o in e["outs"]:
+            assert (smoke / o["path"]).is_file()
+    res = invoke("run", "all", "--workspace", smoke)
+    assert res.exit_code == 0
+    assert "everything is up to date" in res.output
+    assert "generate: up to date" in res.output
+    assert invoke("lock", "check", "--workspace", smoke).exit_code == 0
+
+
+def test_status_json_reports_states_seals_and_metrics(smoke):
+    res = invoke("status", "--workspace", smoke, "--json")
+    assert res.exit_code == 0
+    doc = json.loads(res.output)
+    assert doc["preset"] == "smoke"
+    assert [s["state"] for s in doc["stages"]] == ["done", "done", "done"]
+    seals = {o["artifact"]: o["seal"] for s in doc["stages"] for o in s["outputs"]}
+    assert {a for a, v in seals.items() if v == "sealed-labels"} == \
+        {"split.id_test_labels", "split.ood_labels", "split.hidden_labels"}
+    assert doc["metrics"]["split"]["sizes"] == partition_sizes(2400)
+    assert doc["metrics"]["generate"]["n_cases"] == 2400
+    table = invoke("status", "--workspace", smoke)
+    assert table.exit_code == 0 and "sealed-labels" in table.output
+
+
+def test_partitions_are_disjoint_complete_and_stratified(smoke):
+    db = pq.read_table(smoke / "artifacts/ingest/database.parquet")
+    assert db.column_names == [ID_COLUMN, *FEATURE_COLUMNS, *TARGET_COLUMNS]
+    sizes = partition_sizes(db.num_rows)
+    seen = []
+    for part, n in sizes.items():
+        f = pq.read_table(smoke / f"artifacts/split/{part}_features.parquet")
+        y = pq.read_table(smoke / f"artifacts/split/{part}_labels.parquet")
+        assert f.num_rows == y.num_rows == n
+        assert f.column(ID_COLUMN).to_pylist() == y.column(ID_COLUMN).to_pylist()
+        assert not set(TARGET_COLUMNS) & set(f.column_names)
+        seen += f.column(ID_COLUMN).to_pylist()
+    assert sorted(seen) == db.column(ID_COLUMN).to_pylist()
+    ood = pq.read_table(smoke / "artifacts/split/ood_features.parquet").column("ood_category").to_pylist()
+    assert {c: ood.count(c) for c in OOD_CATEGORIES} == {c: sizes["ood"] // 6 for c in OOD_CATEGORIES}
+    # stratification: every ID partition's mean AR, alpha, V within 0.2 robust sd of training's
+    feats = {p: pq.read_table(smoke / f"artifacts/split/{p}_features.parquet")
+             for p in ("train", "validation", "calibration", "id_test", "hidden")}
+    for c in ("AR", "alpha", "V"):
+        sd = np.std(feats["train"].column(c).to_numpy())
+        for p, t in feats.items():
+            assert abs(t.column(c).to_numpy().mean() - feats["train"].column(c).to_numpy().mean()) < 0.2 * sd, (p, c)
+    # OOD rows really are extreme: the high-AR category's AR exceeds every training AR quantile 0.9
+    f = pq.read_table(smoke / "artifacts/split/ood_features.parquet")
+    ar = f.column("AR").to_numpy()[np.array(ood) == "high_aspect_ratio"]
+    assert ar.min() > np.quantile(feats["train"].column("AR").to_numpy(), 0.9)
+
+
+def test_same_seed_same_hashes_with_another_executor(smoke, tmp_path):
+    ws = tmp_path / "dask"
+    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke", "--set", "execution.executor=dask",
+                 "--set", "execution.workers=2", "--set", "execution.chunk_size=300")
+    assert res.exit_code == 0, res.output
+    assert content_hashes(ws) == content_hashes(smoke)
+    res = invoke("lock", "check", "--workspace", ws, "--against", smoke / "wingopt.lock")
+    assert res.exit_code == 0, res.output
+    lock = json.loads((ws / "wingopt.lock").read_text())
+    assert lock["stages"]["generate"]["resources"]["execution"]["executor"] == "dask"
+
+
+def test_tampered_artifact_named_by_check_and_downstream_runs_refuse(copy):
+    path = copy / "artifacts/generate/aero.parquet"
+    data = bytearray(path.read_bytes())
+    data[100] ^= 0xFF
+    path.write_bytes(bytes(data))
+    res = invoke("lock", "check", "--workspace", copy)
+    assert res.exit_code == 1 and "artifacts/generate/aero.parquet" in res.output
+    for stage in ("ingest", "split"):
+        res = invoke("run", stage, "--workspace", copy, "--force")
+        assert res.exit_code == 2 and ("tampered" in res.output or "modified" in res.output), res.output
+    res = invoke("run", "all", "--workspace", copy)
+    assert res.exit_code == 2 and "generate" in res.output
+
+
+def test_changed_parameter_marks_stage_and_descendants_stale(copy):
+    st = Runner(copy, preset="smoke", overrides=["ingest.rtol=1e-8"]).states()
+    assert [st[n].state for n in ("generate", "ingest", "split")] == ["done", "stale", "stale"]
+    assert "ingest.rtol" in st["ingest"].reason
+    st = Runner(copy, preset="smoke", overrides=["solver.n_span=14"]).states()
+    assert [st[n].state for n in ("generate", "ingest", "split")] == ["stale"] * 3
+    res = invoke("run", "split", "--workspace", copy, "--set", "ingest.rtol=1e-8")
+    assert res.exit_code == 2 and "stale" in res.output
+
+
+def test_concurrent_run_is_refused(copy):
+    with WorkspaceLock(copy):
+        res = invoke("run", "all", "--workspace", copy)
+    assert res.exit_code == 2 and "in use by another wingopt run" in res.output
+
+
+def _ingest_dir(smoke, tmp_path, mutate=None, fmt="parquet"):
+    src = tmp_path / "external"
+    src.mkdir()
+    for name in ("inputs", "aero", "dynamics"):
+        t = pq.read_table(smoke / f"artifacts/generate/{name}.parquet").replace_schema_metadata(None)
+        if mutate:
+            t = mutate(name, t)
+        if fmt == "csv":
+            pacsv.write_csv(t, src / f"{name}.csv")
+        else:
+            pq.write_table(t, src / f"{name}.parquet")
+    return src
+
+
+def _set(t: pa.Table, col: str, row: int, value) -> pa.Table:
+    v = t.column(col).to_numpy().copy()
+    v[row] = value
+    return t.set_column(t.column_names.index(col), col, pa.array(v))
+
+
+def test_external_ingest_gives_the_generate_database(smoke, copy, tmp_path):
+    src = _ingest_dir(smoke, tmp_path, fmt="csv")
+    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    assert res.exit_code == 0, res.output
+    lock = json.loads((copy / "wingopt.lock").read_text())
+    deps = lock["stages"]["ingest"]["deps"]
+    assert [d["artifact"] for d in deps] == ["source:aero", "source:dynamics", "source:inputs"]
+    assert content_hashes(copy)["ingest.database"] == content_hashes(smoke)["ingest.database"]
+    # run all with an external source does not need generate
+    runner = Runner(copy)
+    assert [s.name for s in runner.needed()] == ["ingest", "split"]
+
+
+def test_tornado_adapter_maps_axis_signs(smoke, copy, tmp_path):
+    def to_tornado(name, t):
+        if name != "dynamics":
+            return t
+        for c in ("F_ZW", "L_beta", "N_beta"):
+            t = t.set_column(t.column_names.index(c), c, pa.array(-t.column(c).to_numpy()))
+        return t
+
+    src = _ingest_dir(smoke, tmp_path, to_tornado)
+    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}", "--set", "ingest.format=tornado")
+    assert res.exit_code == 0, res.output
+    assert content_hashes(copy)["ingest.database"] == content_hashes(smoke)["ingest.database"]
+    assert DYNAMICS_TARGETS  # the flipped ones are dynamics targets
+
+
+BAD_TABLES = {
+    "nan": (lambda n, t: _set(t, "CD", 7, np.nan) if n == "aero" else t, ["id 7: CD is non-finite"]),
+    "missing column": (lambda n, t: t.drop_columns(["N_r"]) if n == "dynamics" else t,
+                       ["table 'dynamics': missing column(s) N_r"]),
+    "duplicate id": (lambda n, t: _set(t, ID_COLUMN, 12, 11) if n == "inputs" else t,
+                     ["id 11: duplicate id in table 'inputs'", "id 12: missing from table 'inputs'"]),
+    "out of bounds": (lambda n, t: _set(t, "b", 3, 10.5) if n == "inputs" else t,
+                      ["id 3: b = 10.5 outside the design box [5, 10]", "decoder mismatch: L ="]),
+    "decoder mismatch": (lambda n, t: _set(t, "M_bend", 21, t.column("M_bend").to_numpy()[21] * (1 + 1e-6))
+                         if n == "aero" else t, ["id 21: decoder mismatch: M_bend"]),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_TABLES))
+def test_bad_external_tables_are_refused_with_ids_and_nothing_written(smoke, tmp_path, case):
+    ws = tmp_path / "ws"
+    shutil.copytree(smoke, ws)
+    before = {p: p.read_bytes() for p in ws.rglob("*") if p.is_file()}
+    mutate, expected = BAD_TABLES[case]
+    src = _ingest_dir(smoke, tmp_path, mutate)
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")
+    assert res.exit_code == 2, res.output
+    flat = " ".join(res.output.split())
+    for e in expected:
+        assert e in flat, flat
+    after = {p: p.read_bytes() for p in ws.rglob("*") if p.is_file() and p.name != "study.json"}
+    assert after == {p: b for p, b in before.items() if p.name != "study.json"}
+
+
+def test_sigkill_during_generate_leaves_nothing_and_rerun_resumes_to_same_hashes(tmp_path):
+    ref = tmp_path / "ref"
+    assert invoke("run", "generate", "--workspace", ref, "--preset", "smoke", *SMALL).exit_code == 0
+    ws = tmp_path / "killed"
+    cmd = [sys.executable, "-m", "wingopt", "run", "generate", "--workspace", str(ws), "--preset", "smoke", *SMALL,
+           "--set", "execution.executor=inline", "--set", "execution.chunk_size=50"]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
+    cache = ws / "cache" / "generate"
+    deadline = time.time() + 120
+    while time.time() < deadline and len(list(cache.rglob("chunk-*.parquet"))) < 3:
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = len(list(cache.rglob("chunk-*.parquet")))
+    assert 3 <= finished < 12, finished
+    assert not (ws / "artifacts").exists()
+    assert not (ws / "wingopt.lock").exists() or "generate" not in json.loads((ws / "wingopt.lock").read_text())["stages"]
+    res = invoke("run", "generate", "--workspace", ws, "--preset", "smoke", *SMALL,
+                 "--set", "execution.executor=inline", "--set", "execution.chunk_size=50")
+    assert res.exit_code == 0, res.output
+    assert f"resuming, {finished} of 12 chunks already solved" in res.output
+    assert content_hashes(ws) == content_hashes(ref)
+    assert not cache.exists() or not list(cache.rglob("*.parquet"))
