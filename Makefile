@@ -8,11 +8,10 @@ WORKSPACE ?= workspace
 install:
 	$(PIP) install -q -e ".[dev]"
 
-# The default study. Until the pipeline stages land (issue: pipeline core), this runs the
-# solver on the example wings and writes every output column.
+# The default study (preset quick) in $(WORKSPACE); stages that are up to date are skipped.
 run: install
-	$(PYTHON) -m wingopt solve --input examples/cases.csv --output $(WORKSPACE)/example_results.csv
-	@echo "results: $(WORKSPACE)/example_results.csv"
+	$(PYTHON) -m wingopt run all --workspace $(WORKSPACE)
+	$(PYTHON) -m wingopt status --workspace $(WORKSPACE)
 
 test: install
 	$(PYTHON) -m pytest -q

@@ -346,3 +346,37 @@ def test_partition_sizes_follow_paper_table_3():
         s = partition_sizes(n)
         assert sum(s.values()) == n and s["ood"] % 6 == 0
         assert abs(s["validation"] / n - 0.1) < 0.005 and abs(s["hidden"] / n - 2 / 15) < 0.005
+
+
+class _Ctx:
+    def progress(self, *a):
+        pass
+
+
+def test_split_at_paper_scale_gives_table_3_and_six_disjoint_ood_categories():
+    """The split function alone on a synthetic 150,000-row database (no solver)."""
+    from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, ID_COLUMN, INPUT_COLUMNS, TARGET_COLUMNS
+    from wingopt.stages import split
+
+    rng = np.random.default_rng(1)
+    n = 150_000
+    cols = {ID_COLUMN: np.arange(n, dtype=np.int64)}
+    cols.update({c: rng.uniform(*BOUNDS[c], n) for c in INPUT_COLUMNS})
+    cols.update({c: rng.normal(size=n) for c in ("S", "AR", "mac", "q")})
+    cols.update({c: rng.normal(size=n) for c in TARGET_COLUMNS})
+    db = pa.table({k: cols[k] for k in (ID_COLUMN, *FEATURE_COLUMNS, *TARGET_COLUMNS)})
+    out = split.run({"database": db}, {"study": {"seed": 0}, "split": {"strata_bins": 4}}, _Ctx())
+    sizes = {p: out[f"{p}_features"].num_rows for p in split.PARTITIONS}
+    assert sizes == {"train": 73_000, "validation": 15_000, "calibration": 15_000, "id_test": 15_000,
+                     "ood": 12_000, "hidden": 20_000}
+    ids = np.concatenate([out[f"{p}_labels"].column(ID_COLUMN).to_numpy() for p in split.PARTITIONS])
+    assert len(np.unique(ids)) == n
+    cats = out["ood_features"].column("ood_category").to_pylist()
+    assert {c: cats.count(c) for c in split.OOD_CATEGORIES} == {c: 2000 for c in split.OOD_CATEGORIES}
+    assert out["metrics"]["sizes"] == sizes
+    # quartile strata of AR, alpha, V: each ID partition holds every stratum in proportion
+    for p in ("hidden", "id_test", "calibration", "validation"):
+        f = out[f"{p}_features"]
+        for c in ("AR", "alpha", "V"):
+            assert abs(np.mean(f.column(c).to_numpy()) - np.mean(out["train_features"].column(c).to_numpy())) < 0.02 * \
+                np.std(cols[c])

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import os
-import tempfile
 from pathlib import Path
 
 import pyarrow as pa
@@ -14,6 +12,7 @@ from rich.console import Console
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
+from wingopt.pipeline.store import atomic_write
 from wingopt.conventions import INPUT_COLUMNS, INPUT_UNITS, OUTPUT_COLUMNS, OUTPUT_UNITS
 from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, solve
 
@@ -58,21 +57,10 @@ def _read_table(path: Path) -> pa.Table:
 
 def write_table_atomic(table: pa.Table, path: Path) -> None:
     """Write CSV or Parquet through a temporary file in the same folder, then rename."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    umask = os.umask(0)
-    os.umask(umask)
-    os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it owner-only; give it a normal file's mode
-    try:
-        if path.suffix.lower() == ".csv":
-            pacsv.write_csv(table, tmp)
-        else:
-            pq.write_table(table, tmp, compression="zstd")
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    if path.suffix.lower() == ".csv":
+        atomic_write(path, lambda tmp: pacsv.write_csv(table, tmp))
+    else:
+        atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
 
 
 @app.command("solve")

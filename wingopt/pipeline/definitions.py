@@ -19,7 +19,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from wingopt.pipeline.errors import ConfigError
-from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, OPEN, SEALED_LABELS
+from wingopt.pipeline.seals import EXTERNAL_RESULTS, OPEN, SEALED_LABELS
 
 #: Sealed partitions whose labels no stage may ever declare it reads.
 NEVER_READ = ("hidden",)

@@ -27,7 +27,7 @@ from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, StageDef, load_definitions,
                                           load_preset)
-from wingopt.pipeline.errors import ConfigError, PipelineError, SealError, StageFailed, StaleError, TamperError
+from wingopt.pipeline.errors import ConfigError, PipelineError, SealError, StaleError, TamperError
 from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 from wingopt.pipeline.proclock import WorkspaceLock
@@ -60,7 +60,7 @@ class ChunkCache:
             return None  # unreadable scratch is recomputed, never trusted
 
     def put(self, key: str, table: pa.Table) -> None:
-        store._atomic(self.folder / f"{key}.parquet", lambda tmp: pq.write_table(table, tmp, **store.PARQUET_OPTIONS))
+        store.atomic_write(self.folder / f"{key}.parquet", lambda tmp: pq.write_table(table, tmp, **store.PARQUET_OPTIONS))
 
     def clear(self) -> None:
         shutil.rmtree(self.folder, ignore_errors=True)

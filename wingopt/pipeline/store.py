@@ -44,7 +44,8 @@ class Written:
     content_hash: str
 
 
-def _atomic(path: Path, write) -> None:
+def atomic_write(path: Path, write) -> None:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, fsync, rename onto ``path``."""
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
@@ -62,7 +63,7 @@ def _atomic(path: Path, write) -> None:
 
 
 def write_text_atomic(path: Path, text: str) -> None:
-    _atomic(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
 def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
@@ -79,7 +80,7 @@ def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
         if table_content_hash(back) != content:
             raise PipelineError(f"artifact {path}: re-read content differs from what was written")
 
-    _atomic(path, write)
+    atomic_write(path, write)
     return content
 
 
@@ -89,7 +90,7 @@ def write_json(obj: dict, path: Path, seal: Seal) -> str:
     content = json_content_hash(obj, VOLATILE_KEYS)
     doc = dict(obj)
     doc[JSON_META_KEY] = seal.as_meta()
-    _atomic(path, lambda tmp: tmp.write_text(canonical_json(doc), encoding="utf-8"))
+    atomic_write(path, lambda tmp: tmp.write_text(canonical_json(doc), encoding="utf-8"))
     return content
 
 
