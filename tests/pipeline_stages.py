@@ -45,7 +45,8 @@ BASE = [
     stage("alpha", "make_numbers", params=["study"], outputs=[
         {"name": "numbers", "kind": "table", "labels": ["all"]},
         {"name": "metrics", "kind": "json", "labels": []}]),
-    stage("beta", "partition", inputs=["alpha.numbers"], params=["split"], reads_labels=["all"], outputs=[
+    stage("beta", "partition", inputs=["alpha.numbers"], params=["split"], reads_labels=["all"], declassifies=True,
+          outputs=[
         {"name": "train_labels", "kind": "table", "labels": ["train"]},
         {"name": "secret", "kind": "table", "labels": ["id_test"], "seal": "sealed-labels",
          "unseal": "after:gamma.model"},

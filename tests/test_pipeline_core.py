@@ -380,3 +380,88 @@ def test_split_at_paper_scale_gives_table_3_and_six_disjoint_ood_categories():
         for c in ("AR", "alpha", "V"):
             assert abs(np.mean(f.column(c).to_numpy()) - np.mean(out["train_features"].column(c).to_numpy())) < 0.02 * \
                 np.std(cols[c])
+
+
+def test_seal_edited_in_the_lock_is_caught(tmp_path):
+    run_base(tmp_path)
+    path = tmp_path / "wingopt.lock"
+    lock = json.loads(path.read_text())
+    for o in lock["stages"]["beta"]["outs"]:
+        if o["artifact"] == "beta.hidden_labels":
+            o.update(seal="open", labels=["train"], unseal=None)
+        if o["artifact"] == "beta.train_labels":
+            o["labels"] = []
+    path.write_text(json.dumps(lock))
+    r = runner(tmp_path)
+    problems = r.check()
+    assert len(problems) == 2 and all("seal recorded in the lock differs" in p for p in problems)
+    assert r.states()["beta"].state == "tampered"
+    with pytest.raises(TamperError, match="seal of artifacts/beta/hidden_labels.parquet differs"):
+        r.run("gamma", force=True)
+    with pytest.raises(SealError, match=seals.RULE_HIDDEN):  # the file's own seal still speaks
+        r.run("gamma", {"train_labels": tmp_path / "artifacts/beta/hidden_labels.parquet"})
+
+
+def test_changed_seal_in_the_definitions_makes_the_stage_stale(tmp_path):
+    run_base(tmp_path)
+    stricter = [dict(s) for s in ps.BASE]
+    stricter[1] = dict(stricter[1], outputs=[dict(o) for o in stricter[1]["outputs"]])
+    stricter[1]["outputs"][0].update(seal="sealed-labels", unseal="never")
+    r = Runner(tmp_path, preset="smoke", overrides=["study.seed=3"],
+               definitions=Definitions.model_validate({"stages": stricter}), clock=lambda: T0)
+    st = r.states()
+    assert st["beta"].state == "stale" and "beta.train_labels" in st["beta"].reason
+    assert st["gamma"].state == "stale"
+
+
+def test_handed_file_must_be_the_declared_artifact(tmp_path):
+    run_base(tmp_path)
+    with pytest.raises(ConfigError, match="is alpha.numbers, not beta.train_labels"):
+        runner(tmp_path).run("gamma", {"train_labels": tmp_path / "artifacts/alpha/numbers.parquet"})
+
+
+def test_definitions_refuse_a_stage_that_drops_labels():
+    leaky = ps.BASE + [ps.stage("leak", "peek", inputs=["beta.train_labels"], reads_labels=["train"],
+                                outputs=[{"name": "o", "kind": "json", "labels": []}])]
+    with pytest.raises(ValueError, match="drops the labels train"):
+        Definitions.model_validate({"stages": leaky})
+
+
+def test_lock_with_inconsistent_params_hash_is_refused(tmp_path):
+    run_base(tmp_path)
+    path = tmp_path / "wingopt.lock"
+    lock = json.loads(path.read_text())
+    lock["stages"]["alpha"]["params"]["study"]["seed"] = 99
+    path.write_text(json.dumps(lock))
+    with pytest.raises(LockfileError, match="params_hash is not the hash of its params"):
+        runner(tmp_path).states()
+
+
+def test_lock_check_without_a_lock_is_an_error(tmp_path):
+    with pytest.raises(LockfileError, match="no lockfile"):
+        runner(tmp_path).check()
+
+
+def test_overrides_merge_with_the_recorded_study_unless_a_preset_is_given(tmp_path):
+    Runner(tmp_path, preset="smoke", overrides=["study.seed=3", "split.strata_bins=3"],
+           definitions=ps.definitions()).run("alpha")
+    assert Runner(tmp_path, overrides=["study.seed=5"], definitions=ps.definitions()).overrides == \
+        ["study.seed=5", "split.strata_bins=3"]
+    assert Runner(tmp_path, preset="smoke", definitions=ps.definitions()).overrides == []
+    assert Runner(tmp_path, definitions=ps.definitions()).preset.split.strata_bins == 3
+
+
+def test_second_process_holding_the_workspace_refuses_a_run(tmp_path):
+    import subprocess
+
+    code = ("import sys, time; from pathlib import Path; from wingopt.pipeline.proclock import WorkspaceLock\n"
+            "with WorkspaceLock(Path(sys.argv[1])):\n    print('held', flush=True); time.sleep(60)\n")
+    proc = subprocess.Popen([sys.executable, "-c", code, str(tmp_path)], stdout=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "held"
+        with pytest.raises(WorkspaceBusy, match=f"pid {proc.pid}"):
+            runner(tmp_path).run("alpha")
+    finally:
+        proc.kill()
+        proc.wait()
+    assert runner(tmp_path).run("alpha").ran  # the kernel released the dead holder's lock

@@ -19,7 +19,7 @@ import pytest
 from typer.testing import CliRunner
 
 from wingopt.cli.main import app
-from wingopt.conventions import DYNAMICS_TARGETS, FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
+from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline import Runner, partition_sizes
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.stages.split import OOD_CATEGORIES
@@ -193,10 +193,17 @@ def test_tornado_adapter_maps_axis_signs(smoke, copy, tmp_path):
         return t
 
     src = _ingest_dir(smoke, tmp_path, to_tornado)
+    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    assert res.exit_code == 0, res.output
+    assert content_hashes(copy)["ingest.database"] != content_hashes(smoke)["ingest.database"]
     res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}", "--set", "ingest.format=tornado")
     assert res.exit_code == 0, res.output
     assert content_hashes(copy)["ingest.database"] == content_hashes(smoke)["ingest.database"]
-    assert DYNAMICS_TARGETS  # the flipped ones are dynamics targets
+    db = pq.read_table(copy / "artifacts/ingest/database.parquet")
+    # body axes: heave damping Z_w < 0 for every wing; dihedral effect L_beta < 0 with dihedral
+    assert (db.column("F_ZW").to_numpy() < 0).all()
+    dihedral = db.column("dihedral").to_numpy()
+    assert (db.column("L_beta").to_numpy()[dihedral > 3] < 0).mean() > 0.95
 
 
 BAD_TABLES = {
@@ -224,8 +231,8 @@ def test_bad_external_tables_are_refused_with_ids_and_nothing_written(smoke, tmp
     flat = " ".join(res.output.split())
     for e in expected:
         assert e in flat, flat
-    after = {p: p.read_bytes() for p in ws.rglob("*") if p.is_file() and p.name != "study.json"}
-    assert after == {p: b for p, b in before.items() if p.name != "study.json"}
+    after = {p: p.read_bytes() for p in ws.rglob("*") if p.is_file()}
+    assert after == before  # study.json included: a refused run records nothing
 
 
 def test_sigkill_during_generate_leaves_nothing_and_rerun_resumes_to_same_hashes(tmp_path):
@@ -233,7 +240,7 @@ def test_sigkill_during_generate_leaves_nothing_and_rerun_resumes_to_same_hashes
     assert invoke("run", "generate", "--workspace", ref, "--preset", "smoke", *SMALL).exit_code == 0
     ws = tmp_path / "killed"
     cmd = [sys.executable, "-m", "wingopt", "run", "generate", "--workspace", str(ws), "--preset", "smoke", *SMALL,
-           "--set", "execution.executor=inline", "--set", "execution.chunk_size=50"]
+           "--set", "execution.chunk_size=50"]  # default executor: two worker processes
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     cache = ws / "cache" / "generate"
     deadline = time.time() + 120
@@ -247,7 +254,66 @@ def test_sigkill_during_generate_leaves_nothing_and_rerun_resumes_to_same_hashes
     assert not (ws / "wingopt.lock").exists() or "generate" not in json.loads((ws / "wingopt.lock").read_text())["stages"]
     res = invoke("run", "generate", "--workspace", ws, "--preset", "smoke", *SMALL,
                  "--set", "execution.executor=inline", "--set", "execution.chunk_size=50")
+    assert not list(ws.rglob(".*.tmp"))
     assert res.exit_code == 0, res.output
     assert f"resuming, {finished} of 12 chunks already solved" in res.output
     assert content_hashes(ws) == content_hashes(ref)
     assert not cache.exists() or not list(cache.rglob("*.parquet"))
+
+
+def test_source_file_keeps_its_seal(smoke, copy, tmp_path):
+    src = _ingest_dir(smoke, tmp_path)
+    shutil.copy(smoke / "artifacts/split/hidden_labels.parquet", src / "aero.parquet")
+    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    assert res.exit_code == 2 and "hidden-labels-never-read" in res.output, res.output
+
+
+def _csv_dir(smoke, tmp_path, edit):
+    """Source CSVs as text, so a test can write what a CSV writer would."""
+    src = tmp_path / "csv"
+    src.mkdir()
+    for name in ("inputs", "aero", "dynamics"):
+        t = pq.read_table(smoke / f"artifacts/generate/{name}.parquet").slice(0, 40)
+        buf = pa.BufferOutputStream()
+        pacsv.write_csv(t, buf)
+        lines = buf.getvalue().to_pybytes().decode().splitlines()
+        (src / f"{name}.csv").write_text("\n".join(edit(name, lines)) + "\n")
+    return src
+
+
+def _pad(line: str) -> str:
+    head, rest = line.split(",", 1)
+    return f'"{int(head):03d}",{rest}'
+
+
+CSV_CASES = {
+    "empty field": (lambda n, ls: [ls[0]] + [ls[1].rsplit(",", 1)[0] + ","] + ls[2:] if n == "dynamics" else ls,
+                    2, "id 0: N_r is missing"),
+    "duplicate header": (lambda n, ls: [ls[0] + ',"CL"'] + [l + ",1" for l in ls[1:]] if n == "aero" else ls,
+                         2, "table 'aero': duplicate column(s) CL"),
+    "no rows": (lambda n, ls: ls[:1] if n == "inputs" else ls, 2, "table 'inputs' has no rows"),
+    "zero-padded ids in one table": (lambda n, ls: [ls[0]] + [_pad(l) if n == "inputs" else l for l in ls[1:]], 2,
+                                     "column 'case_id' has different types across tables (int64, string)"),
+    "zero-padded ids": (lambda n, ls: [ls[0]] + [_pad(l) for l in ls[1:]], 0, ""),
+    "extra empty column": (lambda n, ls: [ls[0] + ',"note"'] + [l + "," for l in ls[1:]], 0, ""),
+}
+
+
+@pytest.mark.parametrize("case", sorted(CSV_CASES))
+def test_external_csv_edge_cases(smoke, tmp_path, case):
+    ws = tmp_path / "ws"
+    shutil.copytree(smoke, ws)
+    edit, code, message = CSV_CASES[case]
+    src = _csv_dir(smoke, tmp_path, edit)
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")
+    assert res.exit_code == code, res.output
+    assert message in " ".join(res.output.split())
+    if code == 0:
+        db = pq.read_table(ws / "artifacts/ingest/database.parquet")
+        assert db.num_rows == 40
+        if case == "zero-padded ids":
+            assert db.column(ID_COLUMN).to_pylist()[:2] == ["000", "001"]
+            res = invoke("run", "split", "--workspace", ws)
+            assert res.exit_code == 0, res.output
+            train = pq.read_table(ws / "artifacts/split/train_features.parquet")
+            assert pa.types.is_string(train.column(ID_COLUMN).type)

@@ -8,10 +8,12 @@ from pathlib import Path
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
 from wingopt.pipeline import PipelineError, Runner, StageFailed
+from wingopt.pipeline import lockfile as lf
 
 err = Console(stderr=True)
 out = Console()
@@ -23,10 +25,10 @@ lock_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Lockfil
 
 
 def _fail(exc: PipelineError):
-    err.print(f"[bold red]error:[/] {exc}", highlight=False, soft_wrap=True)
+    err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
     if isinstance(exc, StageFailed) and len(exc.report) > 1:
         for line in exc.report[:REPORT_LINES]:
-            err.print(f"  {line}", highlight=False, soft_wrap=True)
+            err.print(f"  {escape(line)}", highlight=False, soft_wrap=True)
         if len(exc.report) > REPORT_LINES:
             err.print(f"  ... and {len(exc.report) - REPORT_LINES} more")
     raise typer.Exit(exc.exit_code)
@@ -71,7 +73,7 @@ def run_cmd(
     try:
         with _Bars() as bars:
             runner = Runner(workspace, preset=preset, overrides=set_ or None, progress=bars,
-                            log=lambda m: err.print(m, highlight=False))
+                            log=lambda m: err.print(escape(m), highlight=False))
             if stage == "all":
                 if input_:
                     raise PipelineError("--input applies to a single stage, not 'all'")
@@ -90,7 +92,7 @@ def run_cmd(
         err.print("[bold red]interrupted:[/] nothing was recorded; finished chunks are kept and a rerun resumes")
         raise typer.Exit(130) from None
     for r in results:
-        out.print(f"[bold]{r.stage}[/]: {r.message}", highlight=False)
+        out.print(f"[bold]{r.stage}[/]: {escape(r.message)}", highlight=False)
     if results and not any(r.ran for r in results):
         out.print("everything is up to date")
 
@@ -133,7 +135,7 @@ def status_cmd(workspace: Path = WORKSPACE,
         seals = sorted({o["seal"] for o in r["outputs"]})
         outs = "\n".join(f"{o['artifact'].split('.', 1)[1]} {o['content_hash'][:10]}" for o in r["outputs"])
         t.add_row(r["stage"], f"[{colour[r['state']]}]{r['state']}[/]", (r["params_hash"] or "")[:10], outs,
-                  ", ".join(seals), r["reason"])
+                  ", ".join(seals), escape(r["reason"]))
     out.print(t)
 
 
@@ -142,12 +144,14 @@ def lock_check_cmd(workspace: Path = WORKSPACE,
                    against: Path = typer.Option(None, "--against", help="Compare content hashes with this lockfile.")):
     """Re-hash every artifact against the lockfile (exit 1 naming each mismatch)."""
     try:
-        problems = Runner(workspace).check(against)
+        runner = Runner(workspace)
+        problems = runner.check(against)
+        n = len(lf.load(runner.workspace).outputs())
     except PipelineError as exc:
         _fail(exc)
     if problems:
         for p in problems:
-            err.print(f"[bold red]lock check failed:[/] {p}", highlight=False, soft_wrap=True)
+            err.print(f"[bold red]lock check failed:[/] {escape(p)}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
-    out.print("lock check passed: every recorded artifact matches its hash"
+    out.print(f"lock check passed: all {n} recorded artifact(s) match their hashes"
               + (f" and the content hashes of {against}" if against else ""))

@@ -70,6 +70,8 @@ class StageDef(_Strict):
     external_source: str | None = None
     reads_labels: list[str] = []
     unseals: list[str] = []
+    #: May declare output labels narrower than its inputs' (the partitioner, ``split``).
+    declassifies: bool = False
     outputs: list[OutputDef]
 
     @model_validator(mode="after")
@@ -105,6 +107,7 @@ class Definitions(_Strict):
     @model_validator(mode="after")
     def _graph(self):
         seen: dict[str, OutputDef] = {}
+        labels: dict[str, set[str]] = {}
         names = set()
         for s in self.stages:
             if s.name in names:
@@ -115,8 +118,15 @@ class Definitions(_Strict):
                     raise ValueError(f"stage '{s.name}': input '{i}' is not an output of an earlier stage")
                 if seen[i].seal == EXTERNAL_RESULTS:
                     raise ValueError(f"stage '{s.name}': input '{i}' is external results, which no stage reads")
+            inherited = set().union(*(labels[i] for i in s.inputs)) if s.inputs else set()
             for o in s.outputs:
+                declared = set(o.labels) if o.labels is not None else inherited
+                if not s.declassifies and not declared >= inherited:
+                    raise ValueError(f"stage '{s.name}': output '{o.name}' drops the labels "
+                                     f"{', '.join(sorted(inherited - declared))} of its inputs; only a "
+                                     "declassifying stage (split) may")
                 seen[s.artifact(o.name)] = o
+                labels[s.artifact(o.name)] = declared
         return self
 
     def get(self, name: str) -> StageDef:
@@ -228,6 +238,14 @@ def parse_override(item: str) -> tuple[str, str, object]:
     return section, name, value
 
 
+def merge_overrides(base: Iterable[str], new: Iterable[str]) -> list[str]:
+    """``base`` overrides updated by ``new`` ones (a later value of the same key wins)."""
+    merged: dict[str, str] = {}
+    for item in [*base, *new]:
+        merged[item.split("=", 1)[0].strip()] = item
+    return list(merged.values())
+
+
 def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
     path = stages_dir() / "presets" / f"{name}.toml"
     if not path.is_file():
@@ -245,6 +263,8 @@ def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
         fields = Preset.model_fields[section].annotation.model_fields
         if key not in fields:
             raise ConfigError(f"--set {item}: unknown parameter '{key}' (section {section} has {', '.join(fields)})")
+        if fields[key].annotation is str:  # text parameters take the text as given
+            value = item.split("=", 1)[1]
         raw.setdefault(section, {})[key] = value
     try:
         return Preset.model_validate(raw)

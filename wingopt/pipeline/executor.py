@@ -14,12 +14,17 @@ import logging
 import os
 from collections.abc import Callable, Iterator, Sequence
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+from concurrent.futures.process import BrokenProcessPool
 from contextlib import contextmanager
 from dataclasses import dataclass
 
 import multiprocessing as mp
 
-from wingopt.pipeline.errors import ConfigError
+from wingopt.pipeline.errors import ConfigError, PipelineError
+
+
+class ExecutorError(PipelineError):
+    """The executor (not a task) failed: a dead worker, an unreachable cluster."""
 
 _SINGLE_THREAD_ENV = {k: "1" for k in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS",
                                        "NUMBA_NUM_THREADS", "VECLIB_MAXIMUM_THREADS")}
@@ -52,10 +57,21 @@ class Executor:
         if self.kind == "inline" or (self.kind == "local" and (self.workers == 1 or len(tasks) == 1)):
             return ((i, fn(t)) for i, t in enumerate(tasks))
         if self.kind == "local":
-            return self._local(fn, tasks)
+            return self._guard(self._local(fn, tasks))
         if self.kind == "dask":
-            return self._dask(fn, tasks)
+            return self._guard(self._dask(fn, tasks))
         raise ConfigError(f"unknown executor '{self.kind}' (local, inline, dask)")
+
+    def _guard(self, results: Iterator) -> Iterator:
+        """Failures of the execution machinery as one-line errors; a task's own exception
+        (a bug or bad input) passes through unchanged."""
+        try:
+            yield from results
+        except BrokenProcessPool:
+            raise ExecutorError("a worker process died (out of memory or killed); finished chunks are kept and "
+                                "a rerun resumes") from None
+        except OSError as exc:
+            raise ExecutorError(f"executor '{self.kind}' failed: {exc}") from None
 
     def _local(self, fn, tasks):
         with _child_env(_SINGLE_THREAD_ENV):
@@ -82,7 +98,10 @@ class Executor:
             raise ConfigError("executor 'dask' needs the dask extra: pip install 'wingopt[dask]'") from None
         cluster = None
         if self.scheduler:
-            client = Client(self.scheduler)
+            try:
+                client = Client(self.scheduler, timeout=30)
+            except (OSError, TimeoutError) as exc:
+                raise ExecutorError(f"cannot reach the Dask scheduler at {self.scheduler} ({exc})") from None
         else:
             with _child_env(_SINGLE_THREAD_ENV):
                 cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True,

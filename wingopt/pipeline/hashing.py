@@ -59,7 +59,9 @@ def _column_bytes(col: pa.ChunkedArray) -> bytes:
             b = b"" if v is None else v.encode("utf-8")
             parts.append(len(b).to_bytes(8, "little") + b)
         return valid.tobytes() + b"".join(parts)
-    raise TypeError(f"column type {t} is not supported in artifacts")
+    # any other type (dates, dictionaries, nulls, nested): its values as canonical JSON text
+    text = json.dumps([None if v is None else str(v) for v in arr.to_pylist()], ensure_ascii=False)
+    return valid.tobytes() + text.encode("utf-8")
 
 
 def _type_family(t: pa.DataType) -> str:
@@ -69,7 +71,9 @@ def _type_family(t: pa.DataType) -> str:
         return "bool"
     if pa.types.is_integer(t):
         return "int"
-    return "string"
+    if pa.types.is_string(t) or pa.types.is_large_string(t):
+        return "string"
+    return f"other:{t}"
 
 
 def table_content_hash(table: pa.Table) -> str:

@@ -13,10 +13,10 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from wingopt.pipeline.errors import LockfileError
-from wingopt.pipeline.hashing import canonical_json
+from wingopt.pipeline.hashing import canonical_json, params_hash
 from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 from wingopt.pipeline.store import write_text_atomic
 
@@ -80,6 +80,15 @@ class Entry(_Strict):
 class Lock(_Strict):
     schema_version: Literal[1] = SCHEMA_VERSION
     stages: dict[str, Entry] = {}
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        for key, e in self.stages.items():
+            if e.stage != key:
+                raise ValueError(f"entry '{key}' is recorded as stage '{e.stage}'")
+            if params_hash(e.params) != e.params_hash:
+                raise ValueError(f"stage '{key}': params_hash is not the hash of its params")
+        return self
 
     def outputs(self) -> dict[str, tuple[str, Out]]:
         """Artifact id -> (producing stage, record)."""

@@ -26,8 +26,8 @@ from wingopt import __version__
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, StageDef, load_definitions,
-                                          load_preset)
-from wingopt.pipeline.errors import ConfigError, PipelineError, SealError, StaleError, TamperError
+                                          load_preset, merge_overrides)
+from wingopt.pipeline.errors import ConfigError, LockfileError, PipelineError, SealError, StaleError, TamperError
 from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 from wingopt.pipeline.proclock import WorkspaceLock
@@ -111,14 +111,24 @@ class Runner:
         recorded = self._recorded_study()
         self.explicit = preset is not None or overrides is not None
         self.preset_name = preset or recorded.get("preset", DEFAULT_PRESET)
-        self.overrides = list(overrides if overrides is not None else
-                              ([] if preset is not None else recorded.get("overrides", [])))
+        base = [] if preset is not None else list(recorded.get("overrides", []))
+        self.overrides = merge_overrides(base, [self._absolute_source(o) for o in overrides or []])
         self.preset: Preset = load_preset(self.preset_name, self.overrides)
         self.progress = progress or (lambda task, done, total: None)
         self.log = log or (lambda message: None)
         self.clock = clock
+        self._memo: dict[tuple, object] = {}
 
     # ------------------------------------------------------------------ settings
+
+    def _absolute_source(self, item: str) -> str:
+        """``--set`` of an external-source folder, made absolute so the study does not
+        depend on the directory it is run from."""
+        key, _, value = item.partition("=")
+        sources = {s.external_source for s in self.definitions.stages if s.external_source}
+        if key.strip() in sources and value:
+            return f"{key.strip()}={Path(value).expanduser().resolve()}"
+        return item
 
     def _recorded_study(self) -> dict:
         path = self.workspace / STUDY_NAME
@@ -170,6 +180,21 @@ class Runner:
 
     # -------------------------------------------------------------------- state
 
+    def _seal_matches(self, path: Path, o: lf.Out) -> bool:
+        key = ("seal", o.sha256, json.dumps(o.as_seal().as_meta(), sort_keys=True))
+        if key not in self._memo:
+            embedded = store.read_seal(path, o.kind)
+            self._memo[key] = embedded is not None and embedded.as_meta() == o.as_seal().as_meta()
+        return self._memo[key]
+
+    def _sha(self, path: Path) -> str:
+        """sha256 of a file, memoised on (inode, size, mtime) within this runner."""
+        st = path.stat()
+        key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+        if key not in self._memo:
+            self._memo[key] = sha256_file(path)
+        return self._memo[key]
+
     def _path(self, stage: str, output) -> Path:
         return self.workspace / "artifacts" / stage / f"{output.name}{EXTENSION[output.kind]}"
 
@@ -189,10 +214,17 @@ class Runner:
             p = self.workspace / o.path
             if not p.is_file():
                 return StageState(s.name, "tampered", f"output {o.path} is missing", e)
-            if p.stat().st_size != o.size or sha256_file(p) != o.sha256:
+            if p.stat().st_size != o.size or self._sha(p) != o.sha256:
                 return StageState(s.name, "tampered", f"output {o.path} was modified after it was recorded", e)
+            if not self._seal_matches(p, o):
+                return StageState(s.name, "tampered", f"the lock's seal of {o.path} differs from the file's", e)
         if {o.artifact for o in e.outs} != {s.artifact(o.name) for o in s.outputs}:
             return StageState(s.name, "stale", "its declared outputs changed", e)
+        for o in e.outs:
+            d = s.output(o.artifact.split(".", 1)[1])
+            if (o.kind, o.seal, o.unseal) != (d.kind, d.seal, d.unseal) or \
+                    (d.labels is not None and sorted(d.labels) != o.labels):
+                return StageState(s.name, "stale", f"the declared kind or seal of {o.artifact} changed", e)
         if params_hash(self.params(s)) != e.params_hash:
             changed = sorted(f"{sec}.{k}" for sec, vals in self.params(s).items() for k, v in vals.items()
                              if e.params.get(sec, {}).get(k, object()) != v)
@@ -206,7 +238,7 @@ class Runner:
             d = deps[a]
             if a.startswith("source:"):
                 p = Path(d.path)
-                if not p.is_file() or sha256_file(p) != d.sha256:
+                if not p.is_file() or self._sha(p) != d.sha256:
                     return StageState(s.name, "stale", f"source file {d.path} changed", e)
                 if ext is not None and p.parent != ext:
                     return StageState(s.name, "stale", f"source folder changed to {ext}", e)
@@ -240,6 +272,8 @@ class Runner:
                     results.append(RunResult(s.name, False, "up to date"))
                     continue
                 results.append(self._run(s, None))
+            if self.explicit:
+                self._record_study()
         return results
 
     def run(self, name: str, input_paths: Mapping[str, Path] | None = None, force: bool = False) -> RunResult:
@@ -248,14 +282,17 @@ class Runner:
         with WorkspaceLock(self.workspace) as wl:
             self._begin(wl)
             if not force and not input_paths and self.states()[s.name].state == "done":
+                if self.explicit:
+                    self._record_study()
                 return RunResult(s.name, False, "up to date")
             return self._run(s, input_paths)
 
     def _begin(self, wl: WorkspaceLock) -> None:
         if wl.stale_record:
             self.log(f"removed a stale workspace lock of pid {wl.stale_record.get('pid', '?')} (its process is gone)")
-        if self.explicit:
-            self._record_study()
+        # temporary files of writes that a kill interrupted (we hold the workspace)
+        for tmp in self.workspace.glob("**/.*.tmp"):
+            tmp.unlink(missing_ok=True)
 
     def _run(self, s: StageDef, input_paths: Mapping[str, Path] | None) -> RunResult:
         lock = lf.load(self.workspace)
@@ -282,6 +319,8 @@ class Runner:
                          package_version=__version__, deps=sorted(deps, key=lambda d: d.path),
                          outs=sorted(outs, key=lambda o: o.path), started=_utc(started), finished=_utc(self.clock()))
         lf.save(self.workspace, lock.with_entry(entry))
+        if self.explicit:
+            self._record_study()
         cache.clear()
         return RunResult(s.name, True, f"done in {seconds:.1f} s", seconds, [o.path for o in outs])
 
@@ -294,6 +333,7 @@ class Runner:
                                                        "start a new study in a fresh workspace")
 
     def _load_inputs(self, s: StageDef, lock: lf.Lock, overrides: dict[str, Path]):
+        """Inputs, deps and seals of stage ``s``; every seal found for a file is checked."""
         states = self.states(lock)
         records = lock.outputs()
         recorded_ok = {a for a, (prod, _) in records.items() if states.get(prod) and states[prod].state == "done"}
@@ -308,21 +348,23 @@ class Runner:
         inputs, deps, seals = {}, [], []
         for a in s.inputs:
             local = a.split(".", 1)[1]
-            prod_def = self.definitions.producer(a)
-            kind = prod_def.output(local).kind
+            kind = self.definitions.producer(a).output(local).kind
             if local in overrides:
-                obj, seal, dep = self._read_handed(Path(overrides[local]), kind, a, records)
+                obj, found, dep = self._read_handed(Path(overrides[local]), kind, a, records)
             elif ext is not None:
-                obj, seal, dep = self._read_source(ext, local, a)
+                obj, found, dep = self._read_source(ext, local, records)
             else:
-                obj, seal, dep = self._read_recorded(a, kind, records, states)
-            check_read(reader, seal, recorded_ok, external)
+                obj, found, dep = self._read_recorded(a, kind, records, states)
+            for seal in found:
+                check_read(reader, seal, recorded_ok, external)
             if not isinstance(obj, pa.Table if kind == "table" else dict):
-                raise ConfigError(f"input '{local}' of stage '{s.name}' must be a {kind}, "
-                                  f"got {seal.artifact} ({type(obj).__name__})")
+                raise ConfigError(f"input '{local}' of stage '{s.name}' must be a {kind}")
             inputs[local] = obj
             deps.append(dep)
-            seals.append(seal)
+            seals.extend(found)
+        paths = [d.path for d in deps]
+        if len(set(paths)) != len(paths):
+            raise ConfigError(f"stage '{s.name}': the same file was given for two inputs")
         return inputs, deps, seals
 
     def _read_recorded(self, a: str, kind: str, records, states):
@@ -337,41 +379,55 @@ class Runner:
         _, rec = records[a]
         path = self.workspace / rec.path
         obj, embedded, content = store.read_artifact(path, kind)
-        if sha256_file(path) != rec.sha256 or content != rec.content_hash:
+        if self._sha(path) != rec.sha256 or content != rec.content_hash:
             raise TamperError(f"input {rec.path} changed while being read")
-        return obj, rec.as_seal(), lf.Dep(path=rec.path, sha256=rec.sha256, size=rec.size,
-                                          content_hash=rec.content_hash, artifact=a)
+        if embedded is None or embedded.as_meta() != rec.as_seal().as_meta():
+            raise TamperError(f"input {rec.path}: the seal in the file differs from the lock's record")
+        return obj, [rec.as_seal()], lf.Dep(path=rec.path, sha256=rec.sha256, size=rec.size,
+                                            content_hash=rec.content_hash, artifact=a)
+
+    @staticmethod
+    def _matches(records, sha: str, content: str | None) -> list[lf.Out]:
+        return [o for _, o in records.values() if o.sha256 == sha or (content is not None and o.content_hash == content)]
 
     def _read_handed(self, path: Path, kind: str, a: str, records):
-        """A file handed by path: its seal comes from the lock (by hash) or its own metadata."""
+        """A file handed by path. Every seal that speaks for it is checked: those of the
+        lock's artifacts with its sha256 or content hash, and its embedded one."""
         if not path.is_file():
             raise ConfigError(f"input file not found: {path}")
         sha = sha256_file(path)
-        match = next((o for _, o in records.values() if o.sha256 == sha), None)
+        by_sha = self._matches(records, sha, None)
         # a recognised file is read as what it is, so its seal is judged before its kind
-        obj, embedded, content = store.read_artifact(path, match.kind if match is not None else kind)
-        if match is None:
-            match = next((o for _, o in records.values() if o.content_hash == content), None)
-        seal = match.as_seal() if match is not None else embedded
-        if seal is None:
+        obj, embedded, content = store.read_artifact(path, by_sha[0].kind if by_sha else kind)
+        found = [o.as_seal() for o in self._matches(records, sha, content)]
+        if embedded is not None:
+            found.append(embedded)
+        if not found:
             raise SealError(RULE_UNRECORDED, f"input {path} is not an artifact of this workspace and carries no seal; "
                                               "external data enters a study through `ingest` only")
-        rel = path.resolve().as_posix()
+        others = sorted({x.artifact for x in found} - {a})
+        if others and not any(x.seal != "open" for x in found):
+            raise ConfigError(f"input {path} is {others[0]}, not {a}")
         try:
             rel = path.resolve().relative_to(self.workspace.resolve()).as_posix()
         except ValueError:
-            pass
-        return obj, seal, lf.Dep(path=rel, sha256=sha, size=path.stat().st_size, content_hash=content,
-                                 artifact=seal.artifact)
+            rel = path.resolve().as_posix()
+        return obj, found, lf.Dep(path=rel, sha256=sha, size=path.stat().st_size, content_hash=content, artifact=a)
 
-    def _read_source(self, folder: Path, local: str, a: str):
+    def _read_source(self, folder: Path, local: str, records):
+        """An external solver's table: open, labels ``all``, unless its bytes, content or
+        embedded seal say it is something this study has sealed."""
         from wingopt.pipeline.sources import read_source
 
-        table, path = read_source(folder, local)
-        seal = Seal(artifact=f"source:{local}", labels=("all",))
+        table, path, embedded = read_source(folder, local)
+        sha = sha256_file(path)
         content = store.table_content_hash(table)
-        return table, seal, lf.Dep(path=path.as_posix(), sha256=sha256_file(path), size=path.stat().st_size,
-                                   content_hash=content, artifact=f"source:{local}")
+        found = [Seal(artifact=f"source:{local}", labels=("all",))]
+        found += [o.as_seal() for o in self._matches(records, sha, content)]
+        if embedded is not None:
+            found.append(embedded)
+        return table, found, lf.Dep(path=path.as_posix(), sha256=sha, size=path.stat().st_size,
+                                    content_hash=content, artifact=f"source:{local}")
 
     def _check_outputs(self, s: StageDef, outputs) -> None:
         if not isinstance(outputs, Mapping):
@@ -415,6 +471,8 @@ class Runner:
     def check(self, against: Path | None = None) -> list[str]:
         """Problems found re-hashing every recorded artifact (and comparing content hashes
         with another lockfile ``against``); empty when all is well."""
+        if not (self.workspace / lf.LOCK_NAME).is_file():
+            raise LockfileError(f"nothing to check: no lockfile in {self.workspace}")
         lock = lf.load(self.workspace)
         problems = []
         for name, e in lock.stages.items():
@@ -424,6 +482,8 @@ class Runner:
                     problems.append(f"{o.path}: missing (recorded by stage '{name}')")
                 elif sha256_file(p) != o.sha256:
                     problems.append(f"{o.path}: sha256 differs from the lock (stage '{name}')")
+                elif not self._seal_matches(p, o):
+                    problems.append(f"{o.path}: the seal recorded in the lock differs from the file's (stage '{name}')")
         if against is not None:
             other = lf.load_file(Path(against))
             mine = lock.outputs()

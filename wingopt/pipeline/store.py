@@ -20,7 +20,7 @@ import pyarrow.parquet as pq
 
 from wingopt.pipeline.errors import PipelineError
 from wingopt.pipeline.hashing import canonical_json, finite_json, json_content_hash, sha256_file, table_content_hash
-from wingopt.pipeline.seals import Seal
+from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 
 META_KEY = b"wingopt"
 JSON_META_KEY = "_wingopt"
@@ -57,6 +57,11 @@ def atomic_write(path: Path, write) -> None:
         with open(tmp, "rb") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
+        dir_fd = os.open(path.parent, os.O_RDONLY)
+        try:
+            os.fsync(dir_fd)  # the rename itself survives a crash
+        finally:
+            os.close(dir_fd)
     finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
@@ -90,7 +95,14 @@ def write_json(obj: dict, path: Path, seal: Seal) -> str:
     content = json_content_hash(obj, VOLATILE_KEYS)
     doc = dict(obj)
     doc[JSON_META_KEY] = seal.as_meta()
-    atomic_write(path, lambda tmp: tmp.write_text(canonical_json(doc), encoding="utf-8"))
+
+    def write(tmp: Path):
+        tmp.write_text(canonical_json(doc), encoding="utf-8")
+        back, _, back_content = read_json(tmp)
+        if back_content != content:
+            raise PipelineError(f"artifact {path}: re-read content differs from what was written")
+
+    atomic_write(path, write)
     return content
 
 
@@ -99,9 +111,11 @@ def describe(path: Path, content_hash: str, root: Path) -> Written:
                    content_hash=content_hash)
 
 
-def _seal_from(meta: dict | None) -> Seal | None:
+def seal_from_meta(meta, where: Path) -> Seal | None:
     if not meta:
         return None
+    if not isinstance(meta, dict) or meta.get("seal") not in SEAL_CLASSES:
+        raise PipelineError(f"artifact {where}: its embedded seal is not one wingopt knows ({meta!r:.80})")
     return Seal(artifact=str(meta.get("artifact", "?")), seal=str(meta.get("seal", "open")),
                 labels=tuple(meta.get("labels") or ()), unseal=meta.get("unseal"),
                 ancestry=tuple(meta.get("ancestry") or ()))
@@ -114,7 +128,7 @@ def read_table(path: Path) -> tuple[pa.Table, Seal | None, str]:
     except (pa.ArrowInvalid, OSError) as exc:
         raise PipelineError(f"artifact {path}: cannot be read as Parquet ({str(exc).splitlines()[0]})") from None
     meta = table.schema.metadata or {}
-    seal = _seal_from(json.loads(meta[META_KEY])) if META_KEY in meta else None
+    seal = seal_from_meta(json.loads(meta[META_KEY]), path) if META_KEY in meta else None
     table = table.replace_schema_metadata(None)
     return table, seal, table_content_hash(table)
 
@@ -126,9 +140,20 @@ def read_json(path: Path) -> tuple[dict, Seal | None, str]:
         raise PipelineError(f"artifact {path}: cannot be read as JSON ({str(exc).splitlines()[0]})") from None
     if not isinstance(doc, dict):
         raise PipelineError(f"artifact {path}: expected a JSON object")
-    seal = _seal_from(doc.pop(JSON_META_KEY, None))
+    seal = seal_from_meta(doc.pop(JSON_META_KEY, None), path)
     return doc, seal, json_content_hash(doc, VOLATILE_KEYS)
 
 
 def read_artifact(path: Path, kind: str):
     return read_table(path) if kind == "table" else read_json(path)
+
+
+def read_seal(path: Path, kind: str) -> Seal | None:
+    """Only the embedded seal of an artifact (a Parquet footer read; no data)."""
+    if kind == "table":
+        try:
+            meta = pq.read_schema(path).metadata or {}
+        except (pa.ArrowInvalid, OSError):
+            return None
+        return seal_from_meta(json.loads(meta[META_KEY]), path) if META_KEY in meta else None
+    return read_json(path)[1]

@@ -54,6 +54,9 @@ def _schema_errors(tables: dict[str, pa.Table]) -> list[str]:
         dup = sorted({c for c in t.column_names if t.column_names.count(c) > 1})
         if dup:
             errors.append(f"table '{name}': duplicate column(s) {', '.join(dup)}")
+            continue
+        if t.num_rows == 0:
+            errors.append(f"table '{name}' has no rows")
         missing = [c for c in (ID_COLUMN, *cols) if c not in t.column_names]
         if missing:
             errors.append(f"table '{name}': missing column(s) {', '.join(missing)}")
@@ -68,7 +71,9 @@ def _schema_errors(tables: dict[str, pa.Table]) -> list[str]:
                 errors.append(f"table '{name}': column '{ID_COLUMN}' must hold integers or text ({typ})")
             elif t.column(ID_COLUMN).null_count:
                 errors.append(f"table '{name}': column '{ID_COLUMN}' has {t.column(ID_COLUMN).null_count} empty id(s)")
-    types = {str(tables[n].column(ID_COLUMN).type) for n in REQUIRED if ID_COLUMN in tables[n].column_names}
+    if errors:
+        return errors
+    types = {str(tables[n].column(ID_COLUMN).type) for n in REQUIRED}
     if not errors and len({"int" if t.startswith(("int", "uint")) else "text" for t in types}) > 1:
         errors.append(f"column '{ID_COLUMN}' has different types across tables ({', '.join(sorted(types))})")
     return errors
