@@ -21,6 +21,7 @@ test-slow: install
 
 bench: install
 	$(PYTHON) bench/solver_bench.py
+	$(PYTHON) bench/pipeline_bench.py
 
 clean:
 	rm -rf $(WORKSPACE) .pytest_cache build *.egg-info

@@ -321,7 +321,7 @@ class Runner:
         lf.save(self.workspace, lock.with_entry(entry))
         if self.explicit:
             self._record_study()
-        cache.clear()
+        shutil.rmtree(self.workspace / "cache" / s.name, ignore_errors=True)  # this run's and older chunks
         return RunResult(s.name, True, f"done in {seconds:.1f} s", seconds, [o.path for o in outs])
 
     def _refuse_after_verify(self, s: StageDef, lock: lf.Lock) -> None:
