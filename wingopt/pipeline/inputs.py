@@ -1,0 +1,129 @@
+"""Loading a stage's inputs, and judging every seal that speaks for each of them.
+
+An input arrives in one of three ways: recorded in the lock (the file's embedded seal
+must equal the record), handed by path (every lock record with its sha256 or content
+hash, and its embedded seal, are checked, and it must be the declared artifact), or from
+an external source folder (open solver output unless it matches something sealed).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import pyarrow as pa
+
+from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline import store
+from wingopt.pipeline.definitions import Definitions, StageDef
+from wingopt.pipeline.errors import ConfigError, SealError, StaleError, TamperError
+from wingopt.pipeline.hashing import sha256_file
+from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_UNRECORDED, Reader, Seal, check_read
+from wingopt.pipeline.sources import read_source
+
+
+@dataclass(frozen=True)
+class Sources:
+    """Where a stage's inputs may come from (the runner builds it under the process lock)."""
+
+    workspace: Path
+    definitions: Definitions
+    lock: lf.Lock
+    states: dict
+    external_dir: Path | None
+    sha: Callable[[Path], str]
+
+
+def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
+    """Inputs, deps and seals of stage ``s``; every seal found for a file is checked."""
+    states, records = src.states, src.lock.outputs()
+    recorded_ok = {a for a, (prod, _) in records.items() if states.get(prod) and states[prod].state == "done"}
+    external = {a for a, (_, o) in records.items() if o.seal == EXTERNAL_RESULTS}
+    reader = Reader(stage=s.name, reads_labels=tuple(s.reads_labels), unseals=tuple(s.unseals),
+                    input_artifacts=tuple(s.inputs))
+    unknown = sorted(set(overrides) - {i.split(".", 1)[1] for i in s.inputs})
+    if unknown:
+        raise ConfigError(f"stage '{s.name}' has no input named {', '.join(unknown)} "
+                          f"(inputs: {', '.join(i.split('.', 1)[1] for i in s.inputs) or 'none'})")
+    ext = src.external_dir
+    inputs, deps, seals = {}, [], []
+    for a in s.inputs:
+        local = a.split(".", 1)[1]
+        kind = src.definitions.producer(a).output(local).kind
+        if local in overrides:
+            obj, found, dep = _read_handed(src, Path(overrides[local]), kind, a, records)
+        elif ext is not None:
+            obj, found, dep = _read_source(ext, local, records)
+        else:
+            obj, found, dep = _read_recorded(src, a, kind, records, states)
+        for seal in found:
+            check_read(reader, seal, recorded_ok, external)
+        if not isinstance(obj, pa.Table if kind == "table" else dict):
+            raise ConfigError(f"input '{local}' of stage '{s.name}' must be a {kind}")
+        inputs[local] = obj
+        deps.append(dep)
+        seals.extend(found)
+    paths = [d.path for d in deps]
+    if len(set(paths)) != len(paths):
+        raise ConfigError(f"stage '{s.name}': the same file was given for two inputs")
+    return inputs, deps, seals
+
+def _read_recorded(src: Sources, a: str, kind: str, records, states):
+    producer = a.split(".", 1)[0]
+    st = states[producer]
+    if st.state == "missing":
+        raise StaleError(f"input {a} does not exist yet: run `wingopt run {producer}` first")
+    if st.state == "tampered":
+        raise TamperError(f"input {a} cannot be used: stage '{producer}' {st.reason}")
+    if st.state == "stale":
+        raise StaleError(f"input {a} is stale ({st.reason}): run `wingopt run {producer}` first")
+    _, rec = records[a]
+    path = src.workspace / rec.path
+    obj, embedded, content = store.read_artifact(path, kind)
+    if src.sha(path) != rec.sha256 or content != rec.content_hash:
+        raise TamperError(f"input {rec.path} changed while being read")
+    if embedded is None or embedded.as_meta() != rec.as_seal().as_meta():
+        raise TamperError(f"input {rec.path}: the seal in the file differs from the lock's record")
+    return obj, [rec.as_seal()], lf.Dep(path=rec.path, sha256=rec.sha256, size=rec.size,
+                                        content_hash=rec.content_hash, artifact=a)
+
+def _matches(records, sha: str, content: str | None) -> list[lf.Out]:
+    return [o for _, o in records.values() if o.sha256 == sha or (content is not None and o.content_hash == content)]
+
+def _read_handed(src: Sources, path: Path, kind: str, a: str, records):
+    """A file handed by path. Every seal that speaks for it is checked: those of the
+    lock's artifacts with its sha256 or content hash, and its embedded one."""
+    if not path.is_file():
+        raise ConfigError(f"input file not found: {path}")
+    sha = sha256_file(path)
+    by_sha = _matches(records, sha, None)
+    # a recognised file is read as what it is, so its seal is judged before its kind
+    obj, embedded, content = store.read_artifact(path, by_sha[0].kind if by_sha else kind)
+    found = [o.as_seal() for o in _matches(records, sha, content)]
+    if embedded is not None:
+        found.append(embedded)
+    if not found:
+        raise SealError(RULE_UNRECORDED, f"input {path} is not an artifact of this workspace and carries no seal; "
+                                          "external data enters a study through `ingest` only")
+    others = sorted({x.artifact for x in found} - {a})
+    if others and not any(x.seal != "open" for x in found):
+        raise ConfigError(f"input {path} is {others[0]}, not {a}")
+    try:
+        rel = path.resolve().relative_to(src.workspace.resolve()).as_posix()
+    except ValueError:
+        rel = path.resolve().as_posix()
+    return obj, found, lf.Dep(path=rel, sha256=sha, size=path.stat().st_size, content_hash=content, artifact=a)
+
+def _read_source(folder: Path, local: str, records):
+    """An external solver's table: open, labels ``all``, unless its bytes, content or
+    embedded seal say it is something this study has sealed."""
+    table, path, embedded = read_source(folder, local)
+    sha = sha256_file(path)
+    content = store.table_content_hash(table)
+    found = [Seal(artifact=f"source:{local}", labels=("all",))]
+    found += [o.as_seal() for o in _matches(records, sha, content)]
+    if embedded is not None:
+        found.append(embedded)
+    return table, found, lf.Dep(path=path.as_posix(), sha256=sha, size=path.stat().st_size,
+                                content_hash=content, artifact=f"source:{local}")
