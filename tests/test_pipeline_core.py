@@ -13,8 +13,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from wingopt.pipeline import (ConfigError, Definitions, LockfileError, Runner, SealError, StaleError, TamperError,
-                              WorkspaceBusy, load_preset, partition_sizes)
+from wingopt.pipeline import (ConfigError, Definitions, LockfileError, PipelineError, Runner, SealError, StaleError,
+                              TamperError, WorkspaceBusy, load_preset, partition_sizes)
 from wingopt.pipeline import seals
 from wingopt.pipeline.hashing import json_content_hash, sha256_file, table_content_hash
 from wingopt.pipeline.proclock import PROCESS_LOCK_NAME, WorkspaceLock
@@ -28,7 +28,8 @@ T0 = 1_800_000_000.0  # 2027-01-15T08:00:00Z: a fixed clock makes the lock byte-
 # depend on the pyarrow version (its name is in the footer) and are checked against the
 # files themselves; everything else, content hashes included, is pinned.
 EXPECTED_LOCK = {'schema_version': 1,
-                 'stages': {'alpha': {'deps': [],
+                 'stages': {'alpha': {'definition_hash': 'b631cd12b809cc172ed5734c412fbebd0e6944ffccc7e666762cf9bb3aae4dd2',
+                                      'deps': [],
                                       'finished': '2027-01-15T08:00:00.000Z',
                                       'outs': [{'ancestry': [],
                                                 'artifact': 'alpha.metrics',
@@ -56,7 +57,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                       'resources': {},
                                       'stage': 'alpha',
                                       'started': '2027-01-15T08:00:00.000Z'},
-                            'beta': {'deps': [{'artifact': 'alpha.numbers',
+                            'beta': {'definition_hash': 'b768bc2f0d8bdc6aa467b37a0ba9f04e74864fc7ab8a4abaf2a933985fa27dd2',
+                                     'deps': [{'artifact': 'alpha.numbers',
                                                'content_hash': 'ac6354c4e7ba33303d2512482fc100bcb1b5b14fee375f3c03b2838084d59dbe',
                                                'path': 'artifacts/alpha/numbers.parquet',
                                                'sha256': '<file>',
@@ -108,7 +110,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                      'resources': {},
                                      'stage': 'beta',
                                      'started': '2027-01-15T08:00:00.000Z'},
-                            'gamma': {'deps': [{'artifact': 'beta.train_labels',
+                            'gamma': {'definition_hash': '9ee6ce818fc00dce44c309552ad4133ac9ef7ef606a8b9049646c7064f974541',
+                                      'deps': [{'artifact': 'beta.train_labels',
                                                 'content_hash': 'b1e5019186dd9a96dfcad7c3efd97c2b7ef39a44672a20c5c8945b890a6ab8a5',
                                                 'path': 'artifacts/beta/train_labels.parquet',
                                                 'sha256': '<file>',
@@ -410,7 +413,7 @@ def test_changed_seal_in_the_definitions_makes_the_stage_stale(tmp_path):
     r = Runner(tmp_path, preset="smoke", overrides=["study.seed=3"],
                definitions=Definitions.model_validate({"stages": stricter}), clock=lambda: T0)
     st = r.states()
-    assert st["beta"].state == "stale" and "beta.train_labels" in st["beta"].reason
+    assert st["beta"].state == "stale" and "definition in stages.toml changed" in st["beta"].reason
     assert st["gamma"].state == "stale"
 
 
@@ -465,3 +468,104 @@ def test_second_process_holding_the_workspace_refuses_a_run(tmp_path):
         proc.kill()
         proc.wait()
     assert runner(tmp_path).run("alpha").ran  # the kernel released the dead holder's lock
+
+
+def test_forged_seal_on_a_handed_file_grants_nothing(tmp_path):
+    run_base(tmp_path)
+    secret = pq.read_table(tmp_path / "artifacts/beta/secret.parquet")
+    forged = secret.select(secret.column_names[::-1]).replace_schema_metadata(
+        {b"wingopt": json.dumps({"artifact": "beta.train_labels", "seal": "open", "labels": ["train"],
+                                 "unseal": None, "ancestry": []}).encode()})
+    pq.write_table(forged, tmp_path / "forged.parquet")
+    with pytest.raises(SealError, match=seals.RULE_UNRECORDED):
+        runner(tmp_path).run("gamma", {"train_labels": tmp_path / "forged.parquet"})
+
+
+def test_malformed_embedded_seal_is_a_one_line_error(tmp_path):
+    run_base(tmp_path)
+    for meta in (b"{not json", json.dumps({"artifact": "x", "seal": "open", "labels": 5}).encode(),
+                 json.dumps({"artifact": "x", "seal": "sealed"}).encode()):
+        pq.write_table(pa.table({"y": [1.0]}).replace_schema_metadata({b"wingopt": meta}), tmp_path / "m.parquet")
+        with pytest.raises(PipelineError, match="embedded seal") as exc:
+            runner(tmp_path).run("gamma", {"train_labels": tmp_path / "m.parquet"})
+        assert "\n" not in str(exc.value)
+
+
+@pytest.mark.parametrize("edit", ["open the seal", "delete the entry"])
+def test_editing_the_lock_does_not_lift_the_verify_freeze(tmp_path, edit):
+    verify = ps.stage("verify", "verify", inputs=["gamma.model"], reads_labels=["train"],
+                      outputs=[{"name": "results", "kind": "table", "seal": "external-results"}])
+    run_base(tmp_path)
+    assert runner(tmp_path, verify).run("verify").ran
+    path = tmp_path / "wingopt.lock"
+    lock = json.loads(path.read_text())
+    if edit == "open the seal":
+        lock["stages"]["verify"]["outs"][0]["seal"] = "open"
+    else:
+        del lock["stages"]["verify"]
+    path.write_text(json.dumps(lock))
+    with pytest.raises(SealError, match=seals.RULE_AFTER_VERIFY):
+        runner(tmp_path, verify, overrides=["study.seed=4"]).run("alpha")
+
+
+def test_changed_function_or_access_in_the_definitions_makes_the_stage_stale(tmp_path):
+    run_base(tmp_path)
+    for change in ({"function": "pipeline_stages:peek"}, {"reads_labels": ["train", "validation"]}):
+        defs = [dict(s) for s in ps.BASE]
+        defs[2] = dict(defs[2], **change)
+        r = Runner(tmp_path, preset="smoke", overrides=["study.seed=3"],
+                   definitions=Definitions.model_validate({"stages": defs}), clock=lambda: T0)
+        assert r.states()["gamma"].state == "stale"
+        assert r.states()["beta"].state == "done"
+
+
+@pytest.mark.parametrize("bad, message", [
+    (ps.stage("late", "peek", inputs=["gamma.model"], reads_labels=["all"], outputs=[{"name": "o", "kind": "json"}]),
+     "only stages up to the partitioner"),
+    (ps.stage("again", "peek", inputs=["gamma.model"], declassifies=True, outputs=[{"name": "o", "kind": "json"}]),
+     "only one stage may declassify"),
+])
+def test_definitions_refuse_reading_everything_after_the_partitioner(bad, message):
+    with pytest.raises(ValueError, match=message):
+        Definitions.model_validate({"stages": ps.BASE + [bad]})
+
+
+def test_definitions_refuse_an_unseal_condition_that_comes_first():
+    defs = [dict(s) for s in ps.BASE]
+    defs[1] = dict(defs[1], outputs=[dict(o) for o in defs[1]["outputs"]])
+    defs[1]["outputs"][1]["unseal"] = "after:alpha.metrics"
+    with pytest.raises(ValueError, match="not made after it"):
+        Definitions.model_validate({"stages": defs})
+
+
+def test_a_crash_while_writing_outputs_leaves_the_stage_missing_and_a_rerun_recovers(tmp_path, monkeypatch):
+    from wingopt.pipeline import store
+
+    run_base(tmp_path)
+    real = store.write_table
+    calls = []
+
+    def crash_on_second(table, path, seal):
+        calls.append(path)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # as Ctrl-C between two outputs
+        return real(table, path, seal)
+
+    monkeypatch.setattr(store, "write_table", crash_on_second)
+    with pytest.raises(KeyboardInterrupt):
+        runner(tmp_path).run("beta", force=True)
+    monkeypatch.setattr(store, "write_table", real)
+    st = runner(tmp_path).states()
+    assert st["beta"].state == "missing" and st["gamma"].state == "stale"
+    assert [x.ran for x in runner(tmp_path).run_all()] == [False, True, False]
+    assert {x.state for x in runner(tmp_path).states().values()} == {"done"}
+
+
+def test_bad_study_record_or_workspace_path_is_refused(tmp_path):
+    (tmp_path / "study.json").write_text(json.dumps({"preset": "smoke", "overrides": [1]}))
+    with pytest.raises(ConfigError, match="not a valid study record"):
+        Runner(tmp_path, definitions=ps.definitions())
+    f = tmp_path / "file"
+    f.write_text("x")
+    with pytest.raises(ConfigError, match="is a file"):
+        Runner(f, definitions=ps.definitions())

@@ -252,9 +252,12 @@ def test_sigkill_during_generate_leaves_nothing_and_rerun_resumes_to_same_hashes
     assert 3 <= finished < 12, finished
     assert not (ws / "artifacts").exists()
     assert not (ws / "wingopt.lock").exists() or "generate" not in json.loads((ws / "wingopt.lock").read_text())["stages"]
+    stray = ws / "cache" / "generate" / ".chunk-50-00099.parquet.abc.tmp"  # as a kill mid-write leaves
+    stray.parent.mkdir(parents=True, exist_ok=True)
+    stray.write_bytes(b"partial")
     res = invoke("run", "generate", "--workspace", ws, "--preset", "smoke", *SMALL,
                  "--set", "execution.executor=inline", "--set", "execution.chunk_size=50")
-    assert not list(ws.rglob(".*.tmp"))
+    assert not stray.exists()
     assert res.exit_code == 0, res.output
     assert f"resuming, {finished} of 12 chunks already solved" in res.output
     assert content_hashes(ws) == content_hashes(ref)
@@ -317,3 +320,16 @@ def test_external_csv_edge_cases(smoke, tmp_path, case):
             assert res.exit_code == 0, res.output
             train = pq.read_table(ws / "artifacts/split/train_features.parquet")
             assert pa.types.is_string(train.column(ID_COLUMN).type)
+
+
+def test_near_copy_of_sealed_labels_as_a_source_is_refused(smoke, copy, tmp_path):
+    """Reordered columns and rows, an added column, CSV: the column fingerprints still match."""
+    src = _ingest_dir(smoke, tmp_path)
+    labels = pq.read_table(smoke / "artifacts/split/id_test_labels.parquet")
+    shuffled = labels.take(np.random.default_rng(0).permutation(labels.num_rows))
+    shuffled = shuffled.select(shuffled.column_names[::-1]).append_column("note", pa.array([1.5] * labels.num_rows))
+    (src / "dynamics.parquet").unlink()
+    pacsv.write_csv(shuffled, src / "dynamics.csv")
+    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    assert res.exit_code == 2 and "sealed-input-undeclared" in res.output and "split.id_test_labels" in res.output, \
+        res.output

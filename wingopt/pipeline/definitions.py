@@ -19,7 +19,8 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from wingopt.pipeline.errors import ConfigError
-from wingopt.pipeline.seals import EXTERNAL_RESULTS, OPEN, SEALED_LABELS
+from wingopt.pipeline.hashing import params_hash
+from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, OPEN, SEALED_LABELS
 
 #: Sealed partitions whose labels no stage may ever declare it reads.
 NEVER_READ = ("hidden",)
@@ -90,6 +91,11 @@ class StageDef(_Strict):
     def artifact(self, output: str) -> str:
         return f"{self.name}.{output}"
 
+    def definition_hash(self) -> str:
+        """Hash of the whole definition: a change of function, inputs, access or seals
+        makes the stage stale."""
+        return params_hash(self.model_dump(mode="json"))
+
     def output(self, name: str) -> OutputDef:
         return next(o for o in self.outputs if o.name == name)
 
@@ -109,6 +115,7 @@ class Definitions(_Strict):
         seen: dict[str, OutputDef] = {}
         labels: dict[str, set[str]] = {}
         names = set()
+        declassifier = None
         for s in self.stages:
             if s.name in names:
                 raise ValueError(f"duplicate stage '{s.name}'")
@@ -118,6 +125,11 @@ class Definitions(_Strict):
                     raise ValueError(f"stage '{s.name}': input '{i}' is not an output of an earlier stage")
                 if seen[i].seal == EXTERNAL_RESULTS:
                     raise ValueError(f"stage '{s.name}': input '{i}' is external results, which no stage reads")
+            if s.declassifies and declassifier:
+                raise ValueError(f"stage '{s.name}': only one stage may declassify ('{declassifier}' does)")
+            if ALL_LABELS in s.reads_labels and declassifier:
+                raise ValueError(f"stage '{s.name}': only stages up to the partitioner '{declassifier}' may read "
+                                 "unpartitioned labels ('all')")
             inherited = set().union(*(labels[i] for i in s.inputs)) if s.inputs else set()
             for o in s.outputs:
                 declared = set(o.labels) if o.labels is not None else inherited
@@ -127,6 +139,19 @@ class Definitions(_Strict):
                                      "declassifying stage (split) may")
                 seen[s.artifact(o.name)] = o
                 labels[s.artifact(o.name)] = declared
+            if s.declassifies:
+                declassifier = s.name
+        # an unseal condition must name an artifact made after the sealed one (one that
+        # the stage defining it later adds is fine: until it exists, the labels stay sealed)
+        order = {st.name: k for k, st in enumerate(self.stages)}
+        for k, st in enumerate(self.stages):
+            for o in st.outputs:
+                if o.unseal and o.unseal.startswith("after:"):
+                    target = o.unseal.removeprefix("after:")
+                    producer = target.split(".", 1)[0]
+                    if producer in order and order[producer] <= k:
+                        raise ValueError(f"stage '{st.name}': output '{o.name}' unseals after {target}, which is "
+                                         "not made after it")
         return self
 
     def get(self, name: str) -> StageDef:

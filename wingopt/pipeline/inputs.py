@@ -8,10 +8,12 @@ an external source folder (open solver output unless it matches something sealed
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 
 from wingopt.pipeline import lockfile as lf
@@ -54,7 +56,7 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
         if local in overrides:
             obj, found, dep = _read_handed(src, Path(overrides[local]), kind, a, records)
         elif ext is not None:
-            obj, found, dep = _read_source(ext, local, records)
+            obj, found, dep = _read_source(src, ext, local, records)
         else:
             obj, found, dep = _read_recorded(src, a, kind, records, states)
         for seal in found:
@@ -68,6 +70,7 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
     if len(set(paths)) != len(paths):
         raise ConfigError(f"stage '{s.name}': the same file was given for two inputs")
     return inputs, deps, seals
+
 
 def _read_recorded(src: Sources, a: str, kind: str, records, states):
     producer = a.split(".", 1)[0]
@@ -88,23 +91,28 @@ def _read_recorded(src: Sources, a: str, kind: str, records, states):
     return obj, [rec.as_seal()], lf.Dep(path=rec.path, sha256=rec.sha256, size=rec.size,
                                         content_hash=rec.content_hash, artifact=a)
 
+
 def _matches(records, sha: str, content: str | None) -> list[lf.Out]:
     return [o for _, o in records.values() if o.sha256 == sha or (content is not None and o.content_hash == content)]
 
+
 def _read_handed(src: Sources, path: Path, kind: str, a: str, records):
-    """A file handed by path. Every seal that speaks for it is checked: those of the
-    lock's artifacts with its sha256 or content hash, and its embedded one."""
+    """A file handed by path. It must be one of this workspace's recorded artifacts (same
+    bytes or same content): an embedded seal alone could be forged, so it may only add
+    restrictions. Every seal that speaks for the file is checked, and it must be the
+    declared artifact."""
     if not path.is_file():
         raise ConfigError(f"input file not found: {path}")
     sha = sha256_file(path)
     by_sha = _matches(records, sha, None)
     # a recognised file is read as what it is, so its seal is judged before its kind
     obj, embedded, content = store.read_artifact(path, by_sha[0].kind if by_sha else kind)
-    found = [o.as_seal() for o in _matches(records, sha, content)]
-    if embedded is not None:
-        found.append(embedded)
-    if not found:
-        raise SealError(RULE_UNRECORDED, f"input {path} is not an artifact of this workspace and carries no seal; "
+    known = _matches(records, sha, content)
+    found = [o.as_seal() for o in known] + ([embedded] if embedded is not None else [])
+    if not known:
+        if embedded is not None:  # a sealed copy is refused by its seal's own rule first
+            _refuse_if_sealed(src, embedded)
+        raise SealError(RULE_UNRECORDED, f"input {path} is not an artifact recorded in this workspace; "
                                           "external data enters a study through `ingest` only")
     others = sorted({x.artifact for x in found} - {a})
     if others and not any(x.seal != "open" for x in found):
@@ -115,9 +123,15 @@ def _read_handed(src: Sources, path: Path, kind: str, a: str, records):
         rel = path.resolve().as_posix()
     return obj, found, lf.Dep(path=rel, sha256=sha, size=path.stat().st_size, content_hash=content, artifact=a)
 
-def _read_source(folder: Path, local: str, records):
-    """An external solver's table: open, labels ``all``, unless its bytes, content or
-    embedded seal say it is something this study has sealed."""
+
+def _refuse_if_sealed(src: Sources, seal: Seal) -> None:
+    if seal.seal != "open":
+        check_read(Reader(stage="(handed file)", reads_labels=(), unseals=(), input_artifacts=()), seal, (), ())
+
+
+def _read_source(src: Sources, folder: Path, local: str, records):
+    """An external solver's table: open, labels ``all``, unless its bytes, content,
+    embedded seal or any float column says it holds something this study has sealed."""
     table, path, embedded = read_source(folder, local)
     sha = sha256_file(path)
     content = store.table_content_hash(table)
@@ -125,5 +139,31 @@ def _read_source(folder: Path, local: str, records):
     found += [o.as_seal() for o in _matches(records, sha, content)]
     if embedded is not None:
         found.append(embedded)
+    sealed = _sealed_fingerprints(src)
+    found += [sealed[fp] for fp in column_fingerprints(table).values() if fp in sealed]
     return table, found, lf.Dep(path=path.as_posix(), sha256=sha, size=path.stat().st_size,
                                 content_hash=content, artifact=f"source:{local}")
+
+
+def column_fingerprints(table: pa.Table) -> dict[str, str]:
+    """Order-free hash of each float column's values: it survives reordered rows and
+    columns, added columns and a CSV round trip (not dropped or altered rows)."""
+    out = {}
+    for name, col in zip(table.column_names, table.columns):
+        if pa.types.is_floating(col.type) and len(col) and not col.null_count:
+            v = np.sort(np.asarray(col.to_numpy(), dtype="<f8"))
+            out[name] = hashlib.sha256(np.where(v == 0.0, 0.0, v).tobytes()).hexdigest()
+    return out
+
+
+def _sealed_fingerprints(src: Sources) -> dict[str, Seal]:
+    """Fingerprint -> seal, for every float column of this workspace's sealed tables."""
+    out = {}
+    for o in src.lock.outputs().values():
+        rec = o[1]
+        path = src.workspace / rec.path
+        if rec.seal != "open" and rec.kind == "table" and path.is_file():
+            table, _, _ = store.read_table(path)
+            for fp in column_fingerprints(table.drop_columns([c for c in table.column_names if c == "case_id"])).values():
+                out[fp] = rec.as_seal()
+    return out

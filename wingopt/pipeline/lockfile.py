@@ -59,7 +59,9 @@ class Out(Dep):
 
 class Entry(_Strict):
     stage: str
-    params: dict
+    #: hash of the stage's definition in stages.toml (function, inputs, access, seals)
+    definition_hash: str = Field(pattern=_HEX64)
+    params: dict[str, dict]
     params_hash: str = Field(pattern=_HEX64)
     resources: dict = {}
     package_version: str

@@ -131,14 +131,20 @@ class Runner:
         return item
 
     def _recorded_study(self) -> dict:
+        if self.workspace.exists() and not self.workspace.is_dir():
+            raise ConfigError(f"workspace {self.workspace} is a file, not a folder")
         path = self.workspace / STUDY_NAME
         if not path.is_file():
             return {}
         try:
             data = json.loads(path.read_text(encoding="utf-8"))
         except ValueError:
-            raise ConfigError(f"{path} is not valid JSON; delete it or pass --preset") from None
-        return data if isinstance(data, dict) else {}
+            data = None
+        ok = isinstance(data, dict) and isinstance(data.get("preset", ""), str) and \
+            isinstance(data.get("overrides", []), list) and all(isinstance(x, str) for x in data.get("overrides", []))
+        if not ok:
+            raise ConfigError(f"{path} is not a valid study record; delete it or pass --preset")
+        return data
 
     def _record_study(self) -> None:
         text = canonical_json({"preset": self.preset_name, "overrides": self.overrides})
@@ -218,13 +224,10 @@ class Runner:
                 return StageState(s.name, "tampered", f"output {o.path} was modified after it was recorded", e)
             if not self._seal_matches(p, o):
                 return StageState(s.name, "tampered", f"the lock's seal of {o.path} differs from the file's", e)
-        if {o.artifact for o in e.outs} != {s.artifact(o.name) for o in s.outputs}:
-            return StageState(s.name, "stale", "its declared outputs changed", e)
-        for o in e.outs:
-            d = s.output(o.artifact.split(".", 1)[1])
-            if (o.kind, o.seal, o.unseal) != (d.kind, d.seal, d.unseal) or \
-                    (d.labels is not None and sorted(d.labels) != o.labels):
-                return StageState(s.name, "stale", f"the declared kind or seal of {o.artifact} changed", e)
+        if e.definition_hash != s.definition_hash():
+            return StageState(s.name, "stale", "its definition in stages.toml changed", e)
+        if e.package_version != __version__:
+            return StageState(s.name, "stale", f"wingopt {e.package_version} made it; this is {__version__}", e)
         if params_hash(self.params(s)) != e.params_hash:
             changed = sorted(f"{sec}.{k}" for sec, vals in self.params(s).items() for k, v in vals.items()
                              if e.params.get(sec, {}).get(k, object()) != v)
@@ -249,8 +252,8 @@ class Runner:
                 return StageState(s.name, "stale", f"upstream stage '{producer}' is "
                                   f"{up.state if up else 'missing'}", e)
             rec = records.get(a)
-            if rec is None or rec[1].sha256 != d.sha256:
-                return StageState(s.name, "stale", f"input {a} was rewritten since this stage ran", e)
+            if rec is None or rec[1].content_hash != d.content_hash:
+                return StageState(s.name, "stale", f"input {a} changed since this stage ran", e)
         return StageState(s.name, "done", "", e)
 
     # --------------------------------------------------------------------- runs
@@ -262,7 +265,8 @@ class Runner:
         results = []
         with WorkspaceLock(self.workspace) as wl:
             self._begin(wl)
-            tampered = [st for st in self.states().values() if st.state == "tampered"]
+            needed = {s.name for s in self.needed()}
+            tampered = [st for st in self.states().values() if st.state == "tampered" and st.name in needed]
             if tampered:
                 st = tampered[0]
                 raise TamperError(f"stage '{st.name}': {st.reason}; `wingopt lock check` lists every mismatch, "
@@ -302,7 +306,8 @@ class Runner:
         started = self.clock()
         inputs, deps, seals = load_inputs(s, Sources(self.workspace, self.definitions, lock, self.states(lock),
                                                      self._external_dir(s), self._sha), dict(input_paths or {}))
-        cache = ChunkCache(self.workspace / "cache" / s.name / phash[:16])
+        # chunks of another wingopt version are not reused: the code that made them differs
+        cache = ChunkCache(self.workspace / "cache" / s.name / params_hash({"p": phash, "v": __version__})[:16])
         ex = resources.get("execution", {})
         ctx = Context(stage=s.name, params=params, resources=resources, cache=cache,
                       executor=Executor(ex.get("executor", "inline"), ex.get("workers", 1), ex.get("dask_scheduler", "")),
@@ -316,7 +321,7 @@ class Runner:
             lock = lf.Lock(stages={k: v for k, v in lock.stages.items() if k != s.name})
             lf.save(self.workspace, lock)
         outs = self._write_outputs(s, outputs, seals, started, seconds)
-        entry = lf.Entry(stage=s.name, params=params, params_hash=phash, resources=resources,
+        entry = lf.Entry(stage=s.name, definition_hash=s.definition_hash(), params=params, params_hash=phash, resources=resources,
                          package_version=__version__, deps=sorted(deps, key=lambda d: d.path),
                          outs=sorted(outs, key=lambda o: o.path), started=_utc(started), finished=_utc(self.clock()))
         lf.save(self.workspace, lock.with_entry(entry))
@@ -326,8 +331,15 @@ class Runner:
         return RunResult(s.name, True, f"done in {seconds:.1f} s", seconds, [o.path for o in outs])
 
     def _refuse_after_verify(self, s: StageDef, lock: lf.Lock) -> None:
-        for producer, e in lock.stages.items():
-            if any(o.seal == EXTERNAL_RESULTS for o in e.outs):
+        """Judged from the definitions and the files, not only the lock: editing or
+        deleting a lock entry does not lift the freeze."""
+        for v in self.definitions.stages:
+            outs = [o for o in v.outputs if o.seal == EXTERNAL_RESULTS]
+            if not outs:
+                continue
+            producer = v.name
+            written = producer in lock.stages or any(self._path(producer, o).exists() for o in outs)
+            if written:
                 if s.name == producer or s.name in self.definitions.ancestors(producer):
                     raise SealError(RULE_AFTER_VERIFY, f"stage '{s.name}' may not run again: '{producer}' has "
                                                        "written external verification results for this study; "

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import re
 from pathlib import Path
 
@@ -35,7 +34,7 @@ def read_source(folder: Path, name: str) -> tuple[pa.Table, Path]:
     except (pa.ArrowInvalid, OSError) as exc:
         raise ConfigError(f"source {path} cannot be read ({str(exc).splitlines()[0]})") from None
     meta = table.schema.metadata or {}
-    embedded = seal_from_meta(json.loads(meta[META_KEY]), path) if META_KEY in meta else None
+    embedded = seal_from_meta(meta.get(META_KEY), path)
     table = table.replace_schema_metadata(None)
     if path.suffix == ".csv" and ID_COLUMN in table.column_names:
         table = _integer_ids(table)
@@ -44,7 +43,8 @@ def read_source(folder: Path, name: str) -> tuple[pa.Table, Path]:
 
 def _integer_ids(table: pa.Table) -> pa.Table:
     ids = table.column(ID_COLUMN).to_pylist()
-    if ids and all(isinstance(i, str) and re.fullmatch(r"-?(0|[1-9][0-9]*)", i) for i in ids):
+    # plain decimal integers that fit int64 become integers; anything else stays text
+    if ids and all(isinstance(i, str) and re.fullmatch(r"-?(0|[1-9][0-9]{0,17})", i) for i in ids):
         i = table.column_names.index(ID_COLUMN)
         table = table.set_column(i, ID_COLUMN, pa.array([int(v) for v in ids], type=pa.int64()))
     return table

@@ -112,13 +112,28 @@ def describe(path: Path, content_hash: str, root: Path) -> Written:
 
 
 def seal_from_meta(meta, where: Path) -> Seal | None:
-    if not meta:
+    """The seal embedded in an artifact (JSON text, bytes or a parsed dict); None if absent.
+
+    A malformed seal is refused: an artifact that claims a seal must state it exactly.
+    """
+    if meta is None:
         return None
-    if not isinstance(meta, dict) or meta.get("seal") not in SEAL_CLASSES:
-        raise PipelineError(f"artifact {where}: its embedded seal is not one wingopt knows ({meta!r:.80})")
-    return Seal(artifact=str(meta.get("artifact", "?")), seal=str(meta.get("seal", "open")),
-                labels=tuple(meta.get("labels") or ()), unseal=meta.get("unseal"),
-                ancestry=tuple(meta.get("ancestry") or ()))
+    if isinstance(meta, bytes | str):
+        try:
+            meta = json.loads(meta)
+        except (ValueError, UnicodeDecodeError):
+            raise PipelineError(f"artifact {where}: its embedded seal is not valid JSON") from None
+
+    def strings(key):
+        v = meta.get(key) or []
+        return isinstance(v, list) and all(isinstance(x, str) for x in v)
+
+    ok = (isinstance(meta, dict) and meta.get("seal") in SEAL_CLASSES and isinstance(meta.get("artifact"), str)
+          and strings("labels") and strings("ancestry") and isinstance(meta.get("unseal"), str | None))
+    if not ok:
+        raise PipelineError(f"artifact {where}: its embedded seal is not one wingopt knows ({str(meta):.80})")
+    return Seal(artifact=meta["artifact"], seal=meta["seal"], labels=tuple(meta.get("labels") or ()),
+                unseal=meta.get("unseal"), ancestry=tuple(meta.get("ancestry") or ()))
 
 
 def read_table(path: Path) -> tuple[pa.Table, Seal | None, str]:
@@ -128,7 +143,7 @@ def read_table(path: Path) -> tuple[pa.Table, Seal | None, str]:
     except (pa.ArrowInvalid, OSError) as exc:
         raise PipelineError(f"artifact {path}: cannot be read as Parquet ({str(exc).splitlines()[0]})") from None
     meta = table.schema.metadata or {}
-    seal = seal_from_meta(json.loads(meta[META_KEY]), path) if META_KEY in meta else None
+    seal = seal_from_meta(meta.get(META_KEY), path)
     table = table.replace_schema_metadata(None)
     return table, seal, table_content_hash(table)
 
@@ -155,5 +170,5 @@ def read_seal(path: Path, kind: str) -> Seal | None:
             meta = pq.read_schema(path).metadata or {}
         except (pa.ArrowInvalid, OSError):
             return None
-        return seal_from_meta(json.loads(meta[META_KEY]), path) if META_KEY in meta else None
+        return seal_from_meta(meta.get(META_KEY), path)
     return read_json(path)[1]
