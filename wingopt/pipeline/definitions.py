@@ -18,7 +18,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
-from wingopt.pipeline.errors import ConfigError
+from wingopt.pipeline.errors import ConfigError, first_error
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, OPEN, SEALED_LABELS
 
@@ -187,7 +187,7 @@ def load_definitions(path: Path | None = None) -> Definitions:
     except (OSError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"stage definitions {path}: {exc}") from None
     except ValidationError as exc:
-        raise ConfigError(f"stage definitions {path}: {_first_error(exc)}") from None
+        raise ConfigError(f"stage definitions {path}: {first_error(exc)}") from None
 
 
 # ---------------------------------------------------------------------------- presets
@@ -242,12 +242,6 @@ PRESETS = ("smoke", "quick", "paper")
 DEFAULT_PRESET = "quick"
 
 
-def _first_error(exc: ValidationError) -> str:
-    e = exc.errors()[0]
-    where = ".".join(str(p) for p in e["loc"])
-    return f"'{where}': {e['msg']}" if where else e["msg"]
-
-
 def parse_override(item: str) -> tuple[str, str, object]:
     """``section.key=value`` -> (section, key, value); the value is read as JSON if it parses."""
     if "=" not in item:
@@ -294,7 +288,7 @@ def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
     try:
         return Preset.model_validate(raw)
     except ValidationError as exc:
-        raise ConfigError(f"preset '{name}': {_first_error(exc)}") from None
+        raise ConfigError(f"preset '{name}': {first_error(exc)}") from None
 
 
 # ---------------------------------------------------------------------- partitions

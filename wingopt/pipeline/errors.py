@@ -46,3 +46,10 @@ class StageFailed(PipelineError):
     def __init__(self, message: str, report: list[str] | None = None):
         super().__init__(message)
         self.report = list(report or [])
+
+
+def first_error(exc) -> str:
+    """A pydantic ValidationError as one line: ``'where.it.is': what is wrong``."""
+    e = exc.errors()[0]
+    where = ".".join(str(p) for p in e["loc"])
+    return f"'{where}': {e['msg']}" if where else e["msg"]

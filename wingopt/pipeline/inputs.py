@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 
 import numpy as np
@@ -20,7 +21,6 @@ from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, StageDef
 from wingopt.pipeline.errors import ConfigError, SealError, StaleError, TamperError
-from wingopt.pipeline.hashing import sha256_file
 from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_UNRECORDED, Reader, Seal, check_read
 from wingopt.pipeline.sources import read_source
 
@@ -35,6 +35,19 @@ class Sources:
     states: dict
     external_dir: Path | None
     sha: Callable[[Path], str]
+
+    @cached_property
+    def sealed_fingerprints(self) -> dict[str, Seal]:
+        """Fingerprint -> seal, for every float column of this workspace's sealed tables
+        (read once per stage run, however many source tables are checked)."""
+        out = {}
+        for _, rec in self.lock.outputs().values():
+            path = self.workspace / rec.path
+            if rec.seal != "open" and rec.kind == "table" and path.is_file():
+                table, _, _ = store.read_table(path)
+                for fp in column_fingerprints(table.drop_columns([c for c in table.column_names if c == "case_id"])).values():
+                    out[fp] = rec.as_seal()
+        return out
 
 
 def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
@@ -103,7 +116,7 @@ def _read_handed(src: Sources, path: Path, kind: str, a: str, records):
     declared artifact."""
     if not path.is_file():
         raise ConfigError(f"input file not found: {path}")
-    sha = sha256_file(path)
+    sha = src.sha(path)
     by_sha = _matches(records, sha, None)
     # a recognised file is read as what it is, so its seal is judged before its kind
     obj, embedded, content = store.read_artifact(path, by_sha[0].kind if by_sha else kind)
@@ -111,7 +124,7 @@ def _read_handed(src: Sources, path: Path, kind: str, a: str, records):
     found = [o.as_seal() for o in known] + ([embedded] if embedded is not None else [])
     if not known:
         if embedded is not None:  # a sealed copy is refused by its seal's own rule first
-            _refuse_if_sealed(src, embedded)
+            _refuse_if_sealed(embedded)
         raise SealError(RULE_UNRECORDED, f"input {path} is not an artifact recorded in this workspace; "
                                           "external data enters a study through `ingest` only")
     others = sorted({x.artifact for x in found} - {a})
@@ -124,7 +137,7 @@ def _read_handed(src: Sources, path: Path, kind: str, a: str, records):
     return obj, found, lf.Dep(path=rel, sha256=sha, size=path.stat().st_size, content_hash=content, artifact=a)
 
 
-def _refuse_if_sealed(src: Sources, seal: Seal) -> None:
+def _refuse_if_sealed(seal: Seal) -> None:
     if seal.seal != "open":
         check_read(Reader(stage="(handed file)", reads_labels=(), unseals=(), input_artifacts=()), seal, (), ())
 
@@ -133,13 +146,13 @@ def _read_source(src: Sources, folder: Path, local: str, records):
     """An external solver's table: open, labels ``all``, unless its bytes, content,
     embedded seal or any float column says it holds something this study has sealed."""
     table, path, embedded = read_source(folder, local)
-    sha = sha256_file(path)
+    sha = src.sha(path)
     content = store.table_content_hash(table)
     found = [Seal(artifact=f"source:{local}", labels=("all",))]
     found += [o.as_seal() for o in _matches(records, sha, content)]
     if embedded is not None:
         found.append(embedded)
-    sealed = _sealed_fingerprints(src)
+    sealed = src.sealed_fingerprints
     found += [sealed[fp] for fp in column_fingerprints(table).values() if fp in sealed]
     return table, found, lf.Dep(path=path.as_posix(), sha256=sha, size=path.stat().st_size,
                                 content_hash=content, artifact=f"source:{local}")
@@ -153,17 +166,4 @@ def column_fingerprints(table: pa.Table) -> dict[str, str]:
         if pa.types.is_floating(col.type) and len(col) and not col.null_count:
             v = np.sort(np.asarray(col.to_numpy(), dtype="<f8"))
             out[name] = hashlib.sha256(np.where(v == 0.0, 0.0, v).tobytes()).hexdigest()
-    return out
-
-
-def _sealed_fingerprints(src: Sources) -> dict[str, Seal]:
-    """Fingerprint -> seal, for every float column of this workspace's sealed tables."""
-    out = {}
-    for o in src.lock.outputs().values():
-        rec = o[1]
-        path = src.workspace / rec.path
-        if rec.seal != "open" and rec.kind == "table" and path.is_file():
-            table, _, _ = store.read_table(path)
-            for fp in column_fingerprints(table.drop_columns([c for c in table.column_names if c == "case_id"])).values():
-                out[fp] = rec.as_seal()
     return out

@@ -15,7 +15,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from wingopt.pipeline.errors import LockfileError
+from wingopt.pipeline.errors import LockfileError, first_error
 from wingopt.pipeline.hashing import canonical_json, params_hash
 from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 from wingopt.pipeline.store import write_text_atomic
@@ -121,9 +121,7 @@ def load_file(path: Path) -> Lock:
     try:
         return Lock.model_validate_json(path.read_text(encoding="utf-8"))
     except ValidationError as exc:
-        first = exc.errors()[0]
-        where = ".".join(str(p) for p in first["loc"])
-        raise LockfileError(f"lockfile {path} is invalid at '{where}': {first['msg']}") from None
+        raise LockfileError(f"lockfile {path} is invalid at {first_error(exc)}") from None
     except (OSError, ValueError) as exc:
         raise LockfileError(f"lockfile {path} cannot be read: {str(exc).splitlines()[0]}") from None
 

@@ -62,9 +62,6 @@ class ChunkCache:
     def put(self, key: str, table: pa.Table) -> None:
         store.atomic_write(self.folder / f"{key}.parquet", lambda tmp: pq.write_table(table, tmp, **store.PARQUET_OPTIONS))
 
-    def clear(self) -> None:
-        shutil.rmtree(self.folder, ignore_errors=True)
-
 
 @dataclass
 class Context:
@@ -201,6 +198,18 @@ class Runner:
             self._memo[key] = sha256_file(path)
         return self._memo[key]
 
+    def _out_problem(self, o: lf.Out) -> str | None:
+        """``missing``, ``modified`` or ``seal`` when a recorded output no longer matches
+        the lock (its file, its bytes, its embedded seal); None when it does."""
+        p = self.workspace / o.path
+        if not p.is_file():
+            return "missing"
+        if p.stat().st_size != o.size or self._sha(p) != o.sha256:
+            return "modified"
+        if not self._seal_matches(p, o):
+            return "seal"
+        return None
+
     def _path(self, stage: str, output) -> Path:
         return self.workspace / "artifacts" / stage / f"{output.name}{EXTENSION[output.kind]}"
 
@@ -216,20 +225,19 @@ class Runner:
         e = lock.stages.get(s.name)
         if e is None:
             return StageState(s.name, "missing", "never run")
+        reasons = {"missing": "output {} is missing", "modified": "output {} was modified after it was recorded",
+                   "seal": "the lock's seal of {} differs from the file's"}
         for o in e.outs:
-            p = self.workspace / o.path
-            if not p.is_file():
-                return StageState(s.name, "tampered", f"output {o.path} is missing", e)
-            if p.stat().st_size != o.size or self._sha(p) != o.sha256:
-                return StageState(s.name, "tampered", f"output {o.path} was modified after it was recorded", e)
-            if not self._seal_matches(p, o):
-                return StageState(s.name, "tampered", f"the lock's seal of {o.path} differs from the file's", e)
+            problem = self._out_problem(o)
+            if problem:
+                return StageState(s.name, "tampered", reasons[problem].format(o.path), e)
         if e.definition_hash != s.definition_hash():
             return StageState(s.name, "stale", "its definition in stages.toml changed", e)
         if e.package_version != __version__:
             return StageState(s.name, "stale", f"wingopt {e.package_version} made it; this is {__version__}", e)
-        if params_hash(self.params(s)) != e.params_hash:
-            changed = sorted(f"{sec}.{k}" for sec, vals in self.params(s).items() for k, v in vals.items()
+        params = self.params(s)
+        if params_hash(params) != e.params_hash:
+            changed = sorted(f"{sec}.{k}" for sec, vals in params.items() for k, v in vals.items()
                              if e.params.get(sec, {}).get(k, object()) != v)
             return StageState(s.name, "stale", "parameters changed: " + (", ".join(changed) or "sections"), e)
         wanted = self.input_ids(s)
@@ -265,13 +273,14 @@ class Runner:
         results = []
         with WorkspaceLock(self.workspace) as wl:
             self._begin(wl)
-            needed = {s.name for s in self.needed()}
-            tampered = [st for st in self.states().values() if st.state == "tampered" and st.name in needed]
+            needed = self.needed()
+            names = {s.name for s in needed}
+            tampered = [st for st in self.states().values() if st.state == "tampered" and st.name in names]
             if tampered:
                 st = tampered[0]
                 raise TamperError(f"stage '{st.name}': {st.reason}; `wingopt lock check` lists every mismatch, "
                                   f"`wingopt run {st.name}` redoes the stage")
-            for s in self.needed():
+            for s in needed:
                 if self.states()[s.name].state == "done":
                     results.append(RunResult(s.name, False, "up to date"))
                     continue
@@ -391,15 +400,13 @@ class Runner:
             raise LockfileError(f"nothing to check: no lockfile in {self.workspace}")
         lock = lf.load(self.workspace)
         problems = []
+        reasons = {"missing": "missing (recorded by stage '{}')", "modified": "sha256 differs from the lock (stage '{}')",
+                   "seal": "the seal recorded in the lock differs from the file's (stage '{}')"}
         for name, e in lock.stages.items():
             for o in e.outs:
-                p = self.workspace / o.path
-                if not p.is_file():
-                    problems.append(f"{o.path}: missing (recorded by stage '{name}')")
-                elif sha256_file(p) != o.sha256:
-                    problems.append(f"{o.path}: sha256 differs from the lock (stage '{name}')")
-                elif not self._seal_matches(p, o):
-                    problems.append(f"{o.path}: the seal recorded in the lock differs from the file's (stage '{name}')")
+                problem = self._out_problem(o)
+                if problem:
+                    problems.append(f"{o.path}: " + reasons[problem].format(name))
         if against is not None:
             other = lf.load_file(Path(against))
             mine = lock.outputs()
