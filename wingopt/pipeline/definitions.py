@@ -224,6 +224,33 @@ class SplitParams(_Strict):
     strata_bins: int = Field(4, ge=1, le=10)
 
 
+class TrainParams(_Strict):
+    """Networks and ridge (SPEC §6, paper App. B); defaults are the paper's values."""
+
+    members: int = Field(5, ge=2, le=64, description="ensemble members")
+    epochs: int = Field(12, ge=1, le=10_000)
+    batch_size_cpu: int = Field(4096, ge=8, le=1 << 20)
+    batch_size_cuda: int = Field(8192, ge=8, le=1 << 20)
+    lr: float = Field(2e-3, gt=0, le=1.0)
+    weight_decay: float = Field(1e-5, ge=0, le=1.0)
+    smooth_l1_delta: float = Field(0.5, gt=0)
+    ridge_alpha: float = Field(1e-4, ge=0)
+    #: cpu | cuda | auto (CUDA when present). Results differ between devices in the last
+    #: bits, so the device is a parameter, and the one used is recorded in the metrics.
+    device: Literal["cpu", "cuda", "auto"] = "cpu"
+
+
+class LightGBMParams(_Strict):
+    """The 16 LightGBM baseline regressors (paper App. B)."""
+
+    n_trees: int = Field(150, ge=1, le=100_000)
+    learning_rate: float = Field(0.05, gt=0, le=1.0)
+    num_leaves: int = Field(31, ge=2, le=131_072)
+    min_child_samples: int = Field(20, ge=1)
+    feature_fraction: float = Field(0.9, gt=0, le=1.0)
+    lambda_l2: float = Field(1e-4, ge=0)
+
+
 class Preset(_Strict):
     name: str
     description: str = ""
@@ -233,6 +260,8 @@ class Preset(_Strict):
     execution: ExecutionParams = ExecutionParams()
     ingest: IngestParams = IngestParams()
     split: SplitParams = SplitParams()
+    train: TrainParams = TrainParams()
+    lightgbm: LightGBMParams = LightGBMParams()
 
     def section(self, name: str) -> dict:
         return getattr(self, name).model_dump(mode="json")

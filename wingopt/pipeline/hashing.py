@@ -59,6 +59,11 @@ def _column_bytes(col: pa.ChunkedArray) -> bytes:
             b = b"" if v is None else v.encode("utf-8")
             parts.append(len(b).to_bytes(8, "little") + b)
         return valid.tobytes() + b"".join(parts)
+    if (pa.types.is_list(t) or pa.types.is_large_list(t)) and arr.null_count == 0 and \
+            (pa.types.is_floating(t.value_type) or pa.types.is_integer(t.value_type)):
+        # numeric lists (model tensors): the list lengths, then the flattened values
+        lengths = np.diff(np.asarray(arr.offsets.to_numpy(), dtype=np.int64)).astype("<i8")
+        return valid.tobytes() + lengths.tobytes() + _column_bytes(pa.chunked_array([arr.flatten()]))
     # any other type (dates, dictionaries, nulls, nested): its values as canonical JSON text
     text = json.dumps([None if v is None else str(v) for v in arr.to_pylist()], ensure_ascii=False)
     return valid.tobytes() + text.encode("utf-8")
@@ -73,6 +78,8 @@ def _type_family(t: pa.DataType) -> str:
         return "int"
     if pa.types.is_string(t) or pa.types.is_large_string(t):
         return "string"
+    if (pa.types.is_list(t) or pa.types.is_large_list(t)) and _type_family(t.value_type) in ("float", "int"):
+        return f"list<{_type_family(t.value_type)}>"
     return f"other:{t}"
 
 
@@ -80,7 +87,7 @@ def table_content_hash(table: pa.Table) -> str:
     """sha256 of the logical table: column names and type families in order, then values.
 
     Floats are hashed as little-endian float64, integers as int64, strings as
-    length-prefixed UTF-8, each preceded by a validity mask; schema metadata (which
+    length-prefixed UTF-8, numeric lists as their lengths then their flattened values, each preceded by a validity mask; schema metadata (which
     carries the seal) is not part of the content.
     """
     h = hashlib.sha256()
@@ -91,9 +98,11 @@ def table_content_hash(table: pa.Table) -> str:
     return h.hexdigest()
 
 
-def json_content_hash(obj: dict, volatile: tuple[str, ...] = ()) -> str:
-    """sha256 of canonical JSON without the ``volatile`` top-level keys (e.g. wall times)."""
-    kept = {k: v for k, v in obj.items() if k not in volatile}
+def json_content_hash(obj: dict, volatile: tuple[str, ...] = (), volatile_suffix: str | None = None) -> str:
+    """sha256 of canonical JSON without the ``volatile`` top-level keys, nor those ending
+    in ``volatile_suffix`` (e.g. wall times)."""
+    kept = {k: v for k, v in obj.items()
+            if k not in volatile and not (volatile_suffix and str(k).endswith(volatile_suffix))}
     return sha256_text(canonical_json(kept))
 
 

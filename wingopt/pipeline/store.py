@@ -24,8 +24,10 @@ from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 
 META_KEY = b"wingopt"
 JSON_META_KEY = "_wingopt"
-#: Top-level JSON keys excluded from the content hash: they differ between identical runs.
+#: Top-level JSON keys excluded from the content hash, because they differ between
+#: identical runs: ``timing`` and any key ending in ``_seconds`` (wall times).
 VOLATILE_KEYS = ("timing",)
+VOLATILE_SUFFIX = "_seconds"
 
 #: Parquet writer options, pinned so the same table gives the same bytes with one pyarrow.
 PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=False, version="2.6",
@@ -92,7 +94,7 @@ def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
 def write_json(obj: dict, path: Path, seal: Seal) -> str:
     """Write ``obj`` as canonical JSON with ``seal`` under ``_wingopt``; returns its content hash."""
     obj = finite_json(dict(obj))
-    content = json_content_hash(obj, VOLATILE_KEYS)
+    content = json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX)
     doc = dict(obj)
     doc[JSON_META_KEY] = seal.as_meta()
 
@@ -156,7 +158,7 @@ def read_json(path: Path) -> tuple[dict, Seal | None, str]:
     if not isinstance(doc, dict):
         raise PipelineError(f"artifact {path}: expected a JSON object")
     seal = seal_from_meta(doc.pop(JSON_META_KEY, None), path)
-    return doc, seal, json_content_hash(doc, VOLATILE_KEYS)
+    return doc, seal, json_content_hash(doc, VOLATILE_KEYS, VOLATILE_SUFFIX)
 
 
 def read_artifact(path: Path, kind: str):

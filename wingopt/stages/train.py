@@ -1,0 +1,117 @@
+"""Stage ``train`` (SPEC §6; paper §3.5–3.6, App. B, Table 5).
+
+Fits, on the training partition only, the physics-structured dual-head ensemble jointly
+with the compact MLP, then ridge and the 16 LightGBM regressors; scores all five models
+on the validation partition (paper Eq. 14) and selects one with the 5% retention rule.
+It reads train and validation labels and nothing else; the features of the other
+partitions are only predicted, so that evaluation (``calibrate``) never re-runs training.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pyarrow as pa
+
+from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
+from wingopt.pipeline.errors import PipelineError
+from wingopt.surrogate import selection
+from wingopt.surrogate.baselines import Ridge, fit_lightgbm
+from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
+from wingopt.surrogate.fit import FitConfig, fit_networks, resolve_device
+from wingopt.surrogate.scaling import Standardizer
+
+#: Partitions whose features are predicted, in this order.
+PREDICTED = ("train", "validation", "calibration", "id_test", "ood", "hidden")
+
+
+def _labelled(inputs, part: str) -> tuple[np.ndarray, np.ndarray]:
+    f, y = inputs[f"{part}_features"], inputs[f"{part}_labels"]
+    if f.column(ID_COLUMN).to_pylist() != y.column(ID_COLUMN).to_pylist():
+        raise PipelineError(f"split.{part}_features and split.{part}_labels do not hold the same case ids in the "
+                            "same order")
+    return features_matrix(f), targets_matrix(y)
+
+
+def _prediction_tables(bundle: Bundle, inputs) -> tuple[pa.Table, pa.Table]:
+    """Point predictions of every model, and the ensemble's member spread, per partition."""
+    preds, sigmas = [], []
+    for part in PREDICTED:
+        f = inputs[f"{part}_features"]
+        x = features_matrix(f)
+        ids = f.column(ID_COLUMN)
+        members = bundle.members(x)
+        mean, sigma = members.mean(axis=0), members.std(axis=0, ddof=1)
+        for model in MODELS:
+            y = {"physics_ensemble": mean, "physics_single": members[0]}.get(model)
+            y = bundle.predict(x, model) if y is None else y
+            preds.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * len(x)),
+                                   "model": pa.array([model] * len(x)),
+                                   **{t: y[:, j] for j, t in enumerate(TARGET_COLUMNS)}}))
+        sigmas.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * len(x)),
+                                **{t: sigma[:, j] for j, t in enumerate(TARGET_COLUMNS)}}))
+    return pa.concat_tables(preds), pa.concat_tables(sigmas)
+
+
+def _validation_table(evals: dict) -> pa.Table:
+    rows = [(m, t, e["nrmse_per_target"][t], e["r2_per_target"][t], e["boundary_per_target"].get(t))
+            for m, e in evals.items() for t in TARGET_COLUMNS]
+    model, target, nrmse, r2, boundary = zip(*rows)
+    return pa.table({"model": pa.array(model), "target": pa.array(target), "nrmse": pa.array(nrmse, pa.float64()),
+                     "r2": pa.array(r2, pa.float64()), "boundary_accuracy": pa.array(boundary, pa.float64())})
+
+
+def run(inputs, params, ctx):
+    p, seed = params["train"], params["study"]["seed"]
+    workers = ctx.resources.get("execution", {}).get("workers", 1)
+    x, y = _labelled(inputs, "train")
+    xv, yv = _labelled(inputs, "validation")
+    sx, sy = Standardizer.fit(x), Standardizer.fit(y)
+    device = resolve_device(p["device"])
+    config = FitConfig(members=p["members"], epochs=p["epochs"], lr=p["lr"], weight_decay=p["weight_decay"],
+                       delta=p["smooth_l1_delta"], seed=seed, device=device,
+                       batch_size=p["batch_size_cuda"] if device == "cuda" else p["batch_size_cpu"])
+    ctx.log(f"training {config.members} dual-head members and the compact MLP on {len(x)} rows "
+            f"({config.epochs} epochs, batch {config.batch_size}, {device})")
+    fit = fit_networks(sx.transform(x), sy.transform(y), sx.transform(xv), sy.transform(yv), config,
+                       progress=lambda done, total: ctx.progress("training networks (epochs)", done, total))
+    t0 = time.perf_counter()
+    ridge = Ridge.fit(sx.transform(x), sy.transform(y), p["ridge_alpha"])
+    t1 = time.perf_counter()
+    boosters = fit_lightgbm(x, sy.transform(y), params["lightgbm"], seed, threads=workers,
+                            progress=lambda done, total: ctx.progress("fitting LightGBM (targets)", done, total))
+    t2 = time.perf_counter()
+    bundle = Bundle(x_scaler=sx, y_scaler=sy, ensemble=fit.ensemble, compact=fit.compact, ridge=ridge,
+                    lightgbm=boosters)
+
+    thresholds = selection.boundary_thresholds(y)
+    evals = {m: selection.evaluate(yv, bundle.predict(xv, m), sy.std, thresholds) for m in MODELS}
+    scores = {m: e["score"] for m, e in evals.items()}
+    chosen = selection.select(scores)
+    members_v = bundle.members(xv)
+    ctx.progress("predicting partitions", 0, 1)
+    predictions, sigma = _prediction_tables(bundle, inputs)
+    ctx.progress("predicting partitions", 1, 1)
+
+    metrics = {
+        "models": {m: {k: e[k] for k in ("val_nrmse", "boundary", "rank", "score")} for m, e in evals.items()},
+        "selected": chosen,
+        "best_score": min(sorted(scores), key=lambda k: scores[k]),
+        "ensemble_retained": chosen == selection.PREFERRED,
+        "params_per_member": fit.ensemble.params_per_member(),
+        "ensemble_params": sum(q.numel() for q in fit.ensemble.parameters()),
+        "compact_params": fit.compact.params_per_member(),
+        "members_val_nrmse": [float(selection.nrmse(yv, members_v[m], sy.std).mean()) for m in range(config.members)],
+        "best_epoch": fit.best_epoch,
+        "final_val_rmse": {k: fit.history[fit.best_epoch[k] - 1][f"val_rmse_{k}"] for k in fit.best_epoch},
+        "boundary_thresholds": thresholds,
+        "n_train": len(x), "n_validation": len(xv),
+        "device": device, "batch_size": config.batch_size, "epochs": config.epochs,
+        "train_seconds": round(fit.seconds + (t2 - t0), 3),
+        "timing": {"networks_seconds": round(fit.seconds, 3), "ridge_seconds": round(t1 - t0, 3),
+                   "lightgbm_seconds": round(t2 - t1, 3)},
+    }
+    history = pa.table({k: [row[k] for row in fit.history] for k in fit.history[0]})
+    return {"model": bundle.to_table(), "predictions": predictions, "ensemble_sigma": sigma,
+            "validation": _validation_table(evals), "history": history, "metrics": metrics}

@@ -1,0 +1,70 @@
+"""Baselines on the same splits (paper §3.6, App. B): ridge and 16 LightGBM regressors.
+
+Both work in standardised space (inputs and targets standardised on the training
+partition), like the networks, so every model is scored on the same footing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Ridge:
+    """Multi-output ridge ``y = x W + c`` fitted on standardised data.
+
+    ``coef[12, 16]``, ``intercept[16]``; the penalty ``alpha ||W||^2`` does not touch
+    the intercept.
+    """
+
+    coef: np.ndarray
+    intercept: np.ndarray
+
+    @classmethod
+    def fit(cls, x: np.ndarray, y: np.ndarray, alpha: float) -> "Ridge":
+        xm, ym = x.mean(axis=0), y.mean(axis=0)
+        xc, yc = x - xm, y - ym
+        coef = np.linalg.solve(xc.T @ xc + alpha * np.eye(x.shape[1]), xc.T @ yc)
+        return cls(coef=coef, intercept=ym - xm @ coef)
+
+    def predict(self, x: np.ndarray) -> np.ndarray:
+        return x @ self.coef + self.intercept
+
+
+def lightgbm_params(params: dict, seed: int, threads: int) -> dict:
+    """LightGBM settings from the preset's ``lightgbm`` section, made deterministic."""
+    return {
+        "objective": "regression",
+        "learning_rate": params["learning_rate"],
+        "num_leaves": params["num_leaves"],
+        "min_child_samples": params["min_child_samples"],
+        "feature_fraction": params["feature_fraction"],
+        "lambda_l2": params["lambda_l2"],
+        "seed": seed,
+        "deterministic": True,
+        "force_col_wise": True,
+        "num_threads": threads,
+        "verbosity": -1,
+    }
+
+
+def fit_lightgbm(x: np.ndarray, y: np.ndarray, params: dict, seed: int, threads: int = 1,
+                 progress=lambda done, total: None) -> list[str]:
+    """One booster per target column of ``y``; returns their model texts."""
+    import lightgbm as lgb
+
+    texts = []
+    for j in range(y.shape[1]):
+        booster = lgb.train(lightgbm_params(params, seed + j, threads), lgb.Dataset(x, y[:, j], free_raw_data=True),
+                            num_boost_round=params["n_trees"])
+        texts.append(booster.model_to_string())
+        progress(j + 1, y.shape[1])
+    return texts
+
+
+def predict_lightgbm(texts: list[str], x: np.ndarray) -> np.ndarray:
+    import lightgbm as lgb
+
+    return np.stack([lgb.Booster(model_str=t).predict(x, num_threads=1) for t in texts], axis=1)

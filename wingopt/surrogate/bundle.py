@@ -1,0 +1,143 @@
+"""All fitted models of a ``train`` run as one table, and predictions from it.
+
+The table has one row per stored tensor or text (columns ``model, member, tensor,
+shape, values, text``):
+
+* ``scaler``: ``x_mean``, ``x_std`` (12 features), ``y_mean``, ``y_std`` (16 targets);
+* ``physics_ensemble``: every parameter tensor of every member (member axis removed);
+* ``compact_mlp``: its parameter tensors; ``ridge``: ``coef[12x16]``, ``intercept[16]``;
+* ``lightgbm``: one LightGBM model text per target (``member`` = target index).
+
+Weights are stored as float64 lists (exact copies of the float32 parameters), so the
+same weights give the same content hash and the table reloads bit for bit.
+``physics_single`` is member 0 of the ensemble and is not stored twice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+import torch
+
+from wingopt.conventions import FEATURE_COLUMNS, TARGET_COLUMNS
+from wingopt.surrogate.baselines import Ridge, predict_lightgbm
+from wingopt.surrogate.fit import predict_std
+from wingopt.surrogate.nets import DualHeadEnsemble, StackedMLP, compact_mlp
+from wingopt.surrogate.scaling import Standardizer
+
+MODELS = ("physics_ensemble", "physics_single", "lightgbm", "compact_mlp", "ridge")
+SCHEMA = pa.schema([("model", pa.string()), ("member", pa.int64()), ("tensor", pa.string()),
+                    ("shape", pa.list_(pa.int64())), ("values", pa.list_(pa.float64())), ("text", pa.string())])
+
+
+def features_matrix(table: pa.Table) -> np.ndarray:
+    """``x[n, 12]`` in ``FEATURE_COLUMNS`` order from a features table."""
+    missing = [c for c in FEATURE_COLUMNS if c not in table.column_names]
+    if missing:
+        raise ValueError(f"features table lacks the columns {', '.join(missing)}")
+    return np.column_stack([table.column(c).to_numpy().astype(np.float64) for c in FEATURE_COLUMNS])
+
+
+def targets_matrix(table: pa.Table) -> np.ndarray:
+    missing = [c for c in TARGET_COLUMNS if c not in table.column_names]
+    if missing:
+        raise ValueError(f"labels table lacks the columns {', '.join(missing)}")
+    return np.column_stack([table.column(c).to_numpy().astype(np.float64) for c in TARGET_COLUMNS])
+
+
+@dataclass
+class Bundle:
+    """Fitted models with the training scalers; predictions are in physical units."""
+
+    x_scaler: Standardizer
+    y_scaler: Standardizer
+    ensemble: DualHeadEnsemble
+    compact: StackedMLP
+    ridge: Ridge
+    lightgbm: list[str]
+
+    # ------------------------------------------------------------- prediction
+
+    def members(self, x: np.ndarray) -> np.ndarray:
+        """Every ensemble member's prediction ``y[M, n, 16]``."""
+        z = predict_std(self.ensemble, self.x_scaler.transform(x))
+        return self.y_scaler.inverse(z)
+
+    def ensemble_mean_sigma(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Member mean and sample standard deviation (``ddof = 1``) per paper Eq. B7."""
+        y = self.members(x)
+        return y.mean(axis=0), y.std(axis=0, ddof=1)
+
+    def predict(self, x: np.ndarray, model: str) -> np.ndarray:
+        """Point predictions ``y[n, 16]`` of one of ``MODELS``."""
+        if model == "physics_ensemble":
+            return self.members(x).mean(axis=0)
+        if model == "physics_single":
+            return self.members(x)[0]
+        z = self.x_scaler.transform(x)
+        if model == "compact_mlp":
+            return self.y_scaler.inverse(predict_std(self.compact, z)[0])
+        if model == "ridge":
+            return self.y_scaler.inverse(self.ridge.predict(z))
+        if model == "lightgbm":
+            return self.y_scaler.inverse(predict_lightgbm(self.lightgbm, x))
+        raise ValueError(f"unknown model '{model}' (models: {', '.join(MODELS)})")
+
+    # ---------------------------------------------------------- table format
+
+    def to_table(self) -> pa.Table:
+        rows = []
+
+        def add(model, member, name, array, text=""):
+            a = np.asarray(array, dtype=np.float64)
+            rows.append((model, member, name, list(a.shape), a.ravel().tolist(), text))
+
+        for name, sc in (("x", self.x_scaler), ("y", self.y_scaler)):
+            add("scaler", 0, f"{name}_mean", sc.mean)
+            add("scaler", 0, f"{name}_std", sc.std)
+        for name, p in self.ensemble.state_dict().items():
+            for m in range(p.shape[0]):
+                add("physics_ensemble", m, name, p[m].detach().cpu().double().numpy())
+        for name, p in self.compact.state_dict().items():
+            add("compact_mlp", 0, name, p[0].detach().cpu().double().numpy())
+        add("ridge", 0, "coef", self.ridge.coef)
+        add("ridge", 0, "intercept", self.ridge.intercept)
+        for j, text in enumerate(self.lightgbm):
+            rows.append(("lightgbm", j, TARGET_COLUMNS[j], [0], [], text))
+        cols = list(zip(*rows))
+        return pa.Table.from_arrays([pa.array(c, type=f.type) for c, f in zip(cols, SCHEMA)], schema=SCHEMA)
+
+    @classmethod
+    def from_table(cls, table: pa.Table) -> "Bundle":
+        if table.schema.remove_metadata() != SCHEMA:
+            raise ValueError("not a wingopt model table (its columns differ from model, member, tensor, shape, "
+                             "values, text)")
+        d = table.to_pydict()
+        stored: dict[tuple[str, str], dict[int, np.ndarray]] = {}
+        texts: dict[int, str] = {}
+        for model, member, name, shape, values, text in zip(*(d[f.name] for f in SCHEMA)):
+            if model == "lightgbm":
+                texts[member] = text
+            else:
+                stored.setdefault((model, name), {})[member] = np.asarray(values, dtype=np.float64).reshape(shape)
+
+        def tensor(model, name):
+            return stored[(model, name)][0]
+
+        def stacked(model, names):
+            return {n: torch.as_tensor(np.stack([v for _, v in sorted(stored[(model, n)].items())]),
+                                       dtype=torch.float32) for n in names}
+
+        g = torch.Generator().manual_seed(0)  # the initial values are overwritten
+        members = len(stored[("physics_ensemble", "aero.weights.0")])
+        ensemble = DualHeadEnsemble(members, g)
+        ensemble.load_state_dict(stacked("physics_ensemble", ensemble.state_dict().keys()))
+        compact = compact_mlp(g)
+        compact.load_state_dict(stacked("compact_mlp", compact.state_dict().keys()))
+        return cls(x_scaler=Standardizer(tensor("scaler", "x_mean"), tensor("scaler", "x_std")),
+                   y_scaler=Standardizer(tensor("scaler", "y_mean"), tensor("scaler", "y_std")),
+                   ensemble=ensemble, compact=compact,
+                   ridge=Ridge(tensor("ridge", "coef"), tensor("ridge", "intercept")),
+                   lightgbm=[texts[j] for j in sorted(texts)])

@@ -1,0 +1,86 @@
+"""Model-selection metrics on the validation partition (paper Eq. 14, Eq. B8–B11).
+
+* ``NRMSE_j = RMSE_j / s_j,train``; the score uses its mean over the 16 targets;
+* boundary sign accuracy: for each of the nine sign-sensitive targets, the share of rows
+  with ``|y| <= Q_0.10^train(|y|)`` whose predicted sign is right, averaged over targets;
+* rank quality: the mean of Spearman(CD, CD_hat) and Spearman(|C_bend|, |C_bend_hat|);
+* ``S = mean NRMSE + 0.15 (1 - A_boundary) + 0.15 (1 - R_rank)``, lower is better;
+* the ensemble is retained when its score is within 5% of the lowest.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from wingopt.conventions import TARGET_COLUMNS
+
+SIGN_TARGETS = ("Cm_alpha", "Cl_p", "Cm_q", "F_YV", "F_ZW", "M_alpha", "N_beta", "L_p", "N_r")
+BOUNDARY_QUANTILE = 0.10
+WEIGHT_BOUNDARY = 0.15
+WEIGHT_RANK = 0.15
+RETENTION = 0.05
+PREFERRED = "physics_ensemble"
+
+
+def nrmse(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray) -> np.ndarray:
+    """Per-target ``RMSE / s_train``: y, pred [n, 16], s_train [16] -> [16]."""
+    return np.sqrt(np.mean((y - pred) ** 2, axis=0)) / s_train
+
+
+def r2(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    ss_res = np.sum((y - pred) ** 2, axis=0)
+    ss_tot = np.sum((y - y.mean(axis=0)) ** 2, axis=0)
+    return 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, np.nan)
+
+
+def boundary_thresholds(y_train: np.ndarray) -> dict[str, float]:
+    """``Q_0.10`` of the training ``|y|`` of each sign-sensitive target."""
+    return {t: float(np.quantile(np.abs(y_train[:, TARGET_COLUMNS.index(t)]), BOUNDARY_QUANTILE))
+            for t in SIGN_TARGETS}
+
+
+def boundary_accuracy(y: np.ndarray, pred: np.ndarray, thresholds: dict[str, float]) -> tuple[float, dict]:
+    """Mean over the sign targets of the sign accuracy on their near-zero rows, and each one's."""
+    per = {}
+    for t, q in thresholds.items():
+        j = TARGET_COLUMNS.index(t)
+        near = np.abs(y[:, j]) <= q
+        per[t] = float(np.mean(np.sign(pred[near, j]) == np.sign(y[near, j]))) if near.any() else float("nan")
+    valid = [v for v in per.values() if np.isfinite(v)]
+    return (float(np.mean(valid)) if valid else float("nan")), per
+
+
+def rank_quality(y: np.ndarray, pred: np.ndarray) -> float:
+    d, b = TARGET_COLUMNS.index("CD"), TARGET_COLUMNS.index("C_bend")
+    return 0.5 * (float(spearmanr(y[:, d], pred[:, d]).statistic)
+                  + float(spearmanr(np.abs(y[:, b]), np.abs(pred[:, b])).statistic))
+
+
+def composite_score(mean_nrmse: float, boundary: float, rank: float) -> float:
+    return mean_nrmse + WEIGHT_BOUNDARY * (1.0 - boundary) + WEIGHT_RANK * (1.0 - rank)
+
+
+def evaluate(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray, thresholds: dict[str, float]) -> dict:
+    """Every selection metric of one model's predictions ``pred[n, 16]``."""
+    per_target = nrmse(y, pred, s_train)
+    boundary, per_boundary = boundary_accuracy(y, pred, thresholds)
+    rank = rank_quality(y, pred)
+    return {"val_nrmse": float(per_target.mean()), "boundary": boundary, "rank": rank,
+            "score": composite_score(float(per_target.mean()), boundary, rank),
+            "nrmse_per_target": dict(zip(TARGET_COLUMNS, map(float, per_target))),
+            "r2_per_target": dict(zip(TARGET_COLUMNS, map(float, r2(y, pred)))),
+            "boundary_per_target": per_boundary}
+
+
+def select(scores: dict[str, float], preferred: str = PREFERRED, tolerance: float = RETENTION) -> str:
+    """The preferred model if its score is within ``tolerance`` of the lowest, else the lowest.
+
+    Ties of the lowest score go to the name that sorts first, so the choice is deterministic.
+    """
+    if not scores:
+        raise ValueError("no model scores to select from")
+    best_name = min(sorted(scores), key=lambda k: scores[k])
+    if preferred in scores and scores[preferred] <= (1.0 + tolerance) * scores[best_name]:
+        return preferred
+    return best_name
