@@ -1,5 +1,11 @@
+import shutil
+from pathlib import Path
+
 import numpy as np
 import pytest
+from typer.testing import CliRunner
+
+from wingopt.cli.main import app
 
 from wingopt.conventions import BOUNDS, INPUT_COLUMNS
 from wingopt.solver import LatticeSettings, SolverConfig, WingBatch
@@ -19,3 +25,25 @@ def random_wings(n: int, seed: int) -> WingBatch:
 def small_config():
     """A coarse lattice for property tests (properties hold at any resolution)."""
     return SolverConfig(lattice=LatticeSettings(n_chord=6, n_span=10))
+
+
+def invoke(*args):
+    """The CLI, in-process; every argument is passed as text."""
+    return CliRunner().invoke(app, [str(a) for a in args])
+
+
+@pytest.fixture(scope="session")
+def smoke(tmp_path_factory) -> Path:
+    """One smoke-preset study (``run all``), shared read-only by every test that needs it."""
+    ws = tmp_path_factory.mktemp("smoke") / "ws"
+    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke")
+    assert res.exit_code == 0, res.output
+    return ws
+
+
+@pytest.fixture
+def copy(smoke, tmp_path) -> Path:
+    """A private copy of the smoke study that a test may change."""
+    ws = tmp_path / "ws"
+    shutil.copytree(smoke, ws)
+    return ws

@@ -214,8 +214,6 @@ def test_sealed_label_input_refused_by_rule(tmp_path):
     cases = [
         (ps.stage("peek", "peek", inputs=["beta.secret"], reads_labels=["id_test"], outputs=[{"name": "out", "kind": "json"}]),
          seals.RULE_UNDECLARED),
-        (ps.stage("peek", "peek", inputs=["beta.secret"], reads_labels=["id_test"], unseals=["beta.secret"],
-                  outputs=[{"name": "out", "kind": "json"}]), seals.RULE_UNSEAL),
         (ps.stage("peek", "peek", inputs=["beta.hidden_labels"], unseals=["beta.hidden_labels"],
                   outputs=[{"name": "out", "kind": "json"}]), seals.RULE_HIDDEN),
         (ps.stage("peek", "peek", inputs=["alpha.numbers"], reads_labels=["train"], outputs=[{"name": "out", "kind": "json"}]),
@@ -224,6 +222,17 @@ def test_sealed_label_input_refused_by_rule(tmp_path):
     for extra, rule in cases:
         with pytest.raises(SealError, match=f"\\[{rule}\\]"):
             runner(tmp_path, extra).run("peek")
+    # unsealing without taking the model that unseals: refused by the definitions themselves
+    early = ps.stage("peek", "peek", inputs=["beta.secret"], reads_labels=["id_test"], unseals=["beta.secret"],
+                     outputs=[{"name": "out", "kind": "json"}])
+    with pytest.raises(ValueError, match="does not take gamma.model"):
+        ps.definitions(early)
+    # ... and by the reader check, should a definition slip through or the model not be locked
+    reader = seals.Reader("peek", ("id_test",), ("beta.secret",), ("gamma.model", "beta.secret"))
+    secret = seals.Seal("beta.secret", seals.SEALED_LABELS, ("id_test",), "after:gamma.model")
+    with pytest.raises(SealError, match=f"\\[{seals.RULE_UNSEAL}\\]"):
+        seals.check_read(reader, secret, recorded=["beta.secret"], external=[])
+    seals.check_read(reader, secret, recorded=["beta.secret", "gamma.model"], external=[])
     # unsealed once the model is locked and read by the same stage
     ok = ps.stage("peek", "peek", inputs=["gamma.model", "beta.secret"], reads_labels=["train", "id_test"],
                   unseals=["beta.secret"], outputs=[{"name": "out", "kind": "json"}])

@@ -1,4 +1,4 @@
-"""The real stages generate -> ingest -> split on the smoke preset, through the CLI."""
+"""The real stages generate -> ingest -> split -> train on the smoke preset, through the CLI."""
 
 from __future__ import annotations
 
@@ -16,20 +16,15 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
-from typer.testing import CliRunner
 
-from wingopt.cli.main import app
 from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline import Runner, partition_sizes
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.stages.split import OOD_CATEGORIES
 
-cli = CliRunner()
+from conftest import invoke
+
 SMALL = ["--set", "study.n_cases=600", "--set", "execution.chunk_size=100"]
-
-
-def invoke(*args):
-    return cli.invoke(app, [str(a) for a in args])
 
 
 def content_hashes(ws: Path) -> dict[str, str]:
@@ -37,24 +32,9 @@ def content_hashes(ws: Path) -> dict[str, str]:
     return {o["artifact"]: o["content_hash"] for e in lock["stages"].values() for o in e["outs"]}
 
 
-@pytest.fixture(scope="session")
-def smoke(tmp_path_factory) -> Path:
-    ws = tmp_path_factory.mktemp("smoke") / "ws"
-    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke")
-    assert res.exit_code == 0, res.output
-    return ws
-
-
-@pytest.fixture
-def copy(smoke, tmp_path) -> Path:
-    ws = tmp_path / "ws"
-    shutil.copytree(smoke, ws)
-    return ws
-
-
 def test_smoke_run_all_writes_every_artifact_and_then_does_nothing(smoke):
     lock = json.loads((smoke / "wingopt.lock").read_text())
-    assert list(lock["stages"]) == ["generate", "ingest", "split"]
+    assert list(lock["stages"]) == ["generate", "ingest", "split", "train"]
     assert len(lock["stages"]["split"]["outs"]) == 13
     for e in lock["stages"].values():
         for o in e["outs"]:
@@ -71,7 +51,7 @@ def test_status_json_reports_states_seals_and_metrics(smoke):
     assert res.exit_code == 0
     doc = json.loads(res.output)
     assert doc["preset"] == "smoke"
-    assert [s["state"] for s in doc["stages"]] == ["done", "done", "done"]
+    assert [s["state"] for s in doc["stages"]] == ["done"] * 4
     seals = {o["artifact"]: o["seal"] for s in doc["stages"] for o in s["outputs"]}
     assert {a for a, v in seals.items() if v == "sealed-labels"} == \
         {"split.id_test_labels", "split.ood_labels", "split.hidden_labels"}
@@ -181,7 +161,7 @@ def test_external_ingest_gives_the_generate_database(smoke, copy, tmp_path):
     assert content_hashes(copy)["ingest.database"] == content_hashes(smoke)["ingest.database"]
     # run all with an external source does not need generate
     runner = Runner(copy)
-    assert [s.name for s in runner.needed()] == ["ingest", "split"]
+    assert [s.name for s in runner.needed()] == ["ingest", "split", "train"]
 
 
 def test_tornado_adapter_maps_axis_signs(smoke, copy, tmp_path):

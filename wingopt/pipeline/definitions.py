@@ -152,6 +152,16 @@ class Definitions(_Strict):
                     if producer in order and order[producer] <= k:
                         raise ValueError(f"stage '{st.name}': output '{o.name}' unseals after {target}, which is "
                                          "not made after it")
+        # a stage may unseal labels only once it is handed the artifact that unseals them:
+        # the model that made them readable must be fixed before they are read, so the
+        # stage that makes it (train) can never unseal them for itself
+        for st in self.stages:
+            for u in st.unseals:
+                policy = seen[u].unseal or ""
+                target = policy.removeprefix("after:")
+                if policy.startswith("after:") and target not in st.inputs:
+                    raise ValueError(f"stage '{st.name}': unseals '{u}' but does not take {target}, which "
+                                     "unseals it, as an input")
         return self
 
     def get(self, name: str) -> StageDef:

@@ -15,7 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
-from wingopt.pipeline.errors import PipelineError
+from wingopt.pipeline.errors import ConfigError, PipelineError
 from wingopt.surrogate import selection
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm
 from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
@@ -68,7 +68,10 @@ def run(inputs, params, ctx):
     x, y = _labelled(inputs, "train")
     xv, yv = _labelled(inputs, "validation")
     sx, sy = Standardizer.fit(x), Standardizer.fit(y)
-    device = resolve_device(p["device"])
+    try:
+        device = resolve_device(p["device"])
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
     config = FitConfig(members=p["members"], epochs=p["epochs"], lr=p["lr"], weight_decay=p["weight_decay"],
                        delta=p["smooth_l1_delta"], seed=seed, device=device,
                        batch_size=p["batch_size_cuda"] if device == "cuda" else p["batch_size_cpu"])

@@ -1,0 +1,122 @@
+"""Stage ``train`` on the smoke study: artifacts, metrics, reload, and what it may read."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import invoke
+from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
+from wingopt.pipeline import Definitions, Runner, SealError, load_definitions, partition_sizes
+from wingopt.pipeline import seals
+from wingopt.surrogate import selection
+from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
+
+PARTS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
+
+
+def metrics(ws):
+    return json.loads((ws / "artifacts/train/metrics.json").read_text())
+
+
+def test_train_writes_all_models_metrics_and_predictions(smoke):
+    m = metrics(smoke)
+    assert set(m["models"]) == set(MODELS)
+    for name, row in m["models"].items():
+        assert set(row) == {"val_nrmse", "boundary", "rank", "score"}
+        assert all(np.isfinite(v) for v in row.values()), name
+    assert m["selected"] in MODELS
+    assert m["params_per_member"] == 54_160 and m["compact_params"] == 27_984
+    assert m["train_seconds"] > 0 and m["device"] == "cpu"
+    # even five epochs of smoke training put every nonlinear model far ahead of ridge
+    assert m["models"]["physics_ensemble"]["val_nrmse"] < 0.5 * m["models"]["ridge"]["val_nrmse"]
+    sizes = partition_sizes(2400)
+    preds = pq.read_table(smoke / "artifacts/train/predictions.parquet")
+    assert preds.column_names == [ID_COLUMN, "partition", "model", *TARGET_COLUMNS]
+    parts = preds.column("partition").to_numpy(zero_copy_only=False)
+    models = preds.column("model").to_numpy(zero_copy_only=False)
+    for part in PARTS:
+        for model in MODELS:
+            assert ((parts == part) & (models == model)).sum() == sizes[part]
+    sigma = pq.read_table(smoke / "artifacts/train/ensemble_sigma.parquet")
+    assert sigma.num_rows == sum(sizes.values())
+    s = np.column_stack([sigma.column(t).to_numpy() for t in TARGET_COLUMNS])
+    assert (s > 0).all() and np.isfinite(s).all()
+    hist = pq.read_table(smoke / "artifacts/train/history.parquet")
+    assert hist.column("epoch").to_pylist() == list(range(1, m["epochs"] + 1))
+    assert pq.read_table(smoke / "artifacts/train/validation.parquet").num_rows == 5 * 16
+
+
+def test_reloaded_model_reproduces_stored_predictions_and_validation_scores(smoke):
+    bundle = Bundle.from_table(pq.read_table(smoke / "artifacts/train/model.parquet"))
+    feats = pq.read_table(smoke / "artifacts/split/validation_features.parquet")
+    labels = pq.read_table(smoke / "artifacts/split/validation_labels.parquet")
+    train = targets_matrix(pq.read_table(smoke / "artifacts/split/train_labels.parquet"))
+    preds = pq.read_table(smoke / "artifacts/train/predictions.parquet").to_pandas()
+    x, y = features_matrix(feats), targets_matrix(labels)
+    m = metrics(smoke)
+    for model in MODELS:
+        stored = preds[(preds.partition == "validation") & (preds.model == model)]
+        assert stored[ID_COLUMN].tolist() == feats.column(ID_COLUMN).to_pylist()
+        p = stored[list(TARGET_COLUMNS)].to_numpy()
+        assert np.array_equal(p, bundle.predict(x, model)), model
+        # the selection metrics come from validation predictions and training statistics only
+        e = selection.evaluate(y, p, train.std(axis=0), selection.boundary_thresholds(train))
+        assert e["score"] == pytest.approx(m["models"][model]["score"], rel=1e-12)
+
+
+def test_train_declares_and_reads_only_train_and_validation_labels(smoke):
+    lock = json.loads((smoke / "wingopt.lock").read_text())
+    deps = [d["artifact"] for d in lock["stages"]["train"]["deps"]]
+    assert sorted(a for a in deps if a.endswith("_labels")) == ["split.train_labels", "split.validation_labels"]
+    assert load_definitions().get("train").reads_labels == ["train", "validation"]
+    outs = {o["artifact"]: o for o in lock["stages"]["train"]["outs"]}
+    assert outs["train.model"]["labels"] == ["train", "validation"]
+
+
+@pytest.mark.parametrize("handed, rule", [("id_test_labels", seals.RULE_UNDECLARED),
+                                          ("ood_labels", seals.RULE_UNDECLARED),
+                                          ("hidden_labels", seals.RULE_HIDDEN)])
+def test_train_handed_sealed_labels_is_refused_by_rule(copy, handed, rule):
+    before = (copy / "wingopt.lock").read_bytes()
+    res = invoke("run", "train", "--workspace", copy, "--input",
+                 f"validation_labels={copy / 'artifacts/split' / (handed + '.parquet')}")
+    assert res.exit_code == 2 and rule in res.output, res.output
+    assert (copy / "wingopt.lock").read_bytes() == before
+
+
+def _with_train(**changes) -> Definitions:
+    d = load_definitions()
+    stages = [s.model_dump() for s in d.stages]
+    for s in stages:
+        if s["name"] == "train":
+            for k, v in changes.items():
+                s[k] = v(s[k]) if callable(v) else v
+    return Definitions.model_validate({"stages": stages})
+
+
+def test_a_train_that_declares_test_labels_is_refused(copy):
+    peek = _with_train(inputs=lambda i: i + ["split.id_test_labels"], reads_labels=["train", "validation", "id_test"])
+    with pytest.raises(SealError, match=f"\\[{seals.RULE_UNDECLARED}\\]"):
+        Runner(copy, definitions=peek).run("train", force=True)
+    # declaring that it unseals them is refused outright: train cannot take its own model
+    with pytest.raises(ValueError, match="does not take train.model"):
+        _with_train(inputs=lambda i: i + ["split.id_test_labels"], reads_labels=["train", "validation", "id_test"],
+                    unseals=["split.id_test_labels"])
+    with pytest.raises(ValueError, match="never read"):
+        _with_train(inputs=lambda i: i + ["split.hidden_labels"], reads_labels=["train", "validation", "hidden"])
+
+
+def test_changed_train_parameter_makes_only_train_stale(copy):
+    st = Runner(copy, preset="smoke", overrides=["train.epochs=3"]).states()
+    assert [st[n].state for n in ("generate", "ingest", "split", "train")] == ["done", "done", "done", "stale"]
+    assert "train.epochs" in st["train"].reason
+    res = invoke("run", "train", "--workspace", copy, "--set", "train.device=cuda")
+    import torch
+    if not torch.cuda.is_available():
+        assert res.exit_code == 2 and "no CUDA device" in res.output
+    res = invoke("run", "train", "--workspace", copy, "--set", "train.epochs=0")
+    assert res.exit_code == 2 and "train.epochs" in res.output
