@@ -22,6 +22,7 @@ test-slow: install
 bench: install
 	$(PYTHON) bench/solver_bench.py
 	$(PYTHON) bench/pipeline_bench.py
+	$(PYTHON) bench/train_bench.py
 
 clean:
 	rm -rf $(WORKSPACE) .pytest_cache build *.egg-info
