@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pyarrow as pa
 import pytest
 import torch
 import torch.nn.functional as F
@@ -14,7 +15,7 @@ from wingopt.pipeline.hashing import table_content_hash
 from wingopt.surrogate import selection
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm, predict_lightgbm
 from wingopt.surrogate.bundle import MODELS, Bundle
-from wingopt.surrogate.fit import (FitConfig, fit_networks, member_losses, poisson_weights, predict_std, row_loss,
+from wingopt.surrogate.fit import (DivergedError, FitConfig, fit_networks, member_losses, poisson_weights, predict_std, row_loss,
                                    smooth_l1)
 from wingopt.surrogate.nets import DualHeadEnsemble, compact_mlp
 from wingopt.surrogate.scaling import Standardizer
@@ -159,6 +160,12 @@ def test_retention_rule_keeps_the_ensemble_within_five_percent():
     assert selection.select({"physics_ensemble": 1.0, "ridge": 0.5, "compact_mlp": 0.5}) == "compact_mlp"
     with pytest.raises(ValueError):
         selection.select({})
+    # a non-finite score (e.g. a constant prediction has no Spearman rank) never wins
+    assert selection.select({"compact_mlp": float("nan"), "physics_ensemble": 0.03, "ridge": 0.2}) == \
+        "physics_ensemble"
+    assert selection.select({"physics_ensemble": float("nan"), "ridge": 0.2, "lightgbm": 0.1}) == "lightgbm"
+    with pytest.raises(ValueError, match="finite"):
+        selection.select({"ridge": float("inf")})
 
 
 def test_ridge_solves_the_penalised_normal_equations():
@@ -227,3 +234,37 @@ def test_lightgbm_is_deterministic_across_thread_counts():
     one = fit_lightgbm(x, y[:, :2], LGB, seed=3, threads=1)
     two = fit_lightgbm(x, y[:, :2], LGB, seed=3, threads=2)
     assert np.array_equal(predict_lightgbm(one, x), predict_lightgbm(two, x))
+    assert one == two  # the stored texts too: they omit the thread count
+    assert not any("num_threads" in t for t in one)
+
+
+def test_torch_thread_count_does_not_change_the_weights():
+    before = torch.get_num_threads()
+    try:
+        hashes = []
+        for n in (1, 2):
+            torch.set_num_threads(n)
+            fit, _, _, _ = _fit(4, epochs=2)
+            hashes.append([p.detach().numpy().tobytes() for p in fit.ensemble.parameters()])
+        assert hashes[0] == hashes[1]
+    finally:
+        torch.set_num_threads(before)
+
+
+def test_divergence_is_a_clear_error_not_a_traceback():
+    x, y = synthetic(200, 0)
+    y[3, 2] = np.nan
+    with pytest.raises(DivergedError, match="diverged at epoch 1"):
+        fit_networks(x, y, x, y, FitConfig(members=2, epochs=2, batch_size=64))
+
+
+def test_damaged_model_table_is_refused_in_one_line():
+    _, bundle, _, _ = _fit(2, epochs=1)
+    table = bundle.to_table()
+    model = np.array(table.column("model").to_pylist())
+    tensor = np.array(table.column("tensor").to_pylist())
+    for drop in (model == "lightgbm", (model == "physics_ensemble") & (tensor == "aero.weights.1"),
+                 model == "scaler"):
+        with pytest.raises(ValueError, match="incomplete or damaged") as info:
+            Bundle.from_table(table.filter(pa.array(~drop)))
+        assert "\n" not in str(info.value)

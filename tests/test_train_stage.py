@@ -31,7 +31,7 @@ def test_train_writes_all_models_metrics_and_predictions(smoke):
     assert m["selected"] in MODELS
     assert m["params_per_member"] == 54_160 and m["compact_params"] == 27_984
     assert m["train_seconds"] > 0 and m["device"] == "cpu"
-    # even five epochs of smoke training put every nonlinear model far ahead of ridge
+    # the 15 short epochs of smoke training already put the ensemble far ahead of ridge
     assert m["models"]["physics_ensemble"]["val_nrmse"] < 0.5 * m["models"]["ridge"]["val_nrmse"]
     sizes = partition_sizes(2400)
     preds = pq.read_table(smoke / "artifacts/train/predictions.parquet")
@@ -120,3 +120,18 @@ def test_changed_train_parameter_makes_only_train_stale(copy):
         assert res.exit_code == 2 and "no CUDA device" in res.output
     res = invoke("run", "train", "--workspace", copy, "--set", "train.epochs=0")
     assert res.exit_code == 2 and "train.epochs" in res.output
+
+
+def test_worker_count_does_not_change_any_train_hash(smoke, copy):
+    """``execution.workers`` (LightGBM threads) is a resource, not a parameter: it must not
+    change results."""
+    res = invoke("run", "train", "--workspace", copy, "--set", "execution.workers=1", "--force")
+    assert res.exit_code == 0, res.output
+
+    def train_hashes(ws):
+        lock = json.loads((ws / "wingopt.lock").read_text())
+        return {o["artifact"]: o["content_hash"] for o in lock["stages"]["train"]["outs"]}
+
+    assert train_hashes(copy) == train_hashes(smoke)
+    lock = json.loads((copy / "wingopt.lock").read_text())
+    assert lock["stages"]["train"]["resources"]["execution"]["workers"] == 1

@@ -19,7 +19,7 @@ from wingopt.pipeline.errors import ConfigError, PipelineError
 from wingopt.surrogate import selection
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm
 from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
-from wingopt.surrogate.fit import FitConfig, fit_networks, resolve_device
+from wingopt.surrogate.fit import DivergedError, FitConfig, fit_networks, resolve_device
 from wingopt.surrogate.scaling import Standardizer
 
 #: Partitions whose features are predicted, in this order.
@@ -34,22 +34,16 @@ def _labelled(inputs, part: str) -> tuple[np.ndarray, np.ndarray]:
     return features_matrix(f), targets_matrix(y)
 
 
-def _prediction_tables(bundle: Bundle, inputs) -> tuple[pa.Table, pa.Table]:
+def _prediction_tables(predicted: dict) -> tuple[pa.Table, pa.Table]:
     """Point predictions of every model, and the ensemble's member spread, per partition."""
     preds, sigmas = [], []
-    for part in PREDICTED:
-        f = inputs[f"{part}_features"]
-        x = features_matrix(f)
-        ids = f.column(ID_COLUMN)
-        members = bundle.members(x)
-        mean, sigma = members.mean(axis=0), members.std(axis=0, ddof=1)
-        for model in MODELS:
-            y = {"physics_ensemble": mean, "physics_single": members[0]}.get(model)
-            y = bundle.predict(x, model) if y is None else y
-            preds.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * len(x)),
-                                   "model": pa.array([model] * len(x)),
+    for part, (ids, by_model, members) in predicted.items():
+        n = len(ids)
+        for model, y in by_model.items():
+            preds.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * n), "model": pa.array([model] * n),
                                    **{t: y[:, j] for j, t in enumerate(TARGET_COLUMNS)}}))
-        sigmas.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * len(x)),
+        sigma = members.std(axis=0, ddof=1)
+        sigmas.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * n),
                                 **{t: sigma[:, j] for j, t in enumerate(TARGET_COLUMNS)}}))
     return pa.concat_tables(preds), pa.concat_tables(sigmas)
 
@@ -77,8 +71,11 @@ def run(inputs, params, ctx):
                        batch_size=p["batch_size_cuda"] if device == "cuda" else p["batch_size_cpu"])
     ctx.log(f"training {config.members} dual-head members and the compact MLP on {len(x)} rows "
             f"({config.epochs} epochs, batch {config.batch_size}, {device})")
-    fit = fit_networks(sx.transform(x), sy.transform(y), sx.transform(xv), sy.transform(yv), config,
-                       progress=lambda done, total: ctx.progress("training networks (epochs)", done, total))
+    try:
+        fit = fit_networks(sx.transform(x), sy.transform(y), sx.transform(xv), sy.transform(yv), config,
+                           progress=lambda done, total: ctx.progress("training networks (epochs)", done, total))
+    except DivergedError as exc:
+        raise PipelineError(f"train: {exc}") from None
     t0 = time.perf_counter()
     ridge = Ridge.fit(sx.transform(x), sy.transform(y), p["ridge_alpha"])
     t1 = time.perf_counter()
@@ -88,26 +85,34 @@ def run(inputs, params, ctx):
     bundle = Bundle(x_scaler=sx, y_scaler=sy, ensemble=fit.ensemble, compact=fit.compact, ridge=ridge,
                     lightgbm=boosters)
 
+    predicted = {}
+    for k, part in enumerate(PREDICTED):
+        ctx.progress("predicting partitions", k, len(PREDICTED))
+        f = inputs[f"{part}_features"]
+        predicted[part] = (f.column(ID_COLUMN), *bundle.predict_all(features_matrix(f)))
+    ctx.progress("predicting partitions", len(PREDICTED), len(PREDICTED))
+    predictions, sigma = _prediction_tables(predicted)
+
+    _, pv, members_v = predicted["validation"]
     thresholds = selection.boundary_thresholds(y)
-    evals = {m: selection.evaluate(yv, bundle.predict(xv, m), sy.std, thresholds) for m in MODELS}
+    evals = {m: selection.evaluate(yv, pv[m], sy.std, thresholds) for m in MODELS}
     scores = {m: e["score"] for m, e in evals.items()}
-    chosen = selection.select(scores)
-    members_v = bundle.members(xv)
-    ctx.progress("predicting partitions", 0, 1)
-    predictions, sigma = _prediction_tables(bundle, inputs)
-    ctx.progress("predicting partitions", 1, 1)
+    try:
+        chosen = selection.select(scores)
+    except ValueError as exc:
+        raise PipelineError(f"train: {exc}") from None
 
     metrics = {
         "models": {m: {k: e[k] for k in ("val_nrmse", "boundary", "rank", "score")} for m, e in evals.items()},
         "selected": chosen,
-        "best_score": min(sorted(scores), key=lambda k: scores[k]),
+        "best_model": selection.best_model(scores),
         "ensemble_retained": chosen == selection.PREFERRED,
         "params_per_member": fit.ensemble.params_per_member(),
         "ensemble_params": sum(q.numel() for q in fit.ensemble.parameters()),
         "compact_params": fit.compact.params_per_member(),
         "members_val_nrmse": [float(selection.nrmse(yv, members_v[m], sy.std).mean()) for m in range(config.members)],
         "best_epoch": fit.best_epoch,
-        "final_val_rmse": {k: fit.history[fit.best_epoch[k] - 1][f"val_rmse_{k}"] for k in fit.best_epoch},
+        "best_val_rmse": {k: fit.history[fit.best_epoch[k] - 1][f"val_rmse_{k}"] for k in fit.best_epoch},
         "boundary_thresholds": thresholds,
         "n_train": len(x), "n_validation": len(xv),
         "device": device, "batch_size": config.batch_size, "epochs": config.epochs,

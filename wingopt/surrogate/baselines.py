@@ -1,7 +1,8 @@
 """Baselines on the same splits (paper §3.6, App. B): ridge and 16 LightGBM regressors.
 
-Both work in standardised space (inputs and targets standardised on the training
-partition), like the networks, so every model is scored on the same footing.
+Both learn standardised targets (training-partition statistics), like the networks, so
+every model is scored on the same footing. Ridge takes standardised inputs; LightGBM
+takes the raw features, since trees do not depend on the scale of a feature.
 """
 
 from __future__ import annotations
@@ -59,9 +60,16 @@ def fit_lightgbm(x: np.ndarray, y: np.ndarray, params: dict, seed: int, threads:
     for j in range(y.shape[1]):
         booster = lgb.train(lightgbm_params(params, seed + j, threads), lgb.Dataset(x, y[:, j], free_raw_data=True),
                             num_boost_round=params["n_trees"])
-        texts.append(booster.model_to_string())
+        texts.append(model_text(booster))
         progress(j + 1, y.shape[1])
     return texts
+
+
+def model_text(booster) -> str:
+    """The booster's model text without its ``[num_threads: N]`` line: the trees do not
+    depend on the thread count (``deterministic``), so neither does the stored model."""
+    return "\n".join(line for line in booster.model_to_string().split("\n")
+                     if not line.startswith("[num_threads:"))
 
 
 def predict_lightgbm(texts: list[str], x: np.ndarray) -> np.ndarray:

@@ -70,6 +70,16 @@ class Bundle:
         y = self.members(x)
         return y.mean(axis=0), y.std(axis=0, ddof=1)
 
+    def predict_all(self, x: np.ndarray) -> tuple[dict[str, np.ndarray], np.ndarray]:
+        """Point predictions of every one of ``MODELS``, and the members ``y[M, n, 16]``
+        (the ensemble is evaluated once)."""
+        members = self.members(x)
+        out = {"physics_ensemble": members.mean(axis=0), "physics_single": members[0]}
+        for m in MODELS:
+            if m not in out:
+                out[m] = self.predict(x, m)
+        return {m: out[m] for m in MODELS}, members
+
     def predict(self, x: np.ndarray, model: str) -> np.ndarray:
         """Point predictions ``y[n, 16]`` of one of ``MODELS``."""
         if model == "physics_ensemble":
@@ -111,9 +121,19 @@ class Bundle:
 
     @classmethod
     def from_table(cls, table: pa.Table) -> "Bundle":
+        """The bundle stored by ``to_table``; ``ValueError`` (one line) if the table is not
+        one, or lacks or misshapes any tensor, member or LightGBM model."""
         if table.schema.remove_metadata() != SCHEMA:
             raise ValueError("not a wingopt model table (its columns differ from model, member, tensor, shape, "
                              "values, text)")
+        try:
+            return cls._from_rows(table)
+        except (KeyError, RuntimeError, ValueError) as exc:
+            first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+            raise ValueError(f"model table is incomplete or damaged: {first}") from None
+
+    @classmethod
+    def _from_rows(cls, table: pa.Table) -> "Bundle":
         d = table.to_pydict()
         stored: dict[tuple[str, str], dict[int, np.ndarray]] = {}
         texts: dict[int, str] = {}
@@ -127,8 +147,16 @@ class Bundle:
             return stored[(model, name)][0]
 
         def stacked(model, names):
-            return {n: torch.as_tensor(np.stack([v for _, v in sorted(stored[(model, n)].items())]),
-                                       dtype=torch.float32) for n in names}
+            out = {}
+            for n in names:
+                by_member = stored[(model, n)]
+                if sorted(by_member) != list(range(len(by_member))):
+                    raise ValueError(f"{model} tensor {n} has members {sorted(by_member)}, expected 0..k")
+                out[n] = torch.as_tensor(np.stack([by_member[m] for m in range(len(by_member))]), dtype=torch.float32)
+            return out
+
+        if sorted(texts) != list(range(len(TARGET_COLUMNS))):
+            raise ValueError(f"expected {len(TARGET_COLUMNS)} LightGBM models (one per target), found {len(texts)}")
 
         g = torch.Generator().manual_seed(0)  # the initial values are overwritten
         members = len(stored[("physics_ensemble", "aero.weights.0")])

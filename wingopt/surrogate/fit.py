@@ -29,6 +29,10 @@ from wingopt.surrogate.nets import AERO_INDEX, DYNAMICS_INDEX, DualHeadEnsemble,
 EVAL_CHUNK = 16384
 
 
+class DivergedError(ValueError):
+    """The training loss or the validation error stopped being finite."""
+
+
 @dataclass(frozen=True)
 class FitConfig:
     members: int = 5
@@ -139,6 +143,10 @@ def fit_networks(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndar
         for m in range(config.members):
             row[f"val_rmse_member_{m}"] = scaled_rmse(pe[m], y_val)
         history.append(row)
+        bad = [k for k, v in row.items() if not np.isfinite(v)]
+        if bad:
+            raise DivergedError(f"training diverged at epoch {epoch}: {', '.join(bad)} not finite "
+                                f"(lr = {config.lr}; try a smaller learning rate)")
         for name, model in (("physics_ensemble", ensemble), ("compact_mlp", compact)):
             score = row[f"val_rmse_{name}"]
             if score < best[name][0]:

@@ -2,7 +2,8 @@
 
 * ``NRMSE_j = RMSE_j / s_j,train``; the score uses its mean over the 16 targets;
 * boundary sign accuracy: for each of the nine sign-sensitive targets, the share of rows
-  with ``|y| <= Q_0.10^train(|y|)`` whose predicted sign is right, averaged over targets;
+  with ``|y| <= Q_0.10^train(|y|)`` whose predicted sign is right (``np.sign``: an exact
+  zero is its own sign), averaged over the targets that have such rows;
 * rank quality: the mean of Spearman(CD, CD_hat) and Spearman(|C_bend|, |C_bend_hat|);
 * ``S = mean NRMSE + 0.15 (1 - A_boundary) + 0.15 (1 - R_rank)``, lower is better;
 * the ensemble is retained when its score is within 5% of the lowest.
@@ -77,10 +78,21 @@ def select(scores: dict[str, float], preferred: str = PREFERRED, tolerance: floa
     """The preferred model if its score is within ``tolerance`` of the lowest, else the lowest.
 
     Ties of the lowest score go to the name that sorts first, so the choice is deterministic.
+    A model whose score is not finite (e.g. a constant prediction has no Spearman rank)
+    is never selected.
     """
+    scores = {k: v for k, v in scores.items() if np.isfinite(v)}
     if not scores:
-        raise ValueError("no model scores to select from")
-    best_name = min(sorted(scores), key=lambda k: scores[k])
+        raise ValueError("no model has a finite validation score to select by")
+    best_name = best_model(scores)
     if preferred in scores and scores[preferred] <= (1.0 + tolerance) * scores[best_name]:
         return preferred
     return best_name
+
+
+def best_model(scores: dict[str, float]) -> str:
+    """The name with the lowest finite score (ties: the name that sorts first)."""
+    finite = sorted(k for k, v in scores.items() if np.isfinite(v))
+    if not finite:
+        raise ValueError("no model has a finite validation score")
+    return min(finite, key=lambda k: scores[k])
