@@ -234,6 +234,7 @@ def test_lightgbm_is_deterministic_across_thread_counts():
     one = fit_lightgbm(x, y[:, :2], LGB, seed=3, threads=1)
     two = fit_lightgbm(x, y[:, :2], LGB, seed=3, threads=2)
     assert np.array_equal(predict_lightgbm(one, x), predict_lightgbm(two, x))
+    assert np.array_equal(predict_lightgbm(one, x, threads=2), predict_lightgbm(one, x, threads=1))
     assert one == two  # the stored texts too: they omit the thread count
     assert not any("num_threads" in t for t in one)
 

@@ -83,7 +83,7 @@ def run(inputs, params, ctx):
                             progress=lambda done, total: ctx.progress("fitting LightGBM (targets)", done, total))
     t2 = time.perf_counter()
     bundle = Bundle(x_scaler=sx, y_scaler=sy, ensemble=fit.ensemble, compact=fit.compact, ridge=ridge,
-                    lightgbm=boosters)
+                    lightgbm=boosters, threads=workers)
 
     predicted = {}
     for k, part in enumerate(PREDICTED):

@@ -72,7 +72,8 @@ def model_text(booster) -> str:
                      if not line.startswith("[num_threads:"))
 
 
-def predict_lightgbm(texts: list[str], x: np.ndarray) -> np.ndarray:
+def predict_lightgbm(texts: list[str], x: np.ndarray, threads: int = 1) -> np.ndarray:
+    """Predictions ``[n, n_targets]``; rows are independent, so ``threads`` never changes them."""
     import lightgbm as lgb
 
-    return np.stack([lgb.Booster(model_str=t).predict(x, num_threads=1) for t in texts], axis=1)
+    return np.stack([lgb.Booster(model_str=t).predict(x, num_threads=threads) for t in texts], axis=1)

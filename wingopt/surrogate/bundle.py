@@ -57,6 +57,8 @@ class Bundle:
     compact: StackedMLP
     ridge: Ridge
     lightgbm: list[str]
+    #: threads for LightGBM predictions (a run-time setting: results do not depend on it)
+    threads: int = 1
 
     # ------------------------------------------------------------- prediction
 
@@ -92,7 +94,7 @@ class Bundle:
         if model == "ridge":
             return self.y_scaler.inverse(self.ridge.predict(z))
         if model == "lightgbm":
-            return self.y_scaler.inverse(predict_lightgbm(self.lightgbm, x))
+            return self.y_scaler.inverse(predict_lightgbm(self.lightgbm, x, self.threads))
         raise ValueError(f"unknown model '{model}' (models: {', '.join(MODELS)})")
 
     # ---------------------------------------------------------- table format
