@@ -339,6 +339,19 @@ def test_content_hash_ignores_writer_options_and_chunking(tmp_path):
     assert json_content_hash({"a": 1}) != json_content_hash({"a": 2})
 
 
+def test_numeric_list_columns_hash_by_lengths_and_values_not_by_chunks():
+    a = pa.table({"v": pa.array([[1.0, 2.0], [3.0]], pa.list_(pa.float64()))})
+    same = pa.table({"v": pa.chunked_array([pa.array([[1.0, 2.0]], pa.list_(pa.float64())),
+                                            pa.array([[3.0]], pa.list_(pa.float64()))])})
+    narrower = pa.table({"v": pa.array([[1.0, 2.0], [3.0]], pa.list_(pa.float32()))})
+    assert table_content_hash(a) == table_content_hash(narrower)
+    regrouped = pa.table({"v": pa.array([[1.0], [2.0, 3.0]], pa.list_(pa.float64()))})
+    changed = pa.table({"v": pa.array([[1.0, 2.0], [3.5]], pa.list_(pa.float64()))})
+    assert table_content_hash(a) == table_content_hash(same)
+    assert len({table_content_hash(t) for t in (a, regrouped, changed)}) == 3
+    assert table_content_hash(a.slice(1)) == table_content_hash(pa.table({"v": pa.array([[3.0]], pa.list_(pa.float64()))}))
+
+
 def test_overrides_are_validated_in_one_line():
     assert load_preset("smoke", ["study.n_cases=900"]).study.n_cases == 900
     for item, msg in [("study.n_cases=ten", "n_cases"), ("study.nope=1", "unknown parameter 'nope'"),

@@ -87,8 +87,9 @@ def table_content_hash(table: pa.Table) -> str:
     """sha256 of the logical table: column names and type families in order, then values.
 
     Floats are hashed as little-endian float64, integers as int64, strings as
-    length-prefixed UTF-8, numeric lists as their lengths then their flattened values, each preceded by a validity mask; schema metadata (which
-    carries the seal) is not part of the content.
+    length-prefixed UTF-8, numeric lists (model tensors) as their lengths then their
+    flattened values, each preceded by a validity mask; schema metadata (which carries
+    the seal) is not part of the content.
     """
     h = hashlib.sha256()
     h.update(f"wingopt-table-v1 rows={table.num_rows} cols={table.num_columns}\n".encode())
