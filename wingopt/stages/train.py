@@ -26,12 +26,13 @@ from wingopt.surrogate.scaling import Standardizer
 PREDICTED = ("train", "validation", "calibration", "id_test", "ood", "hidden")
 
 
-def _labelled(inputs, part: str) -> tuple[np.ndarray, np.ndarray]:
+def _labels(inputs, part: str) -> np.ndarray:
+    """``y[n, 16]`` of a labelled partition, row-aligned with its features."""
     f, y = inputs[f"{part}_features"], inputs[f"{part}_labels"]
     if f.column(ID_COLUMN).to_pylist() != y.column(ID_COLUMN).to_pylist():
         raise PipelineError(f"split.{part}_features and split.{part}_labels do not hold the same case ids in the "
                             "same order")
-    return features_matrix(f), targets_matrix(y)
+    return targets_matrix(y)
 
 
 def _prediction_tables(predicted: dict) -> tuple[pa.Table, pa.Table]:
@@ -59,8 +60,9 @@ def _validation_table(evals: dict) -> pa.Table:
 def run(inputs, params, ctx):
     p, seed = params["train"], params["study"]["seed"]
     workers = ctx.resources.get("execution", {}).get("workers", 1)
-    x, y = _labelled(inputs, "train")
-    xv, yv = _labelled(inputs, "validation")
+    xs = {part: features_matrix(inputs[f"{part}_features"]) for part in PREDICTED}
+    x, y = xs["train"], _labels(inputs, "train")
+    xv, yv = xs["validation"], _labels(inputs, "validation")
     sx, sy = Standardizer.fit(x), Standardizer.fit(y)
     try:
         device = resolve_device(p["device"])
@@ -88,8 +90,7 @@ def run(inputs, params, ctx):
     predicted = {}
     for k, part in enumerate(PREDICTED):
         ctx.progress("predicting partitions", k, len(PREDICTED))
-        f = inputs[f"{part}_features"]
-        predicted[part] = (f.column(ID_COLUMN), *bundle.predict_all(features_matrix(f)))
+        predicted[part] = (inputs[f"{part}_features"].column(ID_COLUMN), *bundle.predict_all(xs[part]))
     ctx.progress("predicting partitions", len(PREDICTED), len(PREDICTED))
     predictions, sigma = _prediction_tables(predicted)
 

@@ -32,19 +32,21 @@ SCHEMA = pa.schema([("model", pa.string()), ("member", pa.int64()), ("tensor", p
                     ("shape", pa.list_(pa.int64())), ("values", pa.list_(pa.float64())), ("text", pa.string())])
 
 
+def _matrix(table: pa.Table, columns: tuple[str, ...], what: str) -> np.ndarray:
+    missing = [c for c in columns if c not in table.column_names]
+    if missing:
+        raise ValueError(f"{what} table lacks the columns {', '.join(missing)}")
+    return np.column_stack([table.column(c).to_numpy().astype(np.float64) for c in columns])
+
+
 def features_matrix(table: pa.Table) -> np.ndarray:
     """``x[n, 12]`` in ``FEATURE_COLUMNS`` order from a features table."""
-    missing = [c for c in FEATURE_COLUMNS if c not in table.column_names]
-    if missing:
-        raise ValueError(f"features table lacks the columns {', '.join(missing)}")
-    return np.column_stack([table.column(c).to_numpy().astype(np.float64) for c in FEATURE_COLUMNS])
+    return _matrix(table, FEATURE_COLUMNS, "features")
 
 
 def targets_matrix(table: pa.Table) -> np.ndarray:
-    missing = [c for c in TARGET_COLUMNS if c not in table.column_names]
-    if missing:
-        raise ValueError(f"labels table lacks the columns {', '.join(missing)}")
-    return np.column_stack([table.column(c).to_numpy().astype(np.float64) for c in TARGET_COLUMNS])
+    """``y[n, 16]`` in ``TARGET_COLUMNS`` order from a labels table."""
+    return _matrix(table, TARGET_COLUMNS, "labels")
 
 
 @dataclass

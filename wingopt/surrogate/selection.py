@@ -81,11 +81,8 @@ def select(scores: dict[str, float], preferred: str = PREFERRED, tolerance: floa
     A model whose score is not finite (e.g. a constant prediction has no Spearman rank)
     is never selected.
     """
-    scores = {k: v for k, v in scores.items() if np.isfinite(v)}
-    if not scores:
-        raise ValueError("no model has a finite validation score to select by")
     best_name = best_model(scores)
-    if preferred in scores and scores[preferred] <= (1.0 + tolerance) * scores[best_name]:
+    if np.isfinite(scores.get(preferred, np.nan)) and scores[preferred] <= (1.0 + tolerance) * scores[best_name]:
         return preferred
     return best_name
 
