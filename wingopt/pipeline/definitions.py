@@ -261,6 +261,29 @@ class LightGBMParams(_Strict):
     lambda_l2: float = Field(1e-4, ge=0)
 
 
+class CalibrateParams(_Strict):
+    """Support score and conformal calibration (SPEC §7, paper App. D); paper values."""
+
+    levels: list[float] = Field([0.90, 0.95], min_length=1, description="nominal coverages calibrated")
+    certificate_level: float = Field(0.95, description="the level of the optimisation certificate")
+    neighbours: int = Field(20, ge=1, le=1000, description="k of the support score d_k")
+    floor_quantile: float = Field(0.10, ge=0, le=1, description="Q of the calibration sigma in the floor")
+    floor_fraction: float = Field(0.01, ge=0, le=1, description="share of the training sd in the floor")
+    support_percentiles: list[float] = Field([50.0, 80.0, 95.0], min_length=1)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        if any(not 0 < v < 1 for v in self.levels) or len(set(self.levels)) != len(self.levels):
+            raise ValueError(f"calibrate.levels must be distinct values in (0, 1), got {self.levels}")
+        if self.certificate_level not in self.levels:
+            raise ValueError(f"calibrate.certificate_level {self.certificate_level} is not one of calibrate.levels "
+                             f"{self.levels}")
+        p = self.support_percentiles
+        if any(b <= a for a, b in zip(p, p[1:])) or p[0] <= 0 or p[-1] >= 100:
+            raise ValueError(f"calibrate.support_percentiles must increase strictly within (0, 100), got {p}")
+        return self
+
+
 class Preset(_Strict):
     name: str
     description: str = ""
@@ -272,6 +295,7 @@ class Preset(_Strict):
     split: SplitParams = SplitParams()
     train: TrainParams = TrainParams()
     lightgbm: LightGBMParams = LightGBMParams()
+    calibrate: CalibrateParams = CalibrateParams()
 
     def section(self, name: str) -> dict:
         return getattr(self, name).model_dump(mode="json")

@@ -74,6 +74,9 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
             obj, found, dep = _read_recorded(src, a, kind, records, states)
         for seal in found:
             check_read(reader, seal, recorded_ok, external)
+        others = sorted({x.artifact for x in found} - {a}) if local in overrides else []
+        if others:  # a readable sealed file is still not the declared input
+            raise ConfigError(f"input {overrides[local]} is {others[0]}, not {a}")
         if not isinstance(obj, pa.Table if kind == "table" else dict):
             raise ConfigError(f"input '{local}' of stage '{s.name}' must be a {kind}")
         inputs[local] = obj

@@ -1,0 +1,273 @@
+"""Support score, conformal quantile and the four interval methods (paper App. D)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.stats import norm
+
+from wingopt.calibration import support as support_mod
+from wingopt.calibration.conformal import (METHODS, OPT_INDEX, OPT_TARGETS, ConformalIntervals,
+                                           NotConformalizedError, conformal_quantile, floors, nonconformity)
+from wingopt.calibration.evaluation import interval_quality
+from wingopt.calibration.support import SupportScore, support_bin, support_thresholds
+from wingopt.conventions import TARGET_COLUMNS
+
+J = len(TARGET_COLUMNS)
+
+
+def synthetic(n: int, rng, shift: float = 0.0):
+    """Heteroscedastic 16-output data whose ensemble spread is informative but not
+    calibrated: y = mu + 1.7 sigma t_5 (correlated across targets), and a support score."""
+    d = rng.gamma(9.0, 0.15, size=n) + shift
+    sigma = rng.lognormal(-3.0, 0.4, size=(n, J)) * (1.0 + 0.3 * d[:, None])
+    mu = rng.normal(size=(n, J))
+    common = rng.standard_t(5, size=(n, 1))
+    noise = 0.6 * common + 0.8 * rng.standard_t(5, size=(n, J))
+    return mu + 1.7 * sigma * noise, mu, sigma, d
+
+
+S_TRAIN = np.linspace(0.5, 2.0, J)
+
+
+def fitted(n=600, seed=0, **kw):
+    y, mu, sigma, d = synthetic(n, np.random.default_rng(seed))
+    return ConformalIntervals(**kw).conformalize(y, mu, sigma, S_TRAIN, d)
+
+
+# ----------------------------------------------------------- the order statistic
+
+@pytest.mark.parametrize("n, alpha, k", [(99, 0.05, 95), (100, 0.10, 91), (19, 0.05, 19), (10, 0.05, 10),
+                                         (1, 0.5, 1), (2000, 0.05, 1901), (15000, 0.05, 14251)])
+def test_conformal_quantile_is_the_kth_order_statistic(n, alpha, k):
+    assert k == min(math.ceil(round((n + 1) * (1 - alpha), 9)), n)
+    r = np.random.default_rng(n).permutation(np.arange(1, n + 1, dtype=float))
+    assert conformal_quantile(r, alpha) == float(k)  # the k-th smallest of 1..n is k
+
+
+def test_conformal_quantile_refuses_bad_input():
+    with pytest.raises(ValueError, match="at least one"):
+        conformal_quantile([], 0.1)
+    with pytest.raises(ValueError, match="finite"):
+        conformal_quantile([1.0, np.nan], 0.1)
+    with pytest.raises(ValueError, match="alpha"):
+        conformal_quantile([1.0, 2.0], 1.0)
+
+
+def test_floors_and_scores_follow_eq_d9_and_d1():
+    rng = np.random.default_rng(1)
+    sigma = rng.lognormal(-4, 1, size=(500, J))
+    eps = floors(sigma, S_TRAIN)
+    want = np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * S_TRAIN)
+    assert np.array_equal(eps, want)
+    assert (eps >= 0.01 * S_TRAIN).all() and (eps > np.quantile(sigma, 0.10, axis=0) - 1e-300).all()
+    y, mu = rng.normal(size=(500, J)), rng.normal(size=(500, J))
+    assert np.allclose(nonconformity(y, mu, sigma, eps), np.abs(y - mu) / (sigma + eps), rtol=0, atol=0)
+    with pytest.raises(ValueError, match="positive"):
+        floors(sigma, np.zeros(J))
+
+
+# --------------------------------------------------------------- coverage tiers
+
+def _joint_coverage_draws(reps: int, n: int, m: int, alpha: float, seed: int) -> np.ndarray:
+    """Global-joint test coverage of ``reps`` independent calibrations."""
+    rng = np.random.default_rng(seed)
+    cov = np.empty(reps)
+    for r in range(reps):
+        y, mu, sigma, d = synthetic(n, rng)
+        ci = ConformalIntervals(levels=(1 - alpha,)).conformalize(y, mu, sigma, S_TRAIN, d)
+        y, mu, sigma, _ = synthetic(m, rng)
+        lo, hi = ci.predict_interval(mu, sigma, "global_joint", 1 - alpha)
+        cov[r] = interval_quality(y, lo, hi, S_TRAIN)["joint"]
+    return cov
+
+
+def _assert_in_bracket(cov: np.ndarray, n: int, alpha: float):
+    """Mean coverage within [1-alpha, 1-alpha+1/(n+1)] up to 4 standard errors."""
+    se = cov.std(ddof=1) / np.sqrt(len(cov))
+    lo, hi = 1 - alpha, 1 - alpha + 1 / (n + 1)
+    assert lo - 4 * se <= cov.mean() <= hi + 4 * se, (cov.mean(), se, lo, hi)
+    # and the exact expectation k/(n+1) of continuous exchangeable scores
+    k = min(math.ceil(round((n + 1) * (1 - alpha), 9)), n)
+    assert cov.mean() == pytest.approx(k / (n + 1), abs=4 * se)
+
+
+def test_global_joint_coverage_lies_in_the_finite_sample_bracket():
+    """300 calibrations of n = 100 at 90%: k = 91, expected coverage 91/101 = 0.90099."""
+    n, alpha = 100, 0.10
+    _assert_in_bracket(_joint_coverage_draws(300, n, 400, alpha, seed=11), n, alpha)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("n, alpha", [(199, 0.05), (50, 0.05), (400, 0.10), (19, 0.05)])
+def test_global_joint_coverage_bracket_over_many_draws(n, alpha):
+    _assert_in_bracket(_joint_coverage_draws(2000, n, 500, alpha, seed=n), n, alpha)
+
+
+def test_marginal_calibration_is_not_simultaneous_but_global_joint_is():
+    ci = fitted(n=4000, seed=3)
+    y, mu, sigma, d = synthetic(20000, np.random.default_rng(4))
+    res = {m: interval_quality(y, *ci.predict_interval(mu, sigma, m, 0.95, support=d), S_TRAIN) for m in METHODS}
+    assert res["marginal"]["marginal"] == pytest.approx(0.95, abs=0.01)  # each target about 95%
+    assert res["marginal"]["joint"] < 0.80                               # but 14 at once far fewer
+    for m in ("global_joint", "support_mondrian"):
+        assert res[m]["joint"] == pytest.approx(0.95, abs=0.01), m
+    # the spread is 1.7 sigma t_5: the raw Gaussian reading undercovers
+    assert res["raw"]["joint"] < 0.5
+
+
+def test_support_mondrian_adapts_to_distant_rows():
+    """Far rows have larger errors relative to sigma here; the Mondrian bins see it."""
+    rng = np.random.default_rng(5)
+    y, mu, sigma, d = synthetic(4000, rng)
+    y = mu + (y - mu) * (1 + (d > np.percentile(d, 80)))[:, None]  # the two far bins are worse
+    ci = ConformalIntervals().conformalize(y, mu, sigma, S_TRAIN, d)
+    q = ci.quantile("support_mondrian", 0.95)
+    assert q[0] < q[2] and q[1] < q[2] and q[1] < q[3]
+    assert ci.bin_counts_.tolist() == [2000, 1200, 600, 200]
+    assert q.min() < ci.quantile("global_joint", 0.95) < q.max()
+
+
+# ------------------------------------------------------------ interval properties
+
+@pytest.mark.parametrize("method", METHODS)
+def test_intervals_are_symmetric_contain_the_mean_and_widen_with_the_level(method):
+    ci = fitted()
+    _, mu, sigma, d = synthetic(300, np.random.default_rng(9))
+    lo90, hi90 = ci.predict_interval(mu, sigma, method, 0.90, support=d)
+    lo95, hi95 = ci.predict_interval(mu, sigma, method, 0.95, support=d)
+    assert np.allclose(mu - lo95, hi95 - mu, rtol=1e-12, atol=0)
+    assert (lo95 <= mu).all() and (mu <= hi95).all()
+    assert (lo95 <= lo90).all() and (hi90 <= hi95).all()
+    assert ((hi95 - lo95) > (hi90 - lo90)).all()
+
+
+def test_interval_half_widths_are_the_stated_formulas():
+    ci = fitted()
+    _, mu, sigma, d = synthetic(200, np.random.default_rng(10))
+    eps = ci.floors_
+    h = lambda m: ci.half_width(sigma, m, 0.95, support=d)
+    assert np.allclose(h("raw"), norm.ppf(0.975) * sigma, rtol=1e-15)
+    assert np.allclose(h("marginal"), ci.quantile("marginal") * (sigma + eps), rtol=1e-15)
+    g = h("global_joint")
+    assert np.allclose(g[:, OPT_INDEX], ci.quantile("global_joint") * (sigma + eps)[:, OPT_INDEX], rtol=1e-15)
+    diag = [TARGET_COLUMNS.index(t) for t in ("Cm", "L_beta")]
+    assert np.array_equal(g[:, diag], h("marginal")[:, diag])  # diagnostics keep their marginal interval
+    b = support_bin(d, ci.support_thresholds_)
+    s = h("support_mondrian")
+    assert np.allclose(s[:, OPT_INDEX], (ci.quantile("support_mondrian")[b][:, None] * (sigma + eps))[:, OPT_INDEX],
+                       rtol=1e-15)
+    assert len(OPT_TARGETS) == 14 and "Cm" not in OPT_TARGETS and "L_beta" not in OPT_TARGETS
+
+
+def test_quantiles_are_recomputed_from_the_calibration_scores():
+    y, mu, sigma, d = synthetic(777, np.random.default_rng(12))
+    ci = ConformalIntervals().conformalize(y, mu, sigma, S_TRAIN, d)
+    r = np.abs(y - mu) / (sigma + ci.floors_)
+    joint = r[:, OPT_INDEX].max(axis=1)
+    k = math.ceil(778 * 0.95)
+    assert ci.quantile("global_joint", 0.95) == np.sort(joint)[k - 1]
+    assert ci.quantile("marginal", 0.90)[3] == np.sort(r[:, 3])[math.ceil(778 * 0.90) - 1]
+    t = np.percentile(d, [50, 80, 95])
+    assert np.array_equal(ci.support_thresholds_, t)
+    far = joint[d > t[2]]
+    assert ci.quantile("support_mondrian", 0.95)[3] == conformal_quantile(far, 0.05)
+
+
+# ------------------------------------------------------------------- lifecycle
+
+def test_lifecycle_errors_are_clear():
+    _, mu, sigma, d = synthetic(10, np.random.default_rng(0))
+    ci = ConformalIntervals()
+    with pytest.raises(NotConformalizedError, match="conformalize"):
+        ci.predict_interval(mu, sigma)
+    with pytest.raises(NotConformalizedError):
+        ci.to_dict()
+    ci = fitted()
+    with pytest.raises(ValueError, match="unknown interval method 'bayes'"):
+        ci.predict_interval(mu, sigma, "bayes")
+    with pytest.raises(ValueError, match="level 0.8 was not calibrated"):
+        ci.predict_interval(mu, sigma, level=0.8)
+    with pytest.raises(ValueError, match="need the support score"):
+        ci.predict_interval(mu, sigma, "support_mondrian")
+    with pytest.raises(ValueError, match=r"\[n, 16\]"):
+        ci.predict_interval(mu[:, :15], sigma)
+    with pytest.raises(ValueError, match="NaN"):
+        ci.predict_interval(np.where(mu > 0, np.nan, mu), sigma)
+    with pytest.raises(ValueError, match="rows"):
+        ci.predict_interval(mu, sigma[:5])
+    with pytest.raises(ValueError, match="negative"):
+        ci.predict_interval(mu, -sigma)
+    with pytest.raises(ValueError, match="levels"):
+        ConformalIntervals(levels=(0.9, 1.0))
+    y, mu2, s2, d2 = synthetic(12, np.random.default_rng(1))
+    with pytest.raises(ValueError, match="support bin holds no calibration rows"):
+        ConformalIntervals(support_percentiles=(50, 80, 99.9)).conformalize(y, mu2, s2, S_TRAIN, np.ones(12))
+
+
+def test_stored_intervals_reload_exactly_and_damage_is_refused():
+    import json
+    ci = fitted()
+    d = json.loads(json.dumps(ci.to_dict()))
+    back = ConformalIntervals.from_dict(d)
+    _, mu, sigma, s = synthetic(50, np.random.default_rng(2))
+    for m in METHODS:
+        for level in (0.90, 0.95):
+            a, b = ci.predict_interval(mu, sigma, m, level, support=s), back.predict_interval(mu, sigma, m, level,
+                                                                                               support=s)
+            assert np.array_equal(a[0], b[0]) and np.array_equal(a[1], b[1])
+    assert back.to_dict() == ci.to_dict()
+    broken = dict(d, support_mondrian={k: v[:3] for k, v in d["support_mondrian"].items()})
+    with pytest.raises(ValueError, match="one value per support bin"):
+        ConformalIntervals.from_dict(broken)
+    with pytest.raises(ValueError, match="not a stored ConformalIntervals"):
+        ConformalIntervals.from_dict({"targets": list(TARGET_COLUMNS)})
+
+
+# --------------------------------------------------------------- support score
+
+def _brute_d(train, query, k, exclude_self=False):
+    mean, std = train.mean(axis=0), train.std(axis=0)
+    a, b = (train - mean) / std, (query - mean) / std
+    dist = np.sqrt(((b[:, None, :] - a[None, :, :]) ** 2).sum(axis=2))
+    dist.sort(axis=1)
+    return dist[:, 1:k + 1].mean(axis=1) if exclude_self else dist[:, :k].mean(axis=1)
+
+
+def test_support_score_equals_brute_force_and_leaves_a_training_point_out():
+    rng = np.random.default_rng(0)
+    train = rng.normal(size=(400, 12)) * np.arange(1, 13)
+    query = rng.normal(size=(150, 12)) * np.arange(1, 13) * 1.5
+    s = SupportScore(20).fit(train)
+    assert np.allclose(s.score(query), _brute_d(train, query, 20), rtol=1e-13, atol=0)
+    assert np.allclose(s.score(train, exclude_self=True), _brute_d(train, train, 20, True), rtol=1e-13, atol=0)
+    assert (s.score(train, exclude_self=True) > s.score(train)).all()
+
+
+def test_support_score_is_bitwise_independent_of_workers_and_chunking(monkeypatch):
+    rng = np.random.default_rng(1)
+    train, query = rng.uniform(size=(3000, 12)), rng.uniform(size=(2000, 12))
+    s = SupportScore().fit(train)
+    one = s.score(query, workers=1)
+    assert np.array_equal(one, s.score(query, workers=2))
+    monkeypatch.setattr(support_mod, "_CHUNK", 333)
+    assert np.array_equal(one, s.score(query, workers=2))
+
+
+def test_support_score_errors_and_bins():
+    with pytest.raises(RuntimeError, match="before fit"):
+        SupportScore().score(np.zeros((2, 12)))
+    with pytest.raises(ValueError, match="more than k = 20"):
+        SupportScore().fit(np.zeros((20, 12)))
+    s = SupportScore().fit(np.random.default_rng(0).normal(size=(50, 12)))
+    with pytest.raises(ValueError, match=r"\[n, 12\]"):
+        s.score(np.zeros((3, 11)))
+    with pytest.raises(ValueError, match="NaN"):
+        s.score(np.full((3, 12), np.nan))
+    t = np.array([1.0, 2.0, 3.0])
+    assert support_bin([0.5, 1.0, 1.5, 2.0, 3.0, 3.01], t).tolist() == [0, 0, 1, 1, 2, 3]
+    assert np.array_equal(support_thresholds(np.arange(101.0)), [50.0, 80.0, 95.0])
+    with pytest.raises(ValueError, match="increase strictly"):
+        support_thresholds(np.arange(10.0), (80, 50))

@@ -1,0 +1,7 @@
+"""Calibration and support (SPEC §7; paper §3.7–3.8, App. D).
+
+``support``     the nearest-neighbour support score d20 (paper Eq. D6) and its bins
+``conformal``   normalised scores with floors, the finite-sample quantile and the four
+                interval methods behind one ``conformalize`` / ``predict_interval`` object
+``evaluation``  point accuracy, coverage and normalised width of any partition
+"""
