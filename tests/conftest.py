@@ -47,3 +47,20 @@ def copy(smoke, tmp_path) -> Path:
     ws = tmp_path / "ws"
     shutil.copytree(smoke, ws)
     return ws
+
+
+def drop_stage(ws: Path, name: str) -> None:
+    """Remove a stage's lock entry and artifacts, as if it had never run."""
+    from wingopt.pipeline import lockfile as lf
+
+    lock = lf.load(ws)
+    lf.save(ws, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != name}))
+    shutil.rmtree(ws / "artifacts" / name)
+
+
+@pytest.fixture
+def trained(copy) -> Path:
+    """A private copy of the smoke study before any test label was read (through
+    ``train``): upstream stages may still be re-run in it."""
+    drop_stage(copy, "calibrate")
+    return copy

@@ -176,3 +176,21 @@ def test_bad_calibrate_parameters_are_one_line_errors(copy):
     assert res.exit_code == 2 and "certificate_level" in res.output and len(res.output.strip().splitlines()) == 1
     res = invoke("run", "calibrate", "--workspace", copy, "--set", "calibrate.support_percentiles=[80,50]")
     assert res.exit_code == 2 and "increase strictly" in res.output
+
+
+def test_no_retrain_after_the_test_labels_were_read(copy):
+    """Test labels are used once: after calibrate, train and everything upstream of it are
+    frozen in this workspace (a new model needs a new study); calibrate itself may re-run."""
+    before = (copy / "wingopt.lock").read_bytes()
+    for args in (("run", "train", "--force"), ("run", "generate", "--force"),
+                 ("run", "all", "--set", "train.epochs=3")):
+        res = invoke(*args, "--workspace", copy)
+        assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output, (args, res.output)
+        assert "fresh workspace" in res.output
+    assert (copy / "wingopt.lock").read_bytes() == before
+    # judged from the files too: deleting calibrate's lock entry does not lift it
+    from wingopt.pipeline import lockfile as lf
+    lock = lf.load(copy)
+    lf.save(copy, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != "calibrate"}))
+    res = invoke("run", "train", "--force", "--workspace", copy)
+    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output

@@ -22,7 +22,7 @@ from wingopt.pipeline import Runner, partition_sizes
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.stages.split import OOD_CATEGORIES
 
-from conftest import invoke
+from conftest import drop_stage, invoke
 
 SMALL = ["--set", "study.n_cases=600", "--set", "execution.chunk_size=100"]
 
@@ -34,7 +34,7 @@ def content_hashes(ws: Path) -> dict[str, str]:
 
 def test_smoke_run_all_writes_every_artifact_and_then_does_nothing(smoke):
     lock = json.loads((smoke / "wingopt.lock").read_text())
-    assert list(lock["stages"]) == ["generate", "ingest", "split", "train"]
+    assert list(lock["stages"]) == ["calibrate", "generate", "ingest", "split", "train"]  # sorted keys
     assert len(lock["stages"]["split"]["outs"]) == 13
     for e in lock["stages"].values():
         for o in e["outs"]:
@@ -51,7 +51,7 @@ def test_status_json_reports_states_seals_and_metrics(smoke):
     assert res.exit_code == 0
     doc = json.loads(res.output)
     assert doc["preset"] == "smoke"
-    assert [s["state"] for s in doc["stages"]] == ["done"] * 4
+    assert [s["state"] for s in doc["stages"]] == ["done"] * 5
     seals = {o["artifact"]: o["seal"] for s in doc["stages"] for o in s["outputs"]}
     assert {a for a, v in seals.items() if v == "sealed-labels"} == \
         {"split.id_test_labels", "split.ood_labels", "split.hidden_labels"}
@@ -101,27 +101,27 @@ def test_same_seed_same_hashes_with_another_executor(smoke, tmp_path):
     assert lock["stages"]["generate"]["resources"]["execution"]["executor"] == "dask"
 
 
-def test_tampered_artifact_named_by_check_and_downstream_runs_refuse(copy):
-    path = copy / "artifacts/generate/aero.parquet"
+def test_tampered_artifact_named_by_check_and_downstream_runs_refuse(trained):
+    path = trained / "artifacts/generate/aero.parquet"
     data = bytearray(path.read_bytes())
     data[100] ^= 0xFF
     path.write_bytes(bytes(data))
-    res = invoke("lock", "check", "--workspace", copy)
+    res = invoke("lock", "check", "--workspace", trained)
     assert res.exit_code == 1 and "artifacts/generate/aero.parquet" in res.output
     for stage in ("ingest", "split"):
-        res = invoke("run", stage, "--workspace", copy, "--force")
+        res = invoke("run", stage, "--workspace", trained, "--force")
         assert res.exit_code == 2 and ("tampered" in res.output or "modified" in res.output), res.output
-    res = invoke("run", "all", "--workspace", copy)
+    res = invoke("run", "all", "--workspace", trained)
     assert res.exit_code == 2 and "generate" in res.output
 
 
-def test_changed_parameter_marks_stage_and_descendants_stale(copy):
-    st = Runner(copy, preset="smoke", overrides=["ingest.rtol=1e-8"]).states()
+def test_changed_parameter_marks_stage_and_descendants_stale(trained):
+    st = Runner(trained, preset="smoke", overrides=["ingest.rtol=1e-8"]).states()
     assert [st[n].state for n in ("generate", "ingest", "split")] == ["done", "stale", "stale"]
     assert "ingest.rtol" in st["ingest"].reason
-    st = Runner(copy, preset="smoke", overrides=["solver.n_span=14"]).states()
+    st = Runner(trained, preset="smoke", overrides=["solver.n_span=14"]).states()
     assert [st[n].state for n in ("generate", "ingest", "split")] == ["stale"] * 3
-    res = invoke("run", "split", "--workspace", copy, "--set", "ingest.rtol=1e-8")
+    res = invoke("run", "split", "--workspace", trained, "--set", "ingest.rtol=1e-8")
     assert res.exit_code == 2 and "stale" in res.output
 
 
@@ -151,20 +151,20 @@ def _set(t: pa.Table, col: str, row: int, value) -> pa.Table:
     return t.set_column(t.column_names.index(col), col, pa.array(v))
 
 
-def test_external_ingest_gives_the_generate_database(smoke, copy, tmp_path):
+def test_external_ingest_gives_the_generate_database(smoke, trained, tmp_path):
     src = _ingest_dir(smoke, tmp_path, fmt="csv")
-    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    res = invoke("run", "ingest", "--workspace", trained, "--set", f"ingest.source={src}")
     assert res.exit_code == 0, res.output
-    lock = json.loads((copy / "wingopt.lock").read_text())
+    lock = json.loads((trained / "wingopt.lock").read_text())
     deps = lock["stages"]["ingest"]["deps"]
     assert [d["artifact"] for d in deps] == ["source:aero", "source:dynamics", "source:inputs"]
-    assert content_hashes(copy)["ingest.database"] == content_hashes(smoke)["ingest.database"]
+    assert content_hashes(trained)["ingest.database"] == content_hashes(smoke)["ingest.database"]
     # run all with an external source does not need generate
-    runner = Runner(copy)
-    assert [s.name for s in runner.needed()] == ["ingest", "split", "train"]
+    runner = Runner(trained)
+    assert [s.name for s in runner.needed()] == ["ingest", "split", "train", "calibrate"]
 
 
-def test_tornado_adapter_maps_axis_signs(smoke, copy, tmp_path):
+def test_tornado_adapter_maps_axis_signs(smoke, trained, tmp_path):
     def to_tornado(name, t):
         if name != "dynamics":
             return t
@@ -173,13 +173,13 @@ def test_tornado_adapter_maps_axis_signs(smoke, copy, tmp_path):
         return t
 
     src = _ingest_dir(smoke, tmp_path, to_tornado)
-    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    res = invoke("run", "ingest", "--workspace", trained, "--set", f"ingest.source={src}")
     assert res.exit_code == 0, res.output
-    assert content_hashes(copy)["ingest.database"] != content_hashes(smoke)["ingest.database"]
-    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}", "--set", "ingest.format=tornado")
+    assert content_hashes(trained)["ingest.database"] != content_hashes(smoke)["ingest.database"]
+    res = invoke("run", "ingest", "--workspace", trained, "--set", f"ingest.source={src}", "--set", "ingest.format=tornado")
     assert res.exit_code == 0, res.output
-    assert content_hashes(copy)["ingest.database"] == content_hashes(smoke)["ingest.database"]
-    db = pq.read_table(copy / "artifacts/ingest/database.parquet")
+    assert content_hashes(trained)["ingest.database"] == content_hashes(smoke)["ingest.database"]
+    db = pq.read_table(trained / "artifacts/ingest/database.parquet")
     # body axes: heave damping Z_w < 0 for every wing; dihedral effect L_beta < 0 with dihedral
     assert (db.column("F_ZW").to_numpy() < 0).all()
     dihedral = db.column("dihedral").to_numpy()
@@ -203,6 +203,7 @@ BAD_TABLES = {
 def test_bad_external_tables_are_refused_with_ids_and_nothing_written(smoke, tmp_path, case):
     ws = tmp_path / "ws"
     shutil.copytree(smoke, ws)
+    drop_stage(ws, "calibrate")  # ingest may run again only before test labels are read
     before = {p: p.read_bytes() for p in ws.rglob("*") if p.is_file()}
     mutate, expected = BAD_TABLES[case]
     src = _ingest_dir(smoke, tmp_path, mutate)
@@ -244,10 +245,10 @@ def test_sigkill_during_generate_leaves_nothing_and_rerun_resumes_to_same_hashes
     assert not cache.exists() or not list(cache.rglob("*.parquet"))
 
 
-def test_source_file_keeps_its_seal(smoke, copy, tmp_path):
+def test_source_file_keeps_its_seal(smoke, trained, tmp_path):
     src = _ingest_dir(smoke, tmp_path)
     shutil.copy(smoke / "artifacts/split/hidden_labels.parquet", src / "aero.parquet")
-    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    res = invoke("run", "ingest", "--workspace", trained, "--set", f"ingest.source={src}")
     assert res.exit_code == 2 and "hidden-labels-never-read" in res.output, res.output
 
 
@@ -286,6 +287,7 @@ CSV_CASES = {
 def test_external_csv_edge_cases(smoke, tmp_path, case):
     ws = tmp_path / "ws"
     shutil.copytree(smoke, ws)
+    drop_stage(ws, "calibrate")  # ingest may run again only before test labels are read
     edit, code, message = CSV_CASES[case]
     src = _csv_dir(smoke, tmp_path, edit)
     res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")
@@ -302,7 +304,7 @@ def test_external_csv_edge_cases(smoke, tmp_path, case):
             assert pa.types.is_string(train.column(ID_COLUMN).type)
 
 
-def test_near_copy_of_sealed_labels_as_a_source_is_refused(smoke, copy, tmp_path):
+def test_near_copy_of_sealed_labels_as_a_source_is_refused(smoke, trained, tmp_path):
     """Reordered columns and rows, an added column, CSV: the column fingerprints still match."""
     src = _ingest_dir(smoke, tmp_path)
     labels = pq.read_table(smoke / "artifacts/split/id_test_labels.parquet")
@@ -310,6 +312,6 @@ def test_near_copy_of_sealed_labels_as_a_source_is_refused(smoke, copy, tmp_path
     shuffled = shuffled.select(shuffled.column_names[::-1]).append_column("note", pa.array([1.5] * labels.num_rows))
     (src / "dynamics.parquet").unlink()
     pacsv.write_csv(shuffled, src / "dynamics.csv")
-    res = invoke("run", "ingest", "--workspace", copy, "--set", f"ingest.source={src}")
+    res = invoke("run", "ingest", "--workspace", trained, "--set", f"ingest.source={src}")
     assert res.exit_code == 2 and "sealed-input-undeclared" in res.output and "split.id_test_labels" in res.output, \
         res.output

@@ -80,12 +80,12 @@ def test_train_declares_and_reads_only_train_and_validation_labels(smoke):
 @pytest.mark.parametrize("handed, rule", [("id_test_labels", seals.RULE_UNDECLARED),
                                           ("ood_labels", seals.RULE_UNDECLARED),
                                           ("hidden_labels", seals.RULE_HIDDEN)])
-def test_train_handed_sealed_labels_is_refused_by_rule(copy, handed, rule):
-    before = (copy / "wingopt.lock").read_bytes()
-    res = invoke("run", "train", "--workspace", copy, "--input",
-                 f"validation_labels={copy / 'artifacts/split' / (handed + '.parquet')}")
+def test_train_handed_sealed_labels_is_refused_by_rule(trained, handed, rule):
+    before = (trained / "wingopt.lock").read_bytes()
+    res = invoke("run", "train", "--workspace", trained, "--input",
+                 f"validation_labels={trained / 'artifacts/split' / (handed + '.parquet')}")
     assert res.exit_code == 2 and rule in res.output, res.output
-    assert (copy / "wingopt.lock").read_bytes() == before
+    assert (trained / "wingopt.lock").read_bytes() == before
 
 
 def _with_train(**changes) -> Definitions:
@@ -98,10 +98,10 @@ def _with_train(**changes) -> Definitions:
     return Definitions.model_validate({"stages": stages})
 
 
-def test_a_train_that_declares_test_labels_is_refused(copy):
+def test_a_train_that_declares_test_labels_is_refused(trained):
     peek = _with_train(inputs=lambda i: i + ["split.id_test_labels"], reads_labels=["train", "validation", "id_test"])
     with pytest.raises(SealError, match=f"\\[{seals.RULE_UNDECLARED}\\]"):
-        Runner(copy, definitions=peek).run("train", force=True)
+        Runner(trained, definitions=peek).run("train", force=True)
     # declaring that it unseals them is refused outright: train cannot take its own model
     with pytest.raises(ValueError, match="does not take train.model"):
         _with_train(inputs=lambda i: i + ["split.id_test_labels"], reads_labels=["train", "validation", "id_test"],
@@ -110,28 +110,28 @@ def test_a_train_that_declares_test_labels_is_refused(copy):
         _with_train(inputs=lambda i: i + ["split.hidden_labels"], reads_labels=["train", "validation", "hidden"])
 
 
-def test_changed_train_parameter_makes_only_train_stale(copy):
-    st = Runner(copy, preset="smoke", overrides=["train.epochs=3"]).states()
+def test_changed_train_parameter_makes_only_train_stale(trained):
+    st = Runner(trained, preset="smoke", overrides=["train.epochs=3"]).states()
     assert [st[n].state for n in ("generate", "ingest", "split", "train")] == ["done", "done", "done", "stale"]
     assert "train.epochs" in st["train"].reason
-    res = invoke("run", "train", "--workspace", copy, "--set", "train.device=cuda")
+    res = invoke("run", "train", "--workspace", trained, "--set", "train.device=cuda")
     import torch
     if not torch.cuda.is_available():
         assert res.exit_code == 2 and "no CUDA device" in res.output
-    res = invoke("run", "train", "--workspace", copy, "--set", "train.epochs=0")
+    res = invoke("run", "train", "--workspace", trained, "--set", "train.epochs=0")
     assert res.exit_code == 2 and "train.epochs" in res.output
 
 
-def test_worker_count_does_not_change_any_train_hash(smoke, copy):
+def test_worker_count_does_not_change_any_train_hash(smoke, trained):
     """``execution.workers`` (LightGBM threads) is a resource, not a parameter: it must not
     change results."""
-    res = invoke("run", "train", "--workspace", copy, "--set", "execution.workers=1", "--force")
+    res = invoke("run", "train", "--workspace", trained, "--set", "execution.workers=1", "--force")
     assert res.exit_code == 0, res.output
 
     def train_hashes(ws):
         lock = json.loads((ws / "wingopt.lock").read_text())
         return {o["artifact"]: o["content_hash"] for o in lock["stages"]["train"]["outs"]}
 
-    assert train_hashes(copy) == train_hashes(smoke)
-    lock = json.loads((copy / "wingopt.lock").read_text())
+    assert train_hashes(trained) == train_hashes(smoke)
+    lock = json.loads((trained / "wingopt.lock").read_text())
     assert lock["stages"]["train"]["resources"]["execution"]["workers"] == 1

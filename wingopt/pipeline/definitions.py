@@ -176,6 +176,15 @@ class Definitions(_Strict):
     def producer(self, artifact: str) -> StageDef:
         return self.get(artifact.split(".", 1)[0])
 
+    def unsealed_after(self, stage: StageDef) -> list[str]:
+        """The artifacts after whose locking ``stage`` unseals labels (``after:<artifact>``)."""
+        out = set()
+        for u in stage.unseals:
+            policy = self.producer(u).output(u.split(".", 1)[1]).unseal or ""
+            if policy.startswith("after:"):
+                out.add(policy.removeprefix("after:"))
+        return sorted(out)
+
     def ancestors(self, name: str) -> set[str]:
         """Stages whose outputs ``name`` reads, directly or through other stages."""
         out: set[str] = set()

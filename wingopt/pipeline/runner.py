@@ -32,7 +32,7 @@ from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 from wingopt.pipeline.inputs import Sources, load_inputs
 from wingopt.pipeline.proclock import WorkspaceLock
-from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_AFTER_VERIFY, Seal
+from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_AFTER_TEST, RULE_AFTER_VERIFY, Seal
 
 STUDY_NAME = "study.json"
 EXTENSION = {"table": ".parquet", "json": ".json"}
@@ -310,6 +310,7 @@ class Runner:
     def _run(self, s: StageDef, input_paths: Mapping[str, Path] | None) -> RunResult:
         lock = lf.load(self.workspace)
         self._refuse_after_verify(s, lock)
+        self._refuse_after_test_evaluation(s, lock)
         params, resources = self.params(s), self.resources(s)
         phash = params_hash(params)
         started = self.clock()
@@ -353,6 +354,24 @@ class Runner:
                     raise SealError(RULE_AFTER_VERIFY, f"stage '{s.name}' may not run again: '{producer}' has "
                                                        "written external verification results for this study; "
                                                        "start a new study in a fresh workspace")
+
+    def _refuse_after_test_evaluation(self, s: StageDef, lock: lf.Lock) -> None:
+        """Sealed test labels are used once. After a stage has unsealed labels whose policy
+        is ``after:<stage>.<output>`` (calibrate reading the ID-test and OOD labels once
+        ``train.model`` is locked), the unsealing artifact's producer and everything
+        upstream of it may not run again here: a retrained model evaluated on the same
+        test labels would be test-set reuse. Judged, like the verify freeze, from the
+        definitions and the files as well as the lock."""
+        for v in self.definitions.stages:
+            guards = self.definitions.unsealed_after(v)
+            if not guards or not (v.name in lock.stages or any(self._path(v.name, o).exists() for o in v.outputs)):
+                continue
+            for g in guards:
+                producer = g.split(".", 1)[0]
+                if s.name == producer or s.name in self.definitions.ancestors(producer):
+                    raise SealError(RULE_AFTER_TEST, f"stage '{s.name}' may not run again: '{v.name}' has evaluated "
+                                                     f"{g} on the sealed labels {', '.join(v.unseals)} of this "
+                                                     "study; a new model needs a new study in a fresh workspace")
 
     def _check_outputs(self, s: StageDef, outputs) -> None:
         if not isinstance(outputs, Mapping):

@@ -94,6 +94,10 @@ def run(inputs, params, ctx):
     p = params["calibrate"]
     workers = ctx.resources.get("execution", {}).get("workers", 1)
     bundle = Bundle.from_table(inputs["model"])
+    selected = inputs["metrics"].get("selected", ENSEMBLE)
+    if selected != ENSEMBLE:  # only the ensemble has a member spread to calibrate
+        ctx.log(f"train selected {selected}; the intervals calibrate the physics ensemble, the only model with a "
+                "member spread, and the certificate is the ensemble's")
     s_train = bundle.y_scaler.std
     xs = {part: features_matrix(inputs[f"{part}_features"]) for part in PARTITIONS}
     ids = {part: inputs[f"{part}_features"].column(ID_COLUMN).to_pylist() for part in PARTITIONS}
@@ -193,7 +197,8 @@ def run(inputs, params, ctx):
         "calibration_bin_counts": ci.bin_counts_.tolist(),
         "support": support_summary,
         "directional": directional,
-        "certificate": {"method": "global_joint", "level": cert, "targets": list(OPT_TARGETS)},
+        "certificate": {"method": "global_joint", "level": cert, "targets": list(OPT_TARGETS), "model": ENSEMBLE,
+                        "selected_by_train": selected},
         "n": {"calibration": ci.n_calibration_, **{part: len(y[part]) for part in EVALUATED}},
         "timing": {"support_seconds": round(t1 - t0, 3), "total_seconds": round(time.perf_counter() - t0, 3)},
     }
