@@ -23,6 +23,8 @@ bench: install
 	$(PYTHON) bench/solver_bench.py
 	$(PYTHON) bench/pipeline_bench.py
 	$(PYTHON) bench/train_bench.py
+	$(PYTHON) bench/calibrate_bench.py
+	$(PYTHON) bench/calibrate_bench.py --uniform
 
 clean:
 	rm -rf $(WORKSPACE) .pytest_cache build *.egg-info

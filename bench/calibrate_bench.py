@@ -8,7 +8,10 @@ numpy d20 on 1,000 of the queries, in the same process, is the baseline; the rat
 reported. Then the conformal step at paper size: ``conformalize`` on 15,000 calibration
 rows and ``predict_interval`` for the search's 3 x 16,384 rows in each method.
 
-    python bench/calibrate_bench.py [--train N] [--queries M] [--workers W]
+    python bench/calibrate_bench.py [--train N] [--queries M] [--workers W] [--uniform]
+
+``--uniform`` draws all 12 features independently (intrinsic dimension 12, the hardest
+case for a k-d tree) instead.
 """
 
 from __future__ import annotations
@@ -25,8 +28,10 @@ from wingopt.conventions import BOUNDS, INPUT_COLUMNS, TARGET_COLUMNS, dynamic_p
 LIMIT_S = 30.0
 
 
-def features(n: int, seed: int) -> np.ndarray:
+def features(n: int, seed: int, uniform: bool = False) -> np.ndarray:
     rng = np.random.default_rng(seed)
+    if uniform:
+        return rng.uniform(size=(n, 12))
     c = {k: rng.uniform(*BOUNDS[k], size=n) for k in INPUT_COLUMNS}
     S, AR, mac = reference_geometry(c["c_r"], c["b"], c["taper"])
     return np.column_stack([*(c[k] for k in INPUT_COLUMNS), S, AR, mac, dynamic_pressure(c["V"])])
@@ -46,8 +51,9 @@ def main():
     ap.add_argument("--train", type=int, default=100_000)
     ap.add_argument("--queries", type=int, default=50_000)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--uniform", action="store_true")
     a = ap.parse_args()
-    x, q = features(a.train, 1), features(a.queries, 2)
+    x, q = features(a.train, 1, a.uniform), features(a.queries, 2, a.uniform)
 
     t0 = time.perf_counter()
     s = SupportScore().fit(x)
@@ -58,7 +64,8 @@ def main():
     base = brute_d20(s, x, q[:n_base])
     brute = (time.perf_counter() - t0) * a.queries / n_base
     assert np.allclose(base, d[:n_base], rtol=1e-12, atol=0), "cKDTree and brute force disagree"
-    print(f"d20 of {a.queries:,} queries against {a.train:,} training points, {a.workers} workers: "
+    kind = "uniform 12-D" if a.uniform else "study-like (8 inputs + 4 derived)"
+    print(f"d20 of {a.queries:,} queries against {a.train:,} training points, {kind} features, {a.workers} workers: "
           f"{kd:.1f} s (limit {LIMIT_S:.0f} s: {'PASS' if kd < LIMIT_S else 'FAIL'}); "
           f"brute-force numpy projected {brute:.0f} s from {n_base:,} queries = {brute / kd:.0f}x slower")
 

@@ -49,6 +49,14 @@ def copy(smoke, tmp_path) -> Path:
     return ws
 
 
+def stage_hashes(ws: Path, stage: str) -> dict[str, str]:
+    """Content hash of every output of ``stage`` as the workspace's lock records it."""
+    import json
+
+    lock = json.loads((ws / "wingopt.lock").read_text())
+    return {o["artifact"]: o["content_hash"] for o in lock["stages"][stage]["outs"]}
+
+
 def drop_stage(ws: Path, name: str) -> None:
     """Remove a stage's lock entry and artifacts, as if it had never run."""
     from wingopt.pipeline import lockfile as lf

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import invoke
+from conftest import invoke, stage_hashes
 from wingopt.calibration.conformal import METHODS, OPT_INDEX, ConformalIntervals
 from wingopt.calibration.support import SupportScore
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
@@ -163,12 +163,7 @@ def test_test_labels_stay_sealed_until_the_trained_models_are_locked(copy):
 def test_worker_count_does_not_change_any_calibrate_hash(smoke, copy):
     res = invoke("run", "calibrate", "--workspace", copy, "--set", "execution.workers=1", "--force")
     assert res.exit_code == 0, res.output
-
-    def hashes(ws):
-        lock = json.loads((ws / "wingopt.lock").read_text())
-        return {o["artifact"]: o["content_hash"] for o in lock["stages"]["calibrate"]["outs"]}
-
-    assert hashes(copy) == hashes(smoke)
+    assert stage_hashes(copy, "calibrate") == stage_hashes(smoke, "calibrate")
 
 
 def test_bad_calibrate_parameters_are_one_line_errors(copy):

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import invoke
+from conftest import invoke, stage_hashes
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline import Definitions, Runner, SealError, load_definitions, partition_sizes
 from wingopt.pipeline import seals
@@ -127,11 +127,6 @@ def test_worker_count_does_not_change_any_train_hash(smoke, trained):
     change results."""
     res = invoke("run", "train", "--workspace", trained, "--set", "execution.workers=1", "--force")
     assert res.exit_code == 0, res.output
-
-    def train_hashes(ws):
-        lock = json.loads((ws / "wingopt.lock").read_text())
-        return {o["artifact"]: o["content_hash"] for o in lock["stages"]["train"]["outs"]}
-
-    assert train_hashes(trained) == train_hashes(smoke)
+    assert stage_hashes(trained, "train") == stage_hashes(smoke, "train")
     lock = json.loads((trained / "wingopt.lock").read_text())
     assert lock["stages"]["train"]["resources"]["execution"]["workers"] == 1

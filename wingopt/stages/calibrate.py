@@ -21,6 +21,7 @@ from wingopt.calibration.evaluation import interval_quality, point_quality
 from wingopt.calibration.support import SupportScore, support_bin
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline.errors import PipelineError
+from wingopt.stages.partitions import labels
 from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
 
 PARTITIONS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
@@ -39,12 +40,22 @@ class _Predictions:
         self._sigma = self._index(sigma, ("partition",))
 
     def _index(self, table: pa.Table, keys: tuple[str, ...]) -> dict:
-        case = np.asarray(table.column(ID_COLUMN).to_pylist(), dtype=object)
-        cols = [np.asarray(table.column(k).to_pylist(), dtype=object) for k in keys]
+        case = table.column(ID_COLUMN).to_numpy(zero_copy_only=False)
         y = targets_matrix(table)
+        names, code = [], np.zeros(table.num_rows, dtype=np.int64)
+        for k in keys:  # one integer code per key combination
+            values, inverse = np.unique(table.column(k).to_numpy(zero_copy_only=False), return_inverse=True)
+            names.append(values)
+            code = code * len(values) + inverse
+        order = np.argsort(code, kind="stable")  # stable: rows keep their stored order
+        groups = np.split(order, np.flatnonzero(np.diff(code[order])) + 1)
         out = {}
-        for key in sorted(set(zip(*cols))):
-            rows = np.flatnonzero(np.logical_and.reduce([c == v for c, v in zip(cols, key)]))
+        for rows in groups:
+            c, key = int(code[rows[0]]), []
+            for values in reversed(names):
+                c, r = divmod(c, len(values))
+                key.append(str(values[r]))
+            key = tuple(reversed(key))
             expected = self.ids.get(key[0])
             if expected is not None and case[rows].tolist() != expected:
                 raise PipelineError(f"train outputs for partition {key[0]} do not hold split's cases in split's "
@@ -63,14 +74,6 @@ class _Predictions:
             return self._sigma[(part,)]
         except KeyError:
             raise PipelineError(f"train.ensemble_sigma holds no rows of partition {part}") from None
-
-
-def _labels(inputs, part: str) -> np.ndarray:
-    f, y = inputs[f"{part}_features"], inputs[f"{part}_labels"]
-    if f.column(ID_COLUMN).to_pylist() != y.column(ID_COLUMN).to_pylist():
-        raise PipelineError(f"split.{part}_features and split.{part}_labels do not hold the same case ids in the "
-                            "same order")
-    return targets_matrix(y)
 
 
 def _pct_key(p: float) -> str:
@@ -114,7 +117,7 @@ def run(inputs, params, ctx):
     t1 = time.perf_counter()
 
     # calibration: the calibration partition only
-    y_cal = _labels(inputs, "calibration")
+    y_cal = labels(inputs, "calibration")
     ci = ConformalIntervals(p["levels"], p["floor_quantile"], p["floor_fraction"], p["support_percentiles"])
     try:
         ci.conformalize(y_cal, preds.mean("calibration"), preds.sigma("calibration"), s_train, d["calibration"])
@@ -122,7 +125,7 @@ def run(inputs, params, ctx):
         raise PipelineError(f"calibrate: {exc}") from None
 
     # evaluation: ID test and OOD labels, unsealed because train.model is locked
-    y = {part: _labels(inputs, part) for part in EVALUATED}
+    y = {part: labels(inputs, part) for part in EVALUATED}
     subsets = _subsets(inputs["ood_features"])
     point_rows, cover_rows = [], []
     nrmse, r2_min, nrmse_cat = {}, {}, {}
@@ -167,7 +170,7 @@ def run(inputs, params, ctx):
                                              for n in subsets if n.startswith("ood:")}}
 
     # directional sign coexistence (paper §4.3): training labels, hidden-pool features only
-    y_train = _labels(inputs, "train")
+    y_train = labels(inputs, "train")
     lo_h, hi_h = ci.predict_interval(preds.mean("hidden"), preds.sigma("hidden"), "global_joint", cert)
     directional = {
         "train_n_beta_positive": float(np.mean(y_train[:, N_BETA] > 0)),

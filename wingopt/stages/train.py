@@ -11,28 +11,19 @@ from __future__ import annotations
 
 import time
 
-import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline.errors import ConfigError, PipelineError
+from wingopt.stages.partitions import labels
 from wingopt.surrogate import selection
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm
-from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
+from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix
 from wingopt.surrogate.fit import DivergedError, FitConfig, fit_networks, resolve_device
 from wingopt.surrogate.scaling import Standardizer
 
 #: Partitions whose features are predicted, in this order.
 PREDICTED = ("train", "validation", "calibration", "id_test", "ood", "hidden")
-
-
-def _labels(inputs, part: str) -> np.ndarray:
-    """``y[n, 16]`` of a labelled partition, row-aligned with its features."""
-    f, y = inputs[f"{part}_features"], inputs[f"{part}_labels"]
-    if f.column(ID_COLUMN).to_pylist() != y.column(ID_COLUMN).to_pylist():
-        raise PipelineError(f"split.{part}_features and split.{part}_labels do not hold the same case ids in the "
-                            "same order")
-    return targets_matrix(y)
 
 
 def _prediction_tables(predicted: dict) -> tuple[pa.Table, pa.Table]:
@@ -61,8 +52,8 @@ def run(inputs, params, ctx):
     p, seed = params["train"], params["study"]["seed"]
     workers = ctx.resources.get("execution", {}).get("workers", 1)
     xs = {part: features_matrix(inputs[f"{part}_features"]) for part in PREDICTED}
-    x, y = xs["train"], _labels(inputs, "train")
-    xv, yv = xs["validation"], _labels(inputs, "validation")
+    x, y = xs["train"], labels(inputs, "train")
+    xv, yv = xs["validation"], labels(inputs, "validation")
     sx, sy = Standardizer.fit(x), Standardizer.fit(y)
     try:
         device = resolve_device(p["device"])
