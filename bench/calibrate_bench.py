@@ -17,6 +17,7 @@ case for a k-d tree) instead.
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 
 import numpy as np
@@ -84,6 +85,8 @@ def main():
     t2 = time.perf_counter()
     print(f"conformalize on {n_cal:,} rows: {t1 - t0:.3f} s; predict_interval on {n_query:,} rows, "
           f"all {len(METHODS)} methods: {t2 - t1:.3f} s")
+    if kd >= LIMIT_S:
+        sys.exit(f"support score over its {LIMIT_S:.0f} s target")
 
 
 if __name__ == "__main__":

@@ -57,18 +57,39 @@ def stage_hashes(ws: Path, stage: str) -> dict[str, str]:
     return {o["artifact"]: o["content_hash"] for o in lock["stages"][stage]["outs"]}
 
 
-def drop_stage(ws: Path, name: str) -> None:
-    """Remove a stage's lock entry and artifacts, as if it had never run."""
+def drop_stages(ws: Path, *names: str) -> None:
+    """Remove stages' lock entries, artifacts and unseal-ledger entries, as if they had
+    never run."""
+    import json
+
     from wingopt.pipeline import lockfile as lf
+    from wingopt.pipeline.runner import UNSEAL_LEDGER
 
     lock = lf.load(ws)
-    lf.save(ws, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != name}))
-    shutil.rmtree(ws / "artifacts" / name)
+    lf.save(ws, lf.Lock(stages={k: v for k, v in lock.stages.items() if k not in names}))
+    for name in names:
+        shutil.rmtree(ws / "artifacts" / name, ignore_errors=True)
+    ledger = ws / UNSEAL_LEDGER
+    if ledger.is_file():
+        kept = [e for e in json.loads(ledger.read_text())["unsealed"] if e["stage"] not in names]
+        ledger.write_text(json.dumps({"unsealed": kept})) if kept else ledger.unlink()
+
+
+#: The stages that run after ``train`` in the smoke study.
+AFTER_TRAIN = ("calibrate", "evaluate")
 
 
 @pytest.fixture
 def trained(copy) -> Path:
     """A private copy of the smoke study before any test label was read (through
     ``train``): upstream stages may still be re-run in it."""
-    drop_stage(copy, "calibrate")
+    drop_stages(copy, *AFTER_TRAIN)
+    return copy
+
+
+@pytest.fixture
+def calibrated(copy) -> Path:
+    """A private copy of the smoke study through ``calibrate``, before ``evaluate`` has
+    read the test labels."""
+    drop_stages(copy, "evaluate")
     return copy

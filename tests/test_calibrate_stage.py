@@ -1,4 +1,5 @@
-"""Stage ``calibrate`` on the smoke study: metrics, recomputation, and what it may read."""
+"""Stages ``calibrate`` and ``evaluate`` on the smoke study: metrics, recomputation, and
+what each may read."""
 
 from __future__ import annotations
 
@@ -6,15 +7,18 @@ import json
 import math
 
 import numpy as np
+import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
 from conftest import invoke, stage_hashes
-from wingopt.calibration.conformal import METHODS, OPT_INDEX, ConformalIntervals
+from wingopt.calibration.conformal import METHODS, OPT_INDEX, ConformalIntervals, cap_binds
 from wingopt.calibration.support import SupportScore
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
-from wingopt.pipeline import Definitions, load_definitions, partition_sizes
+from wingopt.pipeline import Definitions, PipelineError, load_definitions, partition_sizes
 from wingopt.pipeline import seals
+from wingopt.pipeline.runner import UNSEAL_LEDGER
+from wingopt.stages.partitions import StoredPredictions
 from wingopt.stages.split import OOD_CATEGORIES
 from wingopt.surrogate.bundle import MODELS, features_matrix, targets_matrix
 
@@ -26,17 +30,86 @@ def art(ws, stage, name):
     return json.loads(p.read_text()) if name.endswith(".json") else pq.read_table(p)
 
 
-def ensemble(ws, part):
-    """Stored ensemble mean and sigma of one partition, in split's row order."""
+def stored(ws, part, model="physics_ensemble"):
+    """Stored point predictions of one model and the ensemble sigma of one partition."""
     preds = art(ws, "train", "predictions.parquet").to_pandas()
     sig = art(ws, "train", "ensemble_sigma.parquet").to_pandas()
-    mu = preds[(preds.partition == part) & (preds.model == "physics_ensemble")]
+    mu = preds[(preds.partition == part) & (preds.model == model)]
     s = sig[sig.partition == part]
     return mu[list(TARGET_COLUMNS)].to_numpy(), s[list(TARGET_COLUMNS)].to_numpy()
 
 
-def test_calibrate_metrics_have_every_key_of_the_issue(smoke):
+def y_of(ws, part):
+    return targets_matrix(art(ws, "split", f"{part}_labels.parquet"))
+
+
+# ----------------------------------------------------------------- calibrate
+
+def test_calibrate_metrics(smoke):
     m = art(smoke, "calibrate", "metrics.json")
+    q = m["quantiles"]
+    assert 0 < q["global_90"] < q["global_95"] and len(q["support_95"]) == 4
+    t = m["support_thresholds"]
+    assert set(t) == {"p50", "p80", "p95"} and 0 < t["p50"] < t["p80"] < t["p95"]
+    assert set(m["floors"]) == set(TARGET_COLUMNS) and all(v > 0 for v in m["floors"].values())
+    n = partition_sizes(2400)["calibration"]
+    assert m["n_calibration"] == n == sum(m["calibration_bin_counts"])
+    # the cap flags follow the bin counts: smoke's most distant bin is too small for 95%
+    assert q["capped"]["support_95"] == [cap_binds(c, 0.05) for c in m["calibration_bin_counts"]]
+    assert q["capped"]["global_95"] is False and q["capped"]["support_95"][-1] is True
+    assert set(m["directional"]) == {"train_n_beta_positive", "train_n_r_negative", "train_both",
+                                     "hidden_n_beta_certified", "hidden_n_r_certified", "hidden_both_certified"}
+    y = y_of(smoke, "train")
+    nb, nr = y[:, TARGET_COLUMNS.index("N_beta")], y[:, TARGET_COLUMNS.index("N_r")]
+    assert m["directional"]["train_both"] == float(np.mean((nb > 0) & (nr < 0)))
+    assert m["certificate"]["method"] == "global_joint" and len(m["certificate"]["targets"]) == 14
+
+
+def test_calibration_is_recomputed_from_the_calibration_partition_alone(smoke):
+    """Floors, thresholds and quantiles follow from calibration labels, the stored ensemble
+    predictions and the training features, nothing else: equal to the last bit."""
+    intervals = art(smoke, "calibrate", "intervals.json")
+    mu, sigma = stored(smoke, "calibration")
+    y = y_of(smoke, "calibration")
+    d = SupportScore().fit(features_matrix(art(smoke, "split", "train_features.parquet"))).score(
+        features_matrix(art(smoke, "split", "calibration_features.parquet")))
+    ci = ConformalIntervals().conformalize(y, mu, sigma, y_of(smoke, "train").std(axis=0), d)
+    assert {k: intervals[k] for k in ci.to_dict()} == ci.to_dict()
+    r = np.abs(y - mu) / (sigma + ci.floors_)
+    n = len(y)
+    assert intervals["global_joint"]["0.95"] == np.sort(r[:, OPT_INDEX].max(axis=1))[math.ceil((n + 1) * 0.95) - 1]
+
+
+def test_calibrate_reads_no_test_labels_so_its_outputs_carry_none(smoke):
+    """Structural, not by the code's good manners: calibrate is never handed ID-test, OOD
+    or hidden labels, so the intervals search will read carry no test labels."""
+    lock = json.loads((smoke / "wingopt.lock").read_text())
+    deps = {x["artifact"] for x in lock["stages"]["calibrate"]["deps"]}
+    assert {a for a in deps if a.endswith("_labels")} == {"split.train_labels", "split.calibration_labels"}
+    for o in lock["stages"]["calibrate"]["outs"]:
+        assert not {"id_test", "ood", "hidden"} & set(o["labels"]), o
+    assert load_definitions().get("calibrate").unseals == []
+
+
+def test_support_table_covers_every_partition(smoke):
+    sup = art(smoke, "calibrate", "support.parquet").to_pandas()
+    sizes = partition_sizes(2400)
+    assert sup.groupby("partition").size().to_dict() == {p: sizes[p] for p in PARTS}
+    for p in PARTS:
+        assert sup[sup.partition == p][ID_COLUMN].tolist() == \
+            art(smoke, "split", f"{p}_features.parquet").column(ID_COLUMN).to_pylist()
+    assert (sup.d20 > 0).all() and sup.support_bin.between(0, 3).all()
+    m = art(smoke, "calibrate", "metrics.json")
+    assert m["support_thresholds"]["p95"] == pytest.approx(np.percentile(sup[sup.partition == "calibration"].d20, 95),
+                                                           rel=1e-15)
+    # the structured OOD set sits farther from the training data than the ID test
+    assert sup[sup.partition == "ood"].d20.median() > sup[sup.partition == "id_test"].d20.median()
+
+
+# ------------------------------------------------------------------ evaluate
+
+def test_evaluate_metrics_have_every_key_of_the_issue(smoke):
+    m = art(smoke, "evaluate", "metrics.json")
     for model in MODELS:
         assert set(m["nrmse"][model]) == {"id", "ood"} and all(v > 0 for v in m["nrmse"][model].values())
         assert set(m["nrmse_ood_category"][model]) == set(OOD_CATEGORIES)
@@ -46,146 +119,167 @@ def test_calibrate_metrics_have_every_key_of_the_issue(smoke):
         assert {"id", "ood", "id_width", "ood_width"} <= set(c)
         assert 0 <= c["id"] <= 1 and 0 <= c["ood"] <= 1 and c["id_width"] > 0 and c["ood_width"] > 0
         assert set(c["ood_category"]) == set(OOD_CATEGORIES)
-    q = m["quantiles"]
-    assert 0 < q["global_90"] < q["global_95"] and len(q["support_95"]) == 4
-    t = m["support_thresholds"]
-    assert set(t) == {"p50", "p80", "p95"} and 0 < t["p50"] < t["p80"] < t["p95"]
-    assert set(m["floors"]) == set(TARGET_COLUMNS) and all(v > 0 for v in m["floors"].values())
+    cal = art(smoke, "calibrate", "metrics.json")
+    for k in ("quantiles", "support_thresholds", "floors"):
+        assert m[k] == cal[k]  # the calibration these coverages belong to
     sizes = partition_sizes(2400)
     assert m["n"] == {"calibration": sizes["calibration"], "id_test": sizes["id_test"], "ood": sizes["ood"]}
-    assert sum(m["calibration_bin_counts"]) == sizes["calibration"]
-    assert set(m["directional"]) == {"train_n_beta_positive", "train_n_r_negative", "train_both",
-                                     "hidden_n_beta_certified", "hidden_n_r_certified", "hidden_both_certified"}
-    assert m["directional"]["train_both"] <= min(m["directional"]["train_n_beta_positive"],
-                                                 m["directional"]["train_n_r_negative"])
 
 
-def test_calibration_is_recomputed_from_the_calibration_partition_alone(smoke):
-    """Floors, thresholds and quantiles follow from calibration labels, the stored ensemble
-    predictions and the training features, nothing else."""
-    stored = art(smoke, "calibrate", "intervals.json")
-    mu, sigma = ensemble(smoke, "calibration")
-    y = targets_matrix(art(smoke, "split", "calibration_labels.parquet"))
-    train_y = targets_matrix(art(smoke, "split", "train_labels.parquet"))
-    d = SupportScore().fit(features_matrix(art(smoke, "split", "train_features.parquet"))).score(
-        features_matrix(art(smoke, "split", "calibration_features.parquet")))
-    ci = ConformalIntervals().conformalize(y, mu, sigma, train_y.std(axis=0), d)
-    # the same float64 operations on the same numbers: equal to the last bit
-    assert {k: stored[k] for k in ci.to_dict()} == ci.to_dict()
-    r = np.abs(y - mu) / (sigma + ci.floors_)
-    n = len(y)
-    assert stored["global_joint"]["0.95"] == np.sort(r[:, OPT_INDEX].max(axis=1))[math.ceil((n + 1) * 0.95) - 1]
+def test_point_accuracy_is_recomputed_from_stored_predictions_and_labels(smoke):
+    ev = art(smoke, "evaluate", "evaluation.parquet").to_pandas()
+    assert len(ev) == len(MODELS) * (2 + len(OOD_CATEGORIES)) * len(TARGET_COLUMNS)
+    m = art(smoke, "evaluate", "metrics.json")
+    s_train = y_of(smoke, "train").std(axis=0)
+    cats = np.asarray(art(smoke, "split", "ood_features.parquet").column("ood_category").to_pylist())
+    for model in ("ridge", "lightgbm"):  # not the ensemble: checks the model key of every row too
+        for part, key in (("id_test", "id"), ("ood", "ood")):
+            p, _ = stored(smoke, part, model)
+            y = y_of(smoke, part)
+            per = np.sqrt(((y - p) ** 2).mean(axis=0)) / s_train
+            assert m["nrmse"][model][key] == pytest.approx(per.mean(), rel=1e-12)
+            rows = ev[(ev.model == model) & (ev.subset == part)]
+            assert np.allclose(rows.nrmse.to_numpy(), per, rtol=1e-12)
+        sel = cats == "geometry_corners"
+        p, _ = stored(smoke, "ood", model)
+        y = y_of(smoke, "ood")
+        want = (np.sqrt(((y[sel] - p[sel]) ** 2).mean(axis=0)) / s_train).mean()
+        assert m["nrmse_ood_category"][model]["geometry_corners"] == pytest.approx(want, rel=1e-12)
 
 
 def test_stored_coverage_is_reproduced_by_the_reloaded_intervals(smoke):
     ci = ConformalIntervals.from_dict(art(smoke, "calibrate", "intervals.json"))
-    cov = art(smoke, "calibrate", "coverage.parquet").to_pandas()
+    cov = art(smoke, "evaluate", "coverage.parquet").to_pandas()
     sup = art(smoke, "calibrate", "support.parquet").to_pandas()
-    s_train = targets_matrix(art(smoke, "split", "train_labels.parquet")).std(axis=0)
-    for part, subset in (("id_test", "id_test"), ("ood", "ood")):
-        mu, sigma = ensemble(smoke, part)
-        y = targets_matrix(art(smoke, "split", f"{part}_labels.parquet"))
+    s_train = y_of(smoke, "train").std(axis=0)
+    for part in ("id_test", "ood"):
+        mu, sigma = stored(smoke, part)
+        y = y_of(smoke, part)
         d = sup[sup.partition == part]["d20"].to_numpy()
-        assert sup[sup.partition == part][ID_COLUMN].tolist() == art(smoke, "split", f"{part}_features.parquet") \
-            .column(ID_COLUMN).to_pylist()
         for method in METHODS:
-            lo, hi = ci.predict_interval(mu, sigma, method, 0.95, support=d)
-            joint = float(((y >= lo) & (y <= hi))[:, OPT_INDEX].all(axis=1).mean())
-            row = cov[(cov.method == method) & (cov.level == 0.95) & (cov.subset == subset) & (cov.scope == "joint")]
-            assert row.coverage.item() == joint, (method, part)
-            assert row.width.item() == pytest.approx(((hi - lo) / s_train)[:, OPT_INDEX].mean(), rel=1e-12)
-    m = art(smoke, "calibrate", "metrics.json")
-    assert m["coverage"]["global_joint"]["id"] == cov[(cov.method == "global_joint") & (cov.level == 0.95) &
-                                                      (cov.subset == "id_test") & (cov.scope == "joint")].coverage.item()
+            for level in (0.90, 0.95):
+                lo, hi = ci.predict_interval(mu, sigma, method, level, support=d)
+                inside = (y >= lo) & (y <= hi)
+                row = cov[(cov.method == method) & (cov.level == level) & (cov.subset == part)]
+                joint = row[row.scope == "joint"]
+                assert joint.coverage.item() == float(inside[:, OPT_INDEX].all(axis=1).mean()), (method, part)
+                assert joint.width.item() == pytest.approx(((hi - lo) / s_train)[:, OPT_INDEX].mean(), rel=1e-12)
+                assert row[row.scope == "marginal"].coverage.item() == float(inside[:, OPT_INDEX].mean())
+    m = art(smoke, "evaluate", "metrics.json")
+    c = cov[(cov.method == "global_joint") & (cov.level == 0.95) & (cov.subset == "id_test") & (cov.scope == "joint")]
+    assert m["coverage"]["global_joint"]["id"] == c.coverage.item()
 
 
-def test_support_table_covers_every_partition_and_the_evaluation_table_every_model(smoke):
-    sup = art(smoke, "calibrate", "support.parquet").to_pandas()
-    sizes = partition_sizes(2400)
-    assert sup.groupby("partition").size().to_dict() == {p: sizes[p] for p in PARTS}
-    assert (sup.d20 > 0).all() and sup.support_bin.between(0, 3).all()
-    m = art(smoke, "calibrate", "metrics.json")
-    cal = sup[sup.partition == "calibration"].d20
-    assert m["support_thresholds"]["p95"] == pytest.approx(np.percentile(cal, 95), rel=1e-15)
-    # the structured OOD set sits farther from the training data than the ID test
-    assert sup[sup.partition == "ood"].d20.median() > sup[sup.partition == "id_test"].d20.median()
-    ev = art(smoke, "calibrate", "evaluation.parquet").to_pandas()
-    assert len(ev) == len(MODELS) * (2 + len(OOD_CATEGORIES)) * len(TARGET_COLUMNS)
-    e = ev[(ev.model == "ridge") & (ev.subset == "ood")]
-    assert e.nrmse.mean() == pytest.approx(m["nrmse"]["ridge"]["ood"], rel=1e-12)
+# ------------------------------------------------------- what each may read
+
+@pytest.mark.parametrize("stage, local", [("calibrate", "calibration_labels"), ("evaluate", "id_test_labels")])
+def test_hidden_labels_handed_to_either_stage_are_refused(calibrated, stage, local):
+    before = (calibrated / "wingopt.lock").read_bytes()
+    res = invoke("run", stage, "--workspace", calibrated, "--force", "--input",
+                 f"{local}={calibrated / 'artifacts/split/hidden_labels.parquet'}")
+    assert res.exit_code == 2 and seals.RULE_HIDDEN in res.output, res.output
+    assert (calibrated / "wingopt.lock").read_bytes() == before
+    assert not (calibrated / UNSEAL_LEDGER).exists()
 
 
-def test_calibrate_declares_and_reads_test_labels_only_after_the_model_lock(smoke):
-    d = load_definitions().get("calibrate")
-    assert sorted(d.unseals) == ["split.id_test_labels", "split.ood_labels"] and "train.model" in d.inputs
-    lock = json.loads((smoke / "wingopt.lock").read_text())
-    deps = [x["artifact"] for x in lock["stages"]["calibrate"]["deps"]]
-    assert "split.hidden_labels" not in deps and "split.validation_labels" not in deps
-    assert "train.model" in deps
+def test_a_stage_declaring_hidden_labels_is_refused_by_the_definitions():
+    for name in ("calibrate", "evaluate"):
+        stages = [s.model_dump() for s in load_definitions().stages]
+        for s in stages:
+            if s["name"] == name:
+                s["inputs"].append("split.hidden_labels")
+                s["reads_labels"].append("hidden")
+        with pytest.raises(ValueError, match="never read"):
+            Definitions.model_validate({"stages": stages})
 
 
-@pytest.mark.parametrize("handed, rule", [("hidden_labels", seals.RULE_HIDDEN)])
-def test_calibrate_handed_hidden_labels_is_refused(copy, handed, rule):
-    before = (copy / "wingopt.lock").read_bytes()
-    res = invoke("run", "calibrate", "--workspace", copy, "--input",
-                 f"calibration_labels={copy / 'artifacts/split' / (handed + '.parquet')}")
-    assert res.exit_code == 2 and rule in res.output, res.output
-    assert (copy / "wingopt.lock").read_bytes() == before
+def test_test_labels_cannot_stand_in_for_calibration_labels(calibrated):
+    before = (calibrated / "wingopt.lock").read_bytes()
+    res = invoke("run", "calibrate", "--workspace", calibrated, "--force", "--input",
+                 f"calibration_labels={calibrated / 'artifacts/split/id_test_labels.parquet'}")
+    assert res.exit_code == 2 and seals.RULE_UNDECLARED in res.output, res.output
+    assert (calibrated / "wingopt.lock").read_bytes() == before
 
 
-def test_calibrate_handed_test_labels_as_calibration_labels_is_refused(copy):
-    """The stage may read ID-test labels, but not in place of the calibration labels."""
-    before = (copy / "wingopt.lock").read_bytes()
-    res = invoke("run", "calibrate", "--workspace", copy, "--input",
-                 f"calibration_labels={copy / 'artifacts/split/id_test_labels.parquet'}")
-    assert res.exit_code == 2 and "is split.id_test_labels, not split.calibration_labels" in res.output, res.output
-    assert (copy / "wingopt.lock").read_bytes() == before
-
-
-def test_test_labels_stay_sealed_until_the_trained_models_are_locked(copy):
-    """With train stale (a changed parameter, not yet rerun), its model is not a locked
-    artifact, so calibrate may not unseal the test labels; nothing is written."""
-    before = (copy / "wingopt.lock").read_bytes()
-    listing = sorted(p.name for p in (copy / "artifacts/calibrate").iterdir())
-    res = invoke("run", "calibrate", "--workspace", copy, "--set", "train.epochs=3", "--force")
+def test_test_labels_stay_sealed_until_the_trained_models_are_locked(calibrated):
+    """With train stale (a changed parameter, not yet re-run), its model is not a locked
+    artifact, so evaluate may not unseal the test labels; nothing is written."""
+    before = (calibrated / "wingopt.lock").read_bytes()
+    res = invoke("run", "evaluate", "--workspace", calibrated, "--set", "train.epochs=3")
     assert res.exit_code == 2 and seals.RULE_UNSEAL in res.output, res.output
-    assert (copy / "wingopt.lock").read_bytes() == before
-    assert sorted(p.name for p in (copy / "artifacts/calibrate").iterdir()) == listing
-    # a calibrate that could unseal without taking the model is refused by the definitions
+    assert (calibrated / "wingopt.lock").read_bytes() == before
+    assert not (calibrated / "artifacts/evaluate").exists() and not (calibrated / UNSEAL_LEDGER).exists()
+    # a stage that could unseal them without taking the model is refused by the definitions
     stages = [s.model_dump() for s in load_definitions().stages]
     for s in stages:
-        if s["name"] == "calibrate":
-            s["inputs"] = [i for i in s["inputs"] if i != "train.model"]
+        if s["name"] == "evaluate":
+            s["inputs"].remove("train.model")
     with pytest.raises(ValueError, match="does not take train.model"):
         Definitions.model_validate({"stages": stages})
 
 
-def test_worker_count_does_not_change_any_calibrate_hash(smoke, copy):
-    res = invoke("run", "calibrate", "--workspace", copy, "--set", "execution.workers=1", "--force")
-    assert res.exit_code == 0, res.output
-    assert stage_hashes(copy, "calibrate") == stage_hashes(smoke, "calibrate")
-
-
-def test_bad_calibrate_parameters_are_one_line_errors(copy):
-    res = invoke("run", "calibrate", "--workspace", copy, "--set", "calibrate.certificate_level=0.99")
-    assert res.exit_code == 2 and "certificate_level" in res.output and len(res.output.strip().splitlines()) == 1
-    res = invoke("run", "calibrate", "--workspace", copy, "--set", "calibrate.support_percentiles=[80,50]")
-    assert res.exit_code == 2 and "increase strictly" in res.output
-
-
-def test_no_retrain_after_the_test_labels_were_read(copy):
-    """Test labels are used once: after calibrate, train and everything upstream of it are
-    frozen in this workspace (a new model needs a new study); calibrate itself may re-run."""
+def test_nothing_upstream_reruns_after_the_test_labels_were_read(copy):
+    """Test labels judge one model and one calibration, once: after evaluate, calibrate,
+    train and everything upstream are frozen in this workspace; evaluate itself may re-run."""
     before = (copy / "wingopt.lock").read_bytes()
-    for args in (("run", "train", "--force"), ("run", "generate", "--force"),
-                 ("run", "all", "--set", "train.epochs=3")):
+    for args in (("run", "train", "--force"), ("run", "calibrate", "--set", "calibrate.floor_fraction=0.02"),
+                 ("run", "generate", "--force"), ("run", "all", "--set", "train.epochs=3")):
         res = invoke(*args, "--workspace", copy)
         assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output, (args, res.output)
         assert "fresh workspace" in res.output
     assert (copy / "wingopt.lock").read_bytes() == before
-    # judged from the files too: deleting calibrate's lock entry does not lift it
+    res = invoke("run", "evaluate", "--force", "--workspace", copy)
+    assert res.exit_code == 0, res.output
+    # the unseal ledger alone keeps the freeze: deleting evaluate's entry and files does not lift it
     from wingopt.pipeline import lockfile as lf
     lock = lf.load(copy)
-    lf.save(copy, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != "calibrate"}))
-    res = invoke("run", "train", "--force", "--workspace", copy)
+    lf.save(copy, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != "evaluate"}))
+    import shutil
+    shutil.rmtree(copy / "artifacts/evaluate")
+    res = invoke("run", "calibrate", "--force", "--workspace", copy)
     assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+    ledger = json.loads((copy / UNSEAL_LEDGER).read_text())["unsealed"]
+    assert [e["stage"] for e in ledger] == ["evaluate", "evaluate"]
+    assert set(ledger[0]["unsealed"]) == {"split.id_test_labels", "split.ood_labels"}
+    assert ledger[0]["after"]["train.model"] == stage_hashes(copy, "train")["train.model"]
+
+
+def test_a_failed_evaluation_still_counts_as_reading_the_labels(calibrated, monkeypatch):
+    import wingopt.stages.evaluate as ev
+
+    def boom(inputs, params, ctx):
+        raise PipelineError("evaluate: failed after reading its inputs")
+
+    monkeypatch.setattr(ev, "run", boom)
+    res = invoke("run", "evaluate", "--workspace", calibrated)
+    assert res.exit_code != 0 and "failed after reading" in res.output
+    assert not (calibrated / "artifacts/evaluate").exists()
+    res = invoke("run", "train", "--force", "--workspace", calibrated)
+    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+
+
+def test_worker_count_does_not_change_any_calibrate_hash(smoke, calibrated):
+    res = invoke("run", "calibrate", "--workspace", calibrated, "--set", "execution.workers=1", "--force")
+    assert res.exit_code == 0, res.output
+    assert stage_hashes(calibrated, "calibrate") == stage_hashes(smoke, "calibrate")
+
+
+def test_bad_calibrate_parameters_are_one_line_errors(calibrated):
+    for item, words in (("calibrate.certificate_level=0.99", "certificate_level"),
+                        ("calibrate.support_percentiles=[80,50]", "increase strictly"),
+                        ("calibrate.floor_fraction=0", "floor_fraction")):
+        res = invoke("run", "calibrate", "--workspace", calibrated, "--set", item)
+        assert res.exit_code == 2 and words in res.output and len(res.output.strip().splitlines()) == 1, res.output
+
+
+def test_misaligned_predictions_are_refused():
+    ids = ["a", "b", "c"]
+    table = pa.table({ID_COLUMN: ["a", "c", "b"], "partition": ["id_test"] * 3, "model": ["ridge"] * 3,
+                      **{t: [0.0, 1.0, 2.0] for t in TARGET_COLUMNS}})
+    sigma = pa.table({ID_COLUMN: ids, "partition": ["id_test"] * 3, **{t: [1.0] * 3 for t in TARGET_COLUMNS}})
+    with pytest.raises(PipelineError, match="train.predictions does not hold the cases of partition id_test"):
+        StoredPredictions(table, sigma, {"id_test": ids})
+    ok = StoredPredictions(table.sort_by(ID_COLUMN), sigma, {"id_test": ids})
+    assert ok.mean("id_test", "ridge")[:, 0].tolist() == [0.0, 2.0, 1.0]
+    with pytest.raises(PipelineError, match="no physics_ensemble predictions"):
+        ok.mean("id_test")

@@ -10,7 +10,8 @@ from scipy.stats import norm
 
 from wingopt.calibration import support as support_mod
 from wingopt.calibration.conformal import (METHODS, OPT_INDEX, OPT_TARGETS, ConformalIntervals,
-                                           NotConformalizedError, conformal_quantile, floors, nonconformity)
+                                           NotConformalizedError, cap_binds, conformal_quantile, floors,
+                                           nonconformity)
 from wingopt.calibration.evaluation import interval_quality
 from wingopt.calibration.support import SupportScore, support_bin, support_thresholds
 from wingopt.conventions import TARGET_COLUMNS
@@ -40,7 +41,8 @@ def fitted(n=600, seed=0, **kw):
 # ----------------------------------------------------------- the order statistic
 
 @pytest.mark.parametrize("n, alpha, k", [(99, 0.05, 95), (100, 0.10, 91), (19, 0.05, 19), (10, 0.05, 10),
-                                         (1, 0.5, 1), (2000, 0.05, 1901), (15000, 0.05, 14251)])
+                                         (1, 0.5, 1), (2000, 0.05, 1901), (15000, 0.05, 14251),
+                                         (99, 0.45, 55)])  # 100 x (1 - 0.45) = 55.00000000000001
 def test_conformal_quantile_is_the_kth_order_statistic(n, alpha, k):
     assert k == min(math.ceil(round((n + 1) * (1 - alpha), 9)), n)
     r = np.random.default_rng(n).permutation(np.arange(1, n + 1, dtype=float))
@@ -57,12 +59,19 @@ def test_conformal_quantile_refuses_bad_input():
 
 
 def test_floors_and_scores_follow_eq_d9_and_d1():
+    # by hand: sigma of target 0 is 1..11 (Q_0.10 = 2), of target 1 is 0.001 x that (Q_0.10 = 0.002)
+    sigma = np.ones((11, J))
+    sigma[:, 0] = np.arange(1.0, 12.0)
+    sigma[:, 1] = np.arange(1.0, 12.0) / 1000
+    s = np.full(J, 10.0)
+    eps = floors(sigma, s)
+    assert eps[0] == 2.0          # the 10th percentile of the spread wins
+    assert eps[1] == 0.1          # 1% of the training sd wins over 0.002
+    assert eps[2] == 1.0
     rng = np.random.default_rng(1)
     sigma = rng.lognormal(-4, 1, size=(500, J))
     eps = floors(sigma, S_TRAIN)
-    want = np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * S_TRAIN)
-    assert np.array_equal(eps, want)
-    assert (eps >= 0.01 * S_TRAIN).all() and (eps > np.quantile(sigma, 0.10, axis=0) - 1e-300).all()
+    assert np.array_equal(eps, np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * S_TRAIN))
     y, mu = rng.normal(size=(500, J)), rng.normal(size=(500, J))
     assert np.allclose(nonconformity(y, mu, sigma, eps), np.abs(y - mu) / (sigma + eps), rtol=0, atol=0)
     with pytest.raises(ValueError, match="positive"):
@@ -119,15 +128,54 @@ def test_marginal_calibration_is_not_simultaneous_but_global_joint_is():
 
 
 def test_support_mondrian_adapts_to_distant_rows():
-    """Far rows have larger errors relative to sigma here; the Mondrian bins see it."""
+    """Errors relative to sigma grow with the support bin here; the Mondrian quantiles
+    follow, and their intervals cover each bin while the global one does not."""
     rng = np.random.default_rng(5)
-    y, mu, sigma, d = synthetic(4000, rng)
-    y = mu + (y - mu) * (1 + (d > np.percentile(d, 80)))[:, None]  # the two far bins are worse
+
+    def draw(n):
+        y, mu, sigma, d = synthetic(n, rng)
+        b = np.searchsorted(np.percentile(d, [50, 80, 95]), d)
+        return mu + (y - mu) * (1.0 + 0.5 * b)[:, None], mu, sigma, d, b
+
+    y, mu, sigma, d, _ = draw(8000)
     ci = ConformalIntervals().conformalize(y, mu, sigma, S_TRAIN, d)
     q = ci.quantile("support_mondrian", 0.95)
-    assert q[0] < q[2] and q[1] < q[2] and q[1] < q[3]
-    assert ci.bin_counts_.tolist() == [2000, 1200, 600, 200]
-    assert q.min() < ci.quantile("global_joint", 0.95) < q.max()
+    assert np.all(np.diff(q) > 0), q
+    assert ci.bin_counts_.tolist() == [4000, 2400, 1200, 400]
+    assert q[0] < ci.quantile("global_joint", 0.95) < q[-1]
+    y, mu, sigma, d, b = draw(40000)
+    for method in ("global_joint", "support_mondrian"):
+        lo, hi = ci.predict_interval(mu, sigma, method, 0.95, support=d)
+        far = interval_quality(y[b == 3], lo[b == 3], hi[b == 3], S_TRAIN)["joint"]
+        if method == "support_mondrian":
+            assert far == pytest.approx(0.95, abs=0.02)
+        else:
+            assert far < 0.90
+
+
+def test_a_binding_cap_is_reported():
+    y, mu, sigma, d = synthetic(60, np.random.default_rng(6))
+    ci = ConformalIntervals().conformalize(y, mu, sigma, S_TRAIN, d)  # bins of 30, 18, 9, 3 rows
+    assert ci.bin_counts_.tolist() == [30, 18, 9, 3]
+    # 95%: k = ceil(31 x .95) = 30 <= 30, but ceil(19 x .95) = 19 > 18
+    assert ci.capped("support_mondrian", 0.95) == [False, True, True, True]
+    # 90%: ceil(10 x .9) = 9 <= 9, but ceil(4 x .9) = 4 > 3
+    assert ci.capped("support_mondrian", 0.90) == [False, False, False, True]
+    assert ci.capped("global_joint", 0.95) is False
+    r = np.abs(y - mu) / (sigma + ci.floors_)
+    far = r[:, OPT_INDEX].max(axis=1)[support_bin(d, ci.support_thresholds_) == 3]
+    assert ci.quantile("support_mondrian", 0.95)[3] == far.max()
+    assert cap_binds(18, 0.05) and not cap_binds(19, 0.05)
+
+
+def test_levels_are_looked_up_exactly():
+    ci = fitted(levels=(0.95, 0.95001))
+    assert ci.quantile("global_joint", 0.95001) >= ci.quantile("global_joint", 0.95)
+    with pytest.raises(ValueError, match="level 0.95004 was not calibrated"):
+        ci.quantile("global_joint", 0.95004)
+    assert ConformalIntervals.from_dict(ci.to_dict()).to_dict() == ci.to_dict()
+    with pytest.raises(ValueError, match="positive fraction"):
+        ConformalIntervals(floor_fraction=0.0)
 
 
 # ------------------------------------------------------------ interval properties

@@ -22,7 +22,7 @@ from wingopt.pipeline import Runner, partition_sizes
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.stages.split import OOD_CATEGORIES
 
-from conftest import drop_stage, invoke
+from conftest import AFTER_TRAIN, drop_stages, invoke
 
 SMALL = ["--set", "study.n_cases=600", "--set", "execution.chunk_size=100"]
 
@@ -34,7 +34,7 @@ def content_hashes(ws: Path) -> dict[str, str]:
 
 def test_smoke_run_all_writes_every_artifact_and_then_does_nothing(smoke):
     lock = json.loads((smoke / "wingopt.lock").read_text())
-    assert list(lock["stages"]) == ["calibrate", "generate", "ingest", "split", "train"]  # sorted keys
+    assert list(lock["stages"]) == ["calibrate", "evaluate", "generate", "ingest", "split", "train"]  # sorted
     assert len(lock["stages"]["split"]["outs"]) == 13
     for e in lock["stages"].values():
         for o in e["outs"]:
@@ -51,7 +51,7 @@ def test_status_json_reports_states_seals_and_metrics(smoke):
     assert res.exit_code == 0
     doc = json.loads(res.output)
     assert doc["preset"] == "smoke"
-    assert [s["state"] for s in doc["stages"]] == ["done"] * 5
+    assert [s["state"] for s in doc["stages"]] == ["done"] * 6
     seals = {o["artifact"]: o["seal"] for s in doc["stages"] for o in s["outputs"]}
     assert {a for a, v in seals.items() if v == "sealed-labels"} == \
         {"split.id_test_labels", "split.ood_labels", "split.hidden_labels"}
@@ -161,7 +161,7 @@ def test_external_ingest_gives_the_generate_database(smoke, trained, tmp_path):
     assert content_hashes(trained)["ingest.database"] == content_hashes(smoke)["ingest.database"]
     # run all with an external source does not need generate
     runner = Runner(trained)
-    assert [s.name for s in runner.needed()] == ["ingest", "split", "train", "calibrate"]
+    assert [s.name for s in runner.needed()] == ["ingest", "split", "train", "calibrate", "evaluate"]
 
 
 def test_tornado_adapter_maps_axis_signs(smoke, trained, tmp_path):
@@ -203,7 +203,7 @@ BAD_TABLES = {
 def test_bad_external_tables_are_refused_with_ids_and_nothing_written(smoke, tmp_path, case):
     ws = tmp_path / "ws"
     shutil.copytree(smoke, ws)
-    drop_stage(ws, "calibrate")  # ingest may run again only before test labels are read
+    drop_stages(ws, *AFTER_TRAIN)  # ingest may run again only before test labels are read
     before = {p: p.read_bytes() for p in ws.rglob("*") if p.is_file()}
     mutate, expected = BAD_TABLES[case]
     src = _ingest_dir(smoke, tmp_path, mutate)
@@ -287,7 +287,7 @@ CSV_CASES = {
 def test_external_csv_edge_cases(smoke, tmp_path, case):
     ws = tmp_path / "ws"
     shutil.copytree(smoke, ws)
-    drop_stage(ws, "calibrate")  # ingest may run again only before test labels are read
+    drop_stages(ws, *AFTER_TRAIN)  # ingest may run again only before test labels are read
     edit, code, message = CSV_CASES[case]
     src = _csv_dir(smoke, tmp_path, edit)
     res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")

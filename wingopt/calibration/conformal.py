@@ -53,8 +53,8 @@ def conformal_quantile(scores, alpha: float) -> float:
     ``[1 - alpha, 1 - alpha + 1/(n + 1))`` unless the cap binds (``n < 1/alpha - 1``),
     when coverage is only ``n / (n + 1)``.
 
-    ``(n + 1)(1 - alpha)`` is rounded to 9 decimals before the ceiling, so that
-    ``100 * (1 - 0.05)`` is 95, not 95.00000000000001.
+    ``(n + 1)(1 - alpha)`` is rounded to 9 decimals before the ceiling: in floating point
+    ``100 * (1 - 0.45)`` is 55.00000000000001, whose ceiling would be 56, not 55.
     """
     r = np.asarray(scores, dtype=np.float64).ravel()
     if len(r) == 0:
@@ -63,9 +63,19 @@ def conformal_quantile(scores, alpha: float) -> float:
         raise ValueError("conformal scores must be finite")
     if not 0.0 < alpha < 1.0:
         raise ValueError(f"alpha must lie in (0, 1), got {alpha}")
-    n = len(r)
-    k = min(math.ceil(round((n + 1) * (1.0 - alpha), 9)), n)
+    k = min(order_index(len(r), alpha), len(r))
     return float(np.partition(r, k - 1)[k - 1])
+
+
+def order_index(n: int, alpha: float) -> int:
+    """``ceil((n + 1)(1 - alpha))`` before the cap; above ``n`` the cap binds."""
+    return math.ceil(round((n + 1) * (1.0 - alpha), 9))
+
+
+def cap_binds(n: int, alpha: float) -> bool:
+    """True when ``n`` scores are too few for level ``1 - alpha``: the quantile is then the
+    largest score and the coverage only ``n / (n + 1)``."""
+    return order_index(n, alpha) > n
 
 
 def floors(sigma_calibration, s_train, quantile: float = 0.10, fraction: float = 0.01) -> np.ndarray:
@@ -95,7 +105,8 @@ def _rows(a, what: str, n: int | None = None) -> np.ndarray:
 
 
 def _key(level: float) -> str:
-    return f"{level:.4g}"
+    """The exact text of a level (``repr`` round-trips a float), so no two levels share one."""
+    return repr(float(level))
 
 
 class ConformalIntervals:
@@ -119,6 +130,9 @@ class ConformalIntervals:
         if not levels or any(not 0.0 < v < 1.0 for v in levels) or len(set(levels)) != len(levels):
             raise ValueError(f"levels must be distinct values in (0, 1), got {list(levels)}")
         self.levels = tuple(sorted(levels))
+        if not 0.0 <= floor_quantile <= 1.0 or not floor_fraction > 0.0:
+            raise ValueError(f"the floor needs a quantile in [0, 1] and a positive fraction of the training sd, got "
+                             f"{floor_quantile} and {floor_fraction}")
         self.floor_quantile = float(floor_quantile)
         self.floor_fraction = float(floor_fraction)
         self.support_percentiles = tuple(float(p) for p in support_percentiles)
@@ -161,9 +175,7 @@ class ConformalIntervals:
         self._check_fitted()
         if method not in METHODS:
             raise ValueError(f"unknown interval method '{method}' (methods: {', '.join(METHODS)})")
-        key = _key(float(level))
-        if key not in self.global_:
-            raise ValueError(f"level {level} was not calibrated (levels: {', '.join(map(_key, self.levels))})")
+        key = self._level(level)
         sigma = _rows(sigma, "sigma")
         if (sigma < 0).any():
             raise ValueError("sigma holds negative values")
@@ -195,7 +207,28 @@ class ConformalIntervals:
         table = {"marginal": self.marginal_, "global_joint": self.global_, "support_mondrian": self.mondrian_}
         if method not in table:
             raise ValueError(f"method '{method}' has no calibrated quantile (methods: {', '.join(table)})")
-        return table[method][_key(float(level))]
+        return table[method][self._level(level)]
+
+    def capped(self, method: str, level: float = 0.95):
+        """Where the order-statistic cap binds (too few calibration rows for ``level``): one
+        flag for ``global_joint``, one per target for ``marginal``, one per support bin for
+        ``support_mondrian``."""
+        self._check_fitted()
+        self._level(level)
+        a = 1.0 - float(level)
+        if method == "global_joint":
+            return cap_binds(self.n_calibration_, a)
+        if method == "marginal":
+            return [cap_binds(self.n_calibration_, a)] * N_TARGETS
+        if method == "support_mondrian":
+            return [cap_binds(int(c), a) for c in self.bin_counts_]
+        raise ValueError(f"method '{method}' has no calibrated quantile")
+
+    def _level(self, level: float) -> str:
+        key = _key(level)
+        if key not in self.global_:
+            raise ValueError(f"level {level} was not calibrated (levels: {', '.join(map(_key, self.levels))})")
+        return key
 
     def _check_fitted(self):
         if not hasattr(self, "floors_"):

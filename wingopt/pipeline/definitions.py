@@ -277,12 +277,12 @@ class CalibrateParams(_Strict):
     certificate_level: float = Field(0.95, description="the level of the optimisation certificate")
     neighbours: int = Field(20, ge=1, le=1000, description="k of the support score d_k")
     floor_quantile: float = Field(0.10, ge=0, le=1, description="Q of the calibration sigma in the floor")
-    floor_fraction: float = Field(0.01, ge=0, le=1, description="share of the training sd in the floor")
+    floor_fraction: float = Field(0.01, gt=0, le=1, description="share of the training sd in the floor")
     support_percentiles: list[float] = Field([50.0, 80.0, 95.0], min_length=1)
 
     @model_validator(mode="after")
     def _consistent(self):
-        if any(not 0 < v < 1 for v in self.levels) or len(set(self.levels)) != len(self.levels):
+        if any(not 0 < v < 1 for v in self.levels) or len({round(100 * v, 6) for v in self.levels}) != len(self.levels):
             raise ValueError(f"calibrate.levels must be distinct values in (0, 1), got {self.levels}")
         if self.certificate_level not in self.levels:
             raise ValueError(f"calibrate.certificate_level {self.certificate_level} is not one of calibrate.levels "

@@ -32,12 +32,16 @@ from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 from wingopt.pipeline.inputs import Sources, load_inputs
 from wingopt.pipeline.proclock import WorkspaceLock
-from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_AFTER_TEST, RULE_AFTER_VERIFY, Seal
+from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_AFTER_TEST, RULE_AFTER_VERIFY, SEALED_LABELS, Seal
 
 STUDY_NAME = "study.json"
 EXTENSION = {"table": ".parquet", "json": ".json"}
 
 Progress = Callable[[str, int, int], None]
+
+
+#: Which stages have been handed sealed test labels, and with which artifacts (workspace root).
+UNSEAL_LEDGER = "unsealed.json"
 
 
 def _utc(t: float) -> str:
@@ -316,6 +320,7 @@ class Runner:
         started = self.clock()
         inputs, deps, seals = load_inputs(s, Sources(self.workspace, self.definitions, lock, self.states(lock),
                                                      self._external_dir(s), self._sha), dict(input_paths or {}))
+        self._record_unseal(s, seals, deps)
         # chunks of another wingopt version are not reused: the code that made them differs
         cache = ChunkCache(self.workspace / "cache" / s.name / params_hash({"p": phash, "v": __version__})[:16])
         ex = resources.get("execution", {})
@@ -357,21 +362,43 @@ class Runner:
 
     def _refuse_after_test_evaluation(self, s: StageDef, lock: lf.Lock) -> None:
         """Sealed test labels are used once. After a stage has unsealed labels whose policy
-        is ``after:<stage>.<output>`` (calibrate reading the ID-test and OOD labels once
-        ``train.model`` is locked), the unsealing artifact's producer and everything
-        upstream of it may not run again here: a retrained model evaluated on the same
-        test labels would be test-set reuse. Judged, like the verify freeze, from the
-        definitions and the files as well as the lock."""
+        is ``after:<stage>.<output>`` (``evaluate`` reading the ID-test and OOD labels once
+        ``train.model`` is locked), nothing upstream of that stage may run again here: a
+        retrained model or a retuned calibration judged on the same test labels would be
+        test-set reuse. The stage itself may re-run (its inputs are frozen). Judged from
+        the unseal ledger and the files as well as the lock, like the verify freeze."""
+        ledger = {e.get("stage") for e in self._ledger()}
         for v in self.definitions.stages:
-            guards = self.definitions.unsealed_after(v)
-            if not guards or not (v.name in lock.stages or any(self._path(v.name, o).exists() for o in v.outputs)):
+            if not self.definitions.unsealed_after(v) or s.name not in self.definitions.ancestors(v.name):
                 continue
-            for g in guards:
-                producer = g.split(".", 1)[0]
-                if s.name == producer or s.name in self.definitions.ancestors(producer):
-                    raise SealError(RULE_AFTER_TEST, f"stage '{s.name}' may not run again: '{v.name}' has evaluated "
-                                                     f"{g} on the sealed labels {', '.join(v.unseals)} of this "
-                                                     "study; a new model needs a new study in a fresh workspace")
+            if v.name in ledger or v.name in lock.stages or any(self._path(v.name, o).exists() for o in v.outputs):
+                raise SealError(RULE_AFTER_TEST, f"stage '{s.name}' may not run again: '{v.name}' has read the "
+                                                 f"sealed labels {', '.join(v.unseals)} of this study, which judge "
+                                                 "its model and calibration once; a new model or calibration needs "
+                                                 "a new study in a fresh workspace")
+
+    def _ledger(self) -> list[dict]:
+        path = self.workspace / UNSEAL_LEDGER
+        if not path.is_file():
+            return []
+        try:
+            return json.loads(path.read_text(encoding="utf-8"))["unsealed"]
+        except (ValueError, KeyError, TypeError):
+            raise LockfileError(f"{path} is not a wingopt unseal ledger; restore it from a backup (it records "
+                                "which stages have read sealed test labels)") from None
+
+    def _record_unseal(self, s: StageDef, seals: list[Seal], deps) -> None:
+        """Before a stage is handed sealed labels, append to the ledger what it unseals and
+        with which artifacts: even a run that then fails has read them."""
+        read = sorted({x.artifact for x in seals if x.seal == SEALED_LABELS and x.artifact in s.unseals})
+        if not read:
+            return
+        hashes = {d.artifact: d.content_hash for d in deps}
+        entry = {"stage": s.name, "at": _utc(self.clock()),
+                 "unsealed": {a: hashes.get(a) for a in read},
+                 "after": {a: hashes.get(a) for a in self.definitions.unsealed_after(s)}}
+        store.write_text_atomic(self.workspace / UNSEAL_LEDGER,
+                                canonical_json({"unsealed": [*self._ledger(), entry]}) + "\n")
 
     def _check_outputs(self, s: StageDef, outputs) -> None:
         if not isinstance(outputs, Mapping):

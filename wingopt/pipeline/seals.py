@@ -33,7 +33,7 @@ ALL_LABELS = "all"
 #: Rule names, as documented in docs/pipeline.md.
 RULE_EXTERNAL = "external-results-are-not-inputs"
 RULE_AFTER_VERIFY = "no-upstream-rerun-after-verify"
-RULE_AFTER_TEST = "no-retrain-after-test-evaluation"
+RULE_AFTER_TEST = "no-upstream-rerun-after-test-evaluation"
 RULE_LABEL_ACCESS = "label-access"
 RULE_HIDDEN = "hidden-labels-never-read"
 RULE_UNSEAL = "unseal-after-model-lock"

@@ -1,12 +1,16 @@
-"""Helpers shared by the stages that read split's partition tables."""
+"""Helpers shared by the stages that read split's partitions and train's predictions."""
 
 from __future__ import annotations
 
 import numpy as np
+import pyarrow as pa
 
 from wingopt.conventions import ID_COLUMN
 from wingopt.pipeline.errors import PipelineError
 from wingopt.surrogate.bundle import targets_matrix
+
+PARTITIONS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
+ENSEMBLE = "physics_ensemble"
 
 
 def labels(inputs, part: str) -> np.ndarray:
@@ -16,3 +20,62 @@ def labels(inputs, part: str) -> np.ndarray:
         raise PipelineError(f"split.{part}_features and split.{part}_labels do not hold the same case ids in the "
                             "same order")
     return targets_matrix(y)
+
+
+def group_rows(table: pa.Table, keys: tuple[str, ...]) -> dict[tuple[str, ...], np.ndarray]:
+    """Row indices of each combination of the ``keys`` columns, in stored order."""
+    names, code = [], np.zeros(table.num_rows, dtype=np.int64)
+    for k in keys:  # one integer code per key combination
+        values, inverse = np.unique(table.column(k).to_numpy(zero_copy_only=False), return_inverse=True)
+        names.append(values)
+        code = code * len(values) + inverse
+    order = np.argsort(code, kind="stable")  # stable: rows keep their stored order
+    out = {}
+    for rows in np.split(order, np.flatnonzero(np.diff(code[order])) + 1) if len(order) else []:
+        c, key = int(code[rows[0]]), []
+        for values in reversed(names):
+            c, r = divmod(c, len(values))
+            key.append(str(values[r]))
+        out[tuple(reversed(key))] = rows
+    return out
+
+
+class StoredPredictions:
+    """``train.predictions`` and ``train.ensemble_sigma`` as ``[n, 16]`` matrices per
+    partition (and model), checked to hold each partition's cases in split's order.
+
+    ``ids``: the case ids of each partition whose rows are used, from split's features.
+    """
+
+    def __init__(self, predictions: pa.Table, sigma: pa.Table, ids: dict[str, list]):
+        self.ids = ids
+        self._pred = self._index(predictions, ("partition", "model"), "train.predictions")
+        self._sigma = self._index(sigma, ("partition",), "train.ensemble_sigma")
+
+    def _index(self, table: pa.Table, keys: tuple[str, ...], what: str) -> dict:
+        case = table.column(ID_COLUMN).to_numpy(zero_copy_only=False)
+        y = targets_matrix(table)
+        out = {}
+        for key, rows in group_rows(table, keys).items():
+            expected = self.ids.get(key[0])
+            if expected is not None and case[rows].tolist() != expected:
+                raise PipelineError(f"{what} does not hold the cases of partition {key[0]} in split's order")
+            out[key] = y[rows]
+        return out
+
+    def mean(self, part: str, model: str = ENSEMBLE) -> np.ndarray:
+        try:
+            return self._pred[(part, model)]
+        except KeyError:
+            raise PipelineError(f"train.predictions holds no {model} predictions of partition {part}") from None
+
+    def sigma(self, part: str) -> np.ndarray:
+        try:
+            return self._sigma[(part,)]
+        except KeyError:
+            raise PipelineError(f"train.ensemble_sigma holds no rows of partition {part}") from None
+
+
+def level_key(level: float) -> str:
+    """``0.95 -> "95"``: the percent text used in metrics keys."""
+    return f"{round(100 * float(level), 6):g}"
