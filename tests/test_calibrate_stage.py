@@ -283,3 +283,12 @@ def test_misaligned_predictions_are_refused():
     assert ok.mean("id_test", "ridge")[:, 0].tolist() == [0.0, 2.0, 1.0]
     with pytest.raises(PipelineError, match="no physics_ensemble predictions"):
         ok.mean("id_test")
+
+
+def test_status_shows_who_read_the_test_labels(smoke):
+    doc = json.loads(invoke("status", "--workspace", smoke, "--json").output)
+    assert [e["stage"] for e in doc["unsealed"]] == ["evaluate"]
+    assert doc["unsealed"][0]["after"]["train.model"] == stage_hashes(smoke, "train")["train.model"]
+    assert set(doc["metrics"]) >= {"calibrate", "evaluate"}
+    table = invoke("status", "--workspace", smoke).output
+    assert "read by evaluate" in table and "frozen" in table

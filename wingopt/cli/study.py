@@ -120,11 +120,12 @@ def status_cmd(workspace: Path = WORKSPACE,
         runner = Runner(workspace)
         rows = _status_rows(runner)
         metrics = runner.metrics() if as_json else {}
+        unsealed = runner.unseal_ledger()
     except PipelineError as exc:
         _fail(exc)
     if as_json:
         doc = {"workspace": str(workspace), "preset": runner.preset_name, "overrides": runner.overrides,
-               "stages": rows, "metrics": metrics}
+               "stages": rows, "metrics": metrics, "unsealed": unsealed}
         typer.echo(json.dumps(doc, indent=2, sort_keys=True))
         return
     colour = {"done": "green", "stale": "yellow", "missing": "dim", "tampered": "bold red"}
@@ -137,6 +138,10 @@ def status_cmd(workspace: Path = WORKSPACE,
         t.add_row(r["stage"], f"[{colour[r['state']]}]{r['state']}[/]", (r["params_hash"] or "")[:10], outs,
                   ", ".join(seals), escape(r["reason"]))
     out.print(t)
+    for e in unsealed:
+        model = ", ".join(f"{a} {h[:10]}" for a, h in e["after"].items())
+        out.print(f"sealed labels {', '.join(e['unsealed'])} read by {e['stage']} at {e['at']} (with {model}); "
+                  f"stages upstream of {e['stage']} are frozen in this study", highlight=False, soft_wrap=True)
 
 
 @lock_app.command("check")

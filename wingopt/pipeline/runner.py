@@ -367,7 +367,7 @@ class Runner:
         retrained model or a retuned calibration judged on the same test labels would be
         test-set reuse. The stage itself may re-run (its inputs are frozen). Judged from
         the unseal ledger and the files as well as the lock, like the verify freeze."""
-        ledger = {e.get("stage") for e in self._ledger()}
+        ledger = {e.get("stage") for e in self.unseal_ledger()}
         for v in self.definitions.stages:
             if not self.definitions.unsealed_after(v) or s.name not in self.definitions.ancestors(v.name):
                 continue
@@ -377,7 +377,8 @@ class Runner:
                                                  "its model and calibration once; a new model or calibration needs "
                                                  "a new study in a fresh workspace")
 
-    def _ledger(self) -> list[dict]:
+    def unseal_ledger(self) -> list[dict]:
+        """Every handing-over of sealed labels to a stage in this workspace, oldest first."""
         path = self.workspace / UNSEAL_LEDGER
         if not path.is_file():
             return []
@@ -398,7 +399,7 @@ class Runner:
                  "unsealed": {a: hashes.get(a) for a in read},
                  "after": {a: hashes.get(a) for a in self.definitions.unsealed_after(s)}}
         store.write_text_atomic(self.workspace / UNSEAL_LEDGER,
-                                canonical_json({"unsealed": [*self._ledger(), entry]}) + "\n")
+                                canonical_json({"unsealed": [*self.unseal_ledger(), entry]}) + "\n")
 
     def _check_outputs(self, s: StageDef, outputs) -> None:
         if not isinstance(outputs, Mapping):
