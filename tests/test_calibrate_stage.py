@@ -84,11 +84,14 @@ def test_calibrate_reads_no_test_labels_so_its_outputs_carry_none(smoke):
     """Structural, not by the code's good manners: calibrate is never handed ID-test, OOD
     or hidden labels, so the intervals search will read carry no test labels."""
     lock = json.loads((smoke / "wingopt.lock").read_text())
+    tags = {o["artifact"]: set(o["labels"]) for e in lock["stages"].values() for o in e["outs"]}
     deps = {x["artifact"] for x in lock["stages"]["calibrate"]["deps"]}
-    assert {a for a in deps if a.endswith("_labels")} == {"split.train_labels", "split.calibration_labels"}
+    assert {a for a in deps if tags[a]} >= {"split.train_labels", "split.calibration_labels", "train.model"}
+    for a in deps:  # the label tags of every input, as recorded by its producer
+        assert not {"id_test", "ood", "hidden", "all"} & tags[a], a
     for o in lock["stages"]["calibrate"]["outs"]:
-        assert not {"id_test", "ood", "hidden"} & set(o["labels"]), o
-    assert load_definitions().get("calibrate").unseals == []
+        assert set(o["labels"]) == {"train", "validation", "calibration"}, o
+    assert {"id_test", "ood"} <= set(tags["evaluate.metrics"])  # while evaluate's do carry them
 
 
 def test_support_table_covers_every_partition(smoke):
@@ -139,12 +142,19 @@ def test_point_accuracy_is_recomputed_from_stored_predictions_and_labels(smoke):
             per = np.sqrt(((y - p) ** 2).mean(axis=0)) / s_train
             assert m["nrmse"][model][key] == pytest.approx(per.mean(), rel=1e-12)
             rows = ev[(ev.model == model) & (ev.subset == part)]
+            assert rows.target.tolist() == list(TARGET_COLUMNS)
             assert np.allclose(rows.nrmse.to_numpy(), per, rtol=1e-12)
-        sel = cats == "geometry_corners"
+            r2 = 1 - ((y - p) ** 2).sum(axis=0) / ((y - y.mean(axis=0)) ** 2).sum(axis=0)
+            assert np.allclose(rows.r2.to_numpy(), r2, rtol=1e-12)
+            assert m["r2_min"][model][key] == pytest.approx(r2.min(), rel=1e-12)
+            assert (rows.n == len(y)).all()
         p, _ = stored(smoke, "ood", model)
         y = y_of(smoke, "ood")
-        want = (np.sqrt(((y[sel] - p[sel]) ** 2).mean(axis=0)) / s_train).mean()
-        assert m["nrmse_ood_category"][model]["geometry_corners"] == pytest.approx(want, rel=1e-12)
+        for cat in OOD_CATEGORIES:
+            sel = cats == cat
+            want = (np.sqrt(((y[sel] - p[sel]) ** 2).mean(axis=0)) / s_train).mean()
+            assert m["nrmse_ood_category"][model][cat] == pytest.approx(want, rel=1e-12)
+            assert (ev[(ev.model == model) & (ev.subset == f"ood:{cat}")].n == sel.sum()).all()
 
 
 def test_stored_coverage_is_reproduced_by_the_reloaded_intervals(smoke):
@@ -165,6 +175,16 @@ def test_stored_coverage_is_reproduced_by_the_reloaded_intervals(smoke):
                 assert joint.coverage.item() == float(inside[:, OPT_INDEX].all(axis=1).mean()), (method, part)
                 assert joint.width.item() == pytest.approx(((hi - lo) / s_train)[:, OPT_INDEX].mean(), rel=1e-12)
                 assert row[row.scope == "marginal"].coverage.item() == float(inside[:, OPT_INDEX].mean())
+                per = row.set_index("scope").loc[list(TARGET_COLUMNS)]
+                assert np.array_equal(per.coverage.to_numpy(), inside.mean(axis=0))
+                assert np.allclose(per.width.to_numpy(), ((hi - lo) / s_train).mean(axis=0), rtol=1e-12)
+                if part == "ood" and level == 0.95:
+                    cats = np.asarray(art(smoke, "split", "ood_features.parquet").column("ood_category").to_pylist())
+                    m = art(smoke, "evaluate", "metrics.json")
+                    for cat in OOD_CATEGORIES:
+                        sel = cats == cat
+                        assert m["coverage"][method]["ood_category"][cat] == \
+                            float(inside[sel][:, OPT_INDEX].all(axis=1).mean())
     m = art(smoke, "evaluate", "metrics.json")
     c = cov[(cov.method == "global_joint") & (cov.level == 0.95) & (cov.subset == "id_test") & (cov.scope == "joint")]
     assert m["coverage"]["global_joint"]["id"] == c.coverage.item()
@@ -191,6 +211,18 @@ def test_a_stage_declaring_hidden_labels_is_refused_by_the_definitions():
                 s["reads_labels"].append("hidden")
         with pytest.raises(ValueError, match="never read"):
             Definitions.model_validate({"stages": stages})
+
+
+def test_evaluate_reads_every_input_from_the_lock(calibrated):
+    """A stage that unseals labels takes no handed files: the labels judge the recorded
+    model and calibration, not, say, a stale or swapped copy."""
+    before = (calibrated / "wingopt.lock").read_bytes()
+    for local, path in (("ood_labels", "split/id_test_labels.parquet"), ("intervals", "calibrate/intervals.json")):
+        res = invoke("run", "evaluate", "--workspace", calibrated, "--input",
+                     f"{local}={calibrated / 'artifacts' / path}")
+        assert res.exit_code == 2 and seals.RULE_UNSEAL in res.output and "--input is refused" in res.output
+    assert (calibrated / "wingopt.lock").read_bytes() == before
+    assert not (calibrated / UNSEAL_LEDGER).exists()
 
 
 def test_test_labels_cannot_stand_in_for_calibration_labels(calibrated):
@@ -223,7 +255,8 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(copy):
     train and everything upstream are frozen in this workspace; evaluate itself may re-run."""
     before = (copy / "wingopt.lock").read_bytes()
     for args in (("run", "train", "--force"), ("run", "calibrate", "--set", "calibrate.floor_fraction=0.02"),
-                 ("run", "generate", "--force"), ("run", "all", "--set", "train.epochs=3")):
+                 ("run", "split", "--force"), ("run", "ingest", "--force"), ("run", "generate", "--force"),
+                 ("run", "all", "--set", "train.epochs=3")):
         res = invoke(*args, "--workspace", copy)
         assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output, (args, res.output)
         assert "fresh workspace" in res.output
@@ -242,6 +275,31 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(copy):
     assert [e["stage"] for e in ledger] == ["evaluate", "evaluate"]
     assert set(ledger[0]["unsealed"]) == {"split.id_test_labels", "split.ood_labels"}
     assert ledger[0]["after"]["train.model"] == stage_hashes(copy, "train")["train.model"]
+    assert ledger[0]["inputs"]["calibrate.intervals"] == stage_hashes(copy, "calibrate")["calibrate.intervals"]
+
+
+def test_the_freeze_holds_on_any_one_of_ledger_lock_entry_and_files(copy):
+    from wingopt.pipeline import lockfile as lf
+    (copy / UNSEAL_LEDGER).unlink()  # lock entry and files remain
+    res = invoke("run", "train", "--force", "--workspace", copy)
+    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+    lock = lf.load(copy)
+    lf.save(copy, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != "evaluate"}))  # files remain
+    res = invoke("run", "train", "--force", "--workspace", copy)
+    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+    assert "frozen" in invoke("status", "--workspace", copy).output
+
+
+@pytest.mark.parametrize("text", ["not json", '{"unsealed": 5}', "[1]", '{"unsealed": [{}]}'])
+def test_a_damaged_ledger_is_a_one_line_refusal_and_status_warns(copy, text):
+    (copy / UNSEAL_LEDGER).write_text(text)
+    res = invoke("run", "evaluate", "--force", "--workspace", copy)
+    assert res.exit_code == 2 and "unseal ledger" in res.output and len(res.output.strip().splitlines()) == 1
+    res = invoke("run", "train", "--force", "--workspace", copy)
+    assert res.exit_code == 2 and "unseal ledger" in res.output
+    status = invoke("status", "--workspace", copy)
+    assert status.exit_code == 0 and "warning" in status.output and "unseal ledger" in status.output
+    assert (copy / UNSEAL_LEDGER).read_text() == text  # nothing rewritten
 
 
 def test_a_failed_evaluation_still_counts_as_reading_the_labels(calibrated, monkeypatch):
@@ -270,6 +328,22 @@ def test_bad_calibrate_parameters_are_one_line_errors(calibrated):
                         ("calibrate.floor_fraction=0", "floor_fraction")):
         res = invoke("run", "calibrate", "--workspace", calibrated, "--set", item)
         assert res.exit_code == 2 and words in res.output and len(res.output.strip().splitlines()) == 1, res.output
+
+
+def test_misaligned_support_and_integer_ids_are_handled():
+    from wingopt.stages.evaluate import _support
+    sup = pa.table({ID_COLUMN: pa.array([7, 3, 9, 4], pa.int64()), "partition": ["ood", "id_test", "ood", "id_test"],
+                    "d20": [1.0, 2.0, 3.0, 4.0]})
+    assert _support(sup, "ood", [7, 9]).tolist() == [1.0, 3.0]
+    with pytest.raises(PipelineError, match="not hold the cases of partition ood in split's order"):
+        _support(sup, "ood", [9, 7])
+    with pytest.raises(PipelineError, match="no rows of partition hidden"):
+        _support(sup, "hidden", [1])
+    from wingopt.stages.partitions import group_rows
+    g = group_rows(sup, (ID_COLUMN,))
+    assert g[(7,)].tolist() == [0] and isinstance(next(iter(g))[0], int)
+    with pytest.raises(PipelineError, match="missing values"):
+        group_rows(pa.table({"partition": ["a", None]}), ("partition",))
 
 
 def test_misaligned_predictions_are_refused():

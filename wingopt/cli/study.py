@@ -13,6 +13,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from wingopt.pipeline import PipelineError, Runner, StageFailed
+from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
 
 err = Console(stderr=True)
@@ -120,12 +121,17 @@ def status_cmd(workspace: Path = WORKSPACE,
         runner = Runner(workspace)
         rows = _status_rows(runner)
         metrics = runner.metrics() if as_json else {}
-        unsealed = runner.unseal_ledger()
     except PipelineError as exc:
         _fail(exc)
+    try:  # status still shows the stages when the unseal ledger is damaged
+        unsealed, ledger_problem = [e.model_dump() for e in unseal_ledger.load(runner.workspace).unsealed], None
+        frozen = runner.test_label_readers()
+    except PipelineError as exc:
+        unsealed, ledger_problem, frozen = [], str(exc), []
     if as_json:
         doc = {"workspace": str(workspace), "preset": runner.preset_name, "overrides": runner.overrides,
-               "stages": rows, "metrics": metrics, "unsealed": unsealed}
+               "stages": rows, "metrics": metrics, "unsealed": unsealed, "frozen_by": frozen,
+               "ledger_problem": ledger_problem}
         typer.echo(json.dumps(doc, indent=2, sort_keys=True))
         return
     colour = {"done": "green", "stale": "yellow", "missing": "dim", "tampered": "bold red"}
@@ -140,8 +146,13 @@ def status_cmd(workspace: Path = WORKSPACE,
     out.print(t)
     for e in unsealed:
         model = ", ".join(f"{a} {h[:10]}" for a, h in e["after"].items())
-        out.print(f"sealed labels {', '.join(e['unsealed'])} read by {e['stage']} at {e['at']} (with {model}); "
-                  f"stages upstream of {e['stage']} are frozen in this study", highlight=False, soft_wrap=True)
+        out.print(f"sealed labels {', '.join(e['unsealed'])} read by {e['stage']} at {e['at']} (with {model})",
+                  highlight=False, soft_wrap=True)
+    for v in frozen:
+        out.print(f"stages upstream of {v} are frozen in this study (it has read sealed test labels)",
+                  highlight=False, soft_wrap=True)
+    if ledger_problem:
+        err.print(f"[bold red]warning:[/] {escape(ledger_problem)}", highlight=False, soft_wrap=True)
 
 
 @lock_app.command("check")

@@ -21,7 +21,7 @@ from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, StageDef
 from wingopt.pipeline.errors import ConfigError, SealError, StaleError, TamperError
-from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_UNRECORDED, Reader, Seal, check_read
+from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_UNRECORDED, RULE_UNSEAL, Reader, Seal, check_read
 from wingopt.pipeline.sources import read_source
 
 
@@ -74,9 +74,10 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
             obj, found, dep = _read_recorded(src, a, kind, records, states)
         for seal in found:
             check_read(reader, seal, recorded_ok, external)
-        others = sorted({x.artifact for x in found} - {a}) if local in overrides else []
-        if others:  # a readable sealed file is still not the declared input
-            raise ConfigError(f"input {overrides[local]} is {others[0]}, not {a}")
+        if local in overrides and s.unseals:  # after the seals, so a forbidden file is refused by its own rule
+            raise SealError(RULE_UNSEAL, f"stage '{s.name}' unseals sealed labels, so it reads every input from the "
+                                         "lock (--input is refused): the labels judge the recorded model and "
+                                         "calibration, not handed files")
         if not isinstance(obj, pa.Table if kind == "table" else dict):
             raise ConfigError(f"input '{local}' of stage '{s.name}' must be a {kind}")
         inputs[local] = obj

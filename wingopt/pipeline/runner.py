@@ -23,6 +23,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from wingopt import __version__
+from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, StageDef, load_definitions,
@@ -40,8 +41,7 @@ EXTENSION = {"table": ".parquet", "json": ".json"}
 Progress = Callable[[str, int, int], None]
 
 
-#: Which stages have been handed sealed test labels, and with which artifacts (workspace root).
-UNSEAL_LEDGER = "unsealed.json"
+UNSEAL_LEDGER = unseal_ledger.FILENAME
 
 
 def _utc(t: float) -> str:
@@ -365,41 +365,35 @@ class Runner:
         is ``after:<stage>.<output>`` (``evaluate`` reading the ID-test and OOD labels once
         ``train.model`` is locked), nothing upstream of that stage may run again here: a
         retrained model or a retuned calibration judged on the same test labels would be
-        test-set reuse. The stage itself may re-run (its inputs are frozen). Judged from
-        the unseal ledger and the files as well as the lock, like the verify freeze."""
-        ledger = {e.get("stage") for e in self.unseal_ledger()}
-        for v in self.definitions.stages:
-            if not self.definitions.unsealed_after(v) or s.name not in self.definitions.ancestors(v.name):
-                continue
-            if v.name in ledger or v.name in lock.stages or any(self._path(v.name, o).exists() for o in v.outputs):
-                raise SealError(RULE_AFTER_TEST, f"stage '{s.name}' may not run again: '{v.name}' has read the "
-                                                 f"sealed labels {', '.join(v.unseals)} of this study, which judge "
-                                                 "its model and calibration once; a new model or calibration needs "
-                                                 "a new study in a fresh workspace")
+        test-set reuse. The stage itself may re-run: it reads its inputs from the lock only,
+        and they cannot change."""
+        for v in self.test_label_readers(lock):
+            if s.name in self.definitions.ancestors(v):
+                raise SealError(RULE_AFTER_TEST, f"stage '{s.name}' may not run again: '{v}' has read the sealed "
+                                                 f"labels {', '.join(self.definitions.get(v).unseals)} of this study, "
+                                                 "which judge its model and calibration once; a new model or "
+                                                 "calibration needs a new study (a new study.seed) in a fresh "
+                                                 "workspace")
 
-    def unseal_ledger(self) -> list[dict]:
-        """Every handing-over of sealed labels to a stage in this workspace, oldest first."""
-        path = self.workspace / UNSEAL_LEDGER
-        if not path.is_file():
-            return []
-        try:
-            return json.loads(path.read_text(encoding="utf-8"))["unsealed"]
-        except (ValueError, KeyError, TypeError):
-            raise LockfileError(f"{path} is not a wingopt unseal ledger; restore it from a backup (it records "
-                                "which stages have read sealed test labels)") from None
+    def test_label_readers(self, lock: lf.Lock | None = None) -> list[str]:
+        """Stages that unseal labels ``after:`` a locked artifact and have been handed them
+        here: judged from the unseal ledger, the lock and the files, so that deleting one
+        of the three does not lift the freeze."""
+        lock = lf.load(self.workspace) if lock is None else lock
+        ledger = {e.stage for e in unseal_ledger.load(self.workspace).unsealed}
+        return [v.name for v in self.definitions.stages if self.definitions.unsealed_after(v) and (
+            v.name in ledger or v.name in lock.stages or any(self._path(v.name, o).exists() for o in v.outputs))]
 
     def _record_unseal(self, s: StageDef, seals: list[Seal], deps) -> None:
         """Before a stage is handed sealed labels, append to the ledger what it unseals and
-        with which artifacts: even a run that then fails has read them."""
+        with which inputs: even a run that then fails has read them."""
         read = sorted({x.artifact for x in seals if x.seal == SEALED_LABELS and x.artifact in s.unseals})
         if not read:
             return
         hashes = {d.artifact: d.content_hash for d in deps}
-        entry = {"stage": s.name, "at": _utc(self.clock()),
-                 "unsealed": {a: hashes.get(a) for a in read},
-                 "after": {a: hashes.get(a) for a in self.definitions.unsealed_after(s)}}
-        store.write_text_atomic(self.workspace / UNSEAL_LEDGER,
-                                canonical_json({"unsealed": [*self.unseal_ledger(), entry]}) + "\n")
+        unseal_ledger.append(self.workspace, unseal_ledger.Entry(
+            stage=s.name, at=_utc(self.clock()), unsealed={a: hashes[a] for a in read},
+            after={a: hashes[a] for a in self.definitions.unsealed_after(s)}, inputs=dict(sorted(hashes.items()))))
 
     def _check_outputs(self, s: StageDef, outputs) -> None:
         if not isinstance(outputs, Mapping):

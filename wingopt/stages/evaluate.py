@@ -27,6 +27,7 @@ from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline.errors import PipelineError
 from wingopt.stages.calibrate import quantile_metrics, threshold_metrics
 from wingopt.stages.partitions import StoredPredictions, group_rows, labels, level_key
+from wingopt.stages.split import OOD_CATEGORIES
 from wingopt.surrogate.bundle import MODELS, Bundle
 
 EVALUATED = ("id_test", "ood")
@@ -35,20 +36,30 @@ EVALUATED = ("id_test", "ood")
 def _subsets(ood_features: pa.Table) -> dict[str, tuple[str, np.ndarray | None]]:
     """The ID test, the whole OOD set and each OOD category (rows of the OOD set)."""
     subsets = {"id_test": ("id_test", None), "ood": ("ood", None)}
-    for (cat,), rows in group_rows(ood_features, ("ood_category",)).items():
-        subsets[f"ood:{cat}"] = ("ood", rows)
+    groups = group_rows(ood_features, ("ood_category",))
+    for cat in OOD_CATEGORIES:
+        if (cat,) not in groups:
+            raise PipelineError(f"split.ood_features holds no rows of OOD category {cat}")
+        subsets[f"ood:{cat}"] = ("ood", groups[(cat,)])
     return subsets
 
 
 def _support(table: pa.Table, part: str, ids: list) -> np.ndarray:
     rows = group_rows(table, ("partition",)).get((part,))
-    if rows is None or table.column(ID_COLUMN).take(pa.array(rows)).to_pylist() != ids:
+    if rows is None:
+        raise PipelineError(f"calibrate.support holds no rows of partition {part}")
+    if table.column(ID_COLUMN).take(pa.array(rows)).to_pylist() != ids:
         raise PipelineError(f"calibrate.support does not hold the cases of partition {part} in split's order")
     return table.column("d20").to_numpy()[rows]
 
 
 def run(inputs, params, ctx):
-    ci = ConformalIntervals.from_dict(inputs["intervals"])
+    try:
+        ci = ConformalIntervals.from_dict(inputs["intervals"])
+    except ValueError as exc:
+        raise PipelineError(f"calibrate.intervals: {exc}") from None
+    if "certificate_level" not in inputs["intervals"]:
+        raise PipelineError("calibrate.intervals names no certificate_level")
     cert = inputs["intervals"]["certificate_level"]
     s_train = Bundle.from_table(inputs["model"]).y_scaler.std
     ids = {part: inputs[f"{part}_features"].column(ID_COLUMN).to_pylist() for part in EVALUATED}

@@ -22,10 +22,13 @@ def labels(inputs, part: str) -> np.ndarray:
     return targets_matrix(y)
 
 
-def group_rows(table: pa.Table, keys: tuple[str, ...]) -> dict[tuple[str, ...], np.ndarray]:
-    """Row indices of each combination of the ``keys`` columns, in stored order."""
+def group_rows(table: pa.Table, keys: tuple[str, ...]) -> dict[tuple, np.ndarray]:
+    """Row indices of each combination of the ``keys`` columns, in stored order; the keys
+    are the columns' values as Python objects."""
     names, code = [], np.zeros(table.num_rows, dtype=np.int64)
     for k in keys:  # one integer code per key combination
+        if table.column(k).null_count:
+            raise PipelineError(f"column {k} holds missing values")
         values, inverse = np.unique(table.column(k).to_numpy(zero_copy_only=False), return_inverse=True)
         names.append(values)
         code = code * len(values) + inverse
@@ -35,7 +38,7 @@ def group_rows(table: pa.Table, keys: tuple[str, ...]) -> dict[tuple[str, ...], 
         c, key = int(code[rows[0]]), []
         for values in reversed(names):
             c, r = divmod(c, len(values))
-            key.append(str(values[r]))
+            key.append(values[r].item() if isinstance(values[r], np.generic) else values[r])
         out[tuple(reversed(key))] = rows
     return out
 
