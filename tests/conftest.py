@@ -57,16 +57,22 @@ def stage_hashes(ws: Path, stage: str) -> dict[str, str]:
     return {o["artifact"]: o["content_hash"] for o in lock["stages"][stage]["outs"]}
 
 
+def drop_lock_entries(ws: Path, *names: str) -> None:
+    """Remove stages' lock entries only (their files and ledger entries stay)."""
+    from wingopt.pipeline import lockfile as lf
+
+    lock = lf.load(ws)
+    lf.save(ws, lf.Lock(stages={k: v for k, v in lock.stages.items() if k not in names}))
+
+
 def drop_stages(ws: Path, *names: str) -> None:
     """Remove stages' lock entries, artifacts and unseal-ledger entries, as if they had
     never run."""
     import json
 
-    from wingopt.pipeline import lockfile as lf
     from wingopt.pipeline.runner import UNSEAL_LEDGER
 
-    lock = lf.load(ws)
-    lf.save(ws, lf.Lock(stages={k: v for k, v in lock.stages.items() if k not in names}))
+    drop_lock_entries(ws, *names)
     for name in names:
         shutil.rmtree(ws / "artifacts" / name, ignore_errors=True)
     ledger = ws / UNSEAL_LEDGER

@@ -11,7 +11,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
-from conftest import invoke, stage_hashes
+from conftest import drop_lock_entries, invoke, stage_hashes
 from wingopt.calibration.conformal import METHODS, OPT_INDEX, ConformalIntervals, cap_binds
 from wingopt.calibration.support import SupportScore
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
@@ -264,9 +264,7 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(copy):
     res = invoke("run", "evaluate", "--force", "--workspace", copy)
     assert res.exit_code == 0, res.output
     # the unseal ledger alone keeps the freeze: deleting evaluate's entry and files does not lift it
-    from wingopt.pipeline import lockfile as lf
-    lock = lf.load(copy)
-    lf.save(copy, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != "evaluate"}))
+    drop_lock_entries(copy, "evaluate")
     import shutil
     shutil.rmtree(copy / "artifacts/evaluate")
     res = invoke("run", "calibrate", "--force", "--workspace", copy)
@@ -279,12 +277,10 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(copy):
 
 
 def test_the_freeze_holds_on_any_one_of_ledger_lock_entry_and_files(copy):
-    from wingopt.pipeline import lockfile as lf
     (copy / UNSEAL_LEDGER).unlink()  # lock entry and files remain
     res = invoke("run", "train", "--force", "--workspace", copy)
     assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
-    lock = lf.load(copy)
-    lf.save(copy, lf.Lock(stages={k: v for k, v in lock.stages.items() if k != "evaluate"}))  # files remain
+    drop_lock_entries(copy, "evaluate")  # files remain
     res = invoke("run", "train", "--force", "--workspace", copy)
     assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
     assert "frozen" in invoke("status", "--workspace", copy).output

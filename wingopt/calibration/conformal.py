@@ -104,6 +104,13 @@ def _rows(a, what: str, n: int | None = None) -> np.ndarray:
     return a
 
 
+def _scores(d, n: int, what: str) -> np.ndarray:
+    d = np.asarray(d, dtype=np.float64)
+    if d.shape != (n,) or not np.isfinite(d).all():
+        raise ValueError(f"{what} must be {n} finite values")
+    return d
+
+
 def _key(level: float) -> str:
     """The exact text of a level (``repr`` round-trips a float), so no two levels share one."""
     return repr(float(level))
@@ -146,9 +153,7 @@ class ConformalIntervals:
         sigma = _rows(sigma, "calibration sigma", len(y))
         if (sigma < 0).any():
             raise ValueError("calibration sigma holds negative values")
-        d = np.asarray(support, dtype=np.float64)
-        if d.shape != (len(y),) or not np.isfinite(d).all():
-            raise ValueError(f"calibration support scores must be {len(y)} finite values")
+        d = _scores(support, len(y), "calibration support scores")
         self.floors_ = floors(sigma, s_train, self.floor_quantile, self.floor_fraction)
         r = nonconformity(y, mu, sigma, self.floors_)
         joint = r[:, OPT_INDEX].max(axis=1)
@@ -187,9 +192,7 @@ class ConformalIntervals:
         elif method == "support_mondrian":
             if support is None:
                 raise ValueError("support_mondrian intervals need the support score of every row")
-            d = np.asarray(support, dtype=np.float64)
-            if d.shape != (len(sigma),) or not np.isfinite(d).all():
-                raise ValueError(f"support scores must be {len(sigma)} finite values")
+            d = _scores(support, len(sigma), "support scores")
             q[:, OPT_INDEX] = self.mondrian_[key][support_bin(d, self.support_thresholds_)][:, None]
         return q * (sigma + self.floors_)
 

@@ -156,12 +156,10 @@ class Definitions(_Strict):
         # the model that made them readable must be fixed before they are read, so the
         # stage that makes it (train) can never unseal them for itself
         for st in self.stages:
-            for u in st.unseals:
-                policy = seen[u].unseal or ""
-                target = policy.removeprefix("after:")
-                if policy.startswith("after:") and target not in st.inputs:
-                    raise ValueError(f"stage '{st.name}': unseals '{u}' but does not take {target}, which "
-                                     "unseals it, as an input")
+            for target in self.unsealed_after(st):
+                if target not in st.inputs:
+                    raise ValueError(f"stage '{st.name}': unseals labels after {target} but does not take "
+                                     f"{target}, which unseals them, as an input")
         return self
 
     def get(self, name: str) -> StageDef:

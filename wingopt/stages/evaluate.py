@@ -44,8 +44,10 @@ def _subsets(ood_features: pa.Table) -> dict[str, tuple[str, np.ndarray | None]]
     return subsets
 
 
-def _support(table: pa.Table, part: str, ids: list) -> np.ndarray:
-    rows = group_rows(table, ("partition",)).get((part,))
+def _support(table: pa.Table, part: str, ids: list, groups: dict | None = None) -> np.ndarray:
+    """The d20 of one partition's rows, in split's order (``groups``: ``table``'s rows by
+    partition, if already grouped)."""
+    rows = (groups if groups is not None else group_rows(table, ("partition",))).get((part,))
     if rows is None:
         raise PipelineError(f"calibrate.support holds no rows of partition {part}")
     if table.column(ID_COLUMN).take(pa.array(rows)).to_pylist() != ids:
@@ -65,7 +67,8 @@ def run(inputs, params, ctx):
     ids = {part: inputs[f"{part}_features"].column(ID_COLUMN).to_pylist() for part in EVALUATED}
     preds = StoredPredictions(inputs["predictions"], inputs["ensemble_sigma"], ids)
     y = {part: labels(inputs, part) for part in EVALUATED}
-    d = {part: _support(inputs["support"], part, ids[part]) for part in EVALUATED}
+    by_partition = group_rows(inputs["support"], ("partition",))
+    d = {part: _support(inputs["support"], part, ids[part], by_partition) for part in EVALUATED}
     subsets = _subsets(inputs["ood_features"])
 
     point_rows, nrmse, r2_min, nrmse_cat = [], {}, {}, {}
