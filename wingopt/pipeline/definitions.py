@@ -44,7 +44,7 @@ class _Strict(BaseModel):
 class OutputDef(_Strict):
     name: str = Field(pattern=r"^[a-z][a-z0-9_]*$")
     kind: Literal["table", "json"]
-    seal: Literal["open", "sealed-labels", "external-results"] = OPEN
+    seal: Literal["open", "sealed-labels", "frozen", "external-results"] = OPEN
     #: Partitions whose labels this output holds; None: the union of the inputs' labels.
     labels: list[str] | None = None
     unseal: str | None = None
@@ -291,6 +291,43 @@ class CalibrateParams(_Strict):
         return self
 
 
+class SearchParams(_Strict):
+    """Robust three-speed search (SPEC §8, paper App. E); defaults are the paper's values."""
+
+    log2_geometries: int = Field(14, ge=4, le=20, description="2**k scrambled-Sobol geometries")
+    weight: float = Field(5886.0, gt=0, description="W [N]")
+    speeds: list[float] = Field([38.0, 45.0, 52.0], min_length=1, max_length=8)
+    speed_weights: list[float] = Field([0.25, 0.50, 0.25], min_length=1, max_length=8)
+    alpha_range: list[float] = Field([-2.5, 7.5], min_length=2, max_length=2, description="trim range [deg]")
+    bisection_steps: int = Field(15, ge=1, le=60)
+    method: Literal["global_joint", "support_mondrian"] = "global_joint"
+    level: float = Field(0.95, gt=0, lt=1, description="level of the certificate bounds")
+    lift_tolerance: float = Field(0.05, gt=0, lt=1, description="tau_L of paper Eq. E2")
+    load_percentile: float = Field(95.0, gt=0, lt=100, description="training percentile of |C_shear|, |C_twist|")
+    support_percentile: float = Field(95.0, gt=0, lt=100, description="calibration percentile of d20")
+    sensitivity_lift_tolerances: list[float] = Field([0.03, 0.05, 0.07], max_length=16)
+    sensitivity_load_percentiles: list[float] = Field([90.0, 95.0, 99.0], max_length=16)
+
+    @model_validator(mode="after")
+    def _consistent(self):
+        from wingopt.search.mission import Mission
+
+        try:
+            Mission(self.weight, tuple(self.speeds), tuple(self.speed_weights), tuple(self.alpha_range))
+        except ValueError as exc:
+            raise ValueError(f"search: {exc}") from None
+        if any(not 0 < t < 1 for t in self.sensitivity_lift_tolerances) or \
+                any(not 0 < q < 100 for q in self.sensitivity_load_percentiles):
+            raise ValueError("search: sensitivity lift tolerances must lie in (0, 1) and load percentiles in (0, 100)")
+        return self
+
+
+class FreezeParams(_Strict):
+    """The frozen representatives (paper App. E, Eq. E8-E10)."""
+
+    designs: int = Field(20, ge=4, le=1000, description="representatives frozen (minima, knee, farthest points)")
+
+
 class Preset(_Strict):
     name: str
     description: str = ""
@@ -303,6 +340,8 @@ class Preset(_Strict):
     train: TrainParams = TrainParams()
     lightgbm: LightGBMParams = LightGBMParams()
     calibrate: CalibrateParams = CalibrateParams()
+    search: SearchParams = SearchParams()
+    freeze: FreezeParams = FreezeParams()
 
     def section(self, name: str) -> dict:
         return getattr(self, name).model_dump(mode="json")

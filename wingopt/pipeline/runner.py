@@ -33,7 +33,8 @@ from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 from wingopt.pipeline.inputs import Sources, load_inputs
 from wingopt.pipeline.proclock import WorkspaceLock
-from wingopt.pipeline.seals import EXTERNAL_RESULTS, RULE_AFTER_TEST, RULE_AFTER_VERIFY, SEALED_LABELS, Seal
+from wingopt.pipeline.seals import (EXTERNAL_RESULTS, FROZEN, RULE_AFTER_FREEZE, RULE_AFTER_TEST, RULE_AFTER_VERIFY,
+                                   SEALED_LABELS, Seal)
 
 STUDY_NAME = "study.json"
 EXTENSION = {"table": ".parquet", "json": ".json"}
@@ -347,18 +348,31 @@ class Runner:
 
     def _refuse_after_verify(self, s: StageDef, lock: lf.Lock) -> None:
         """Judged from the definitions and the files, not only the lock: editing or
-        deleting a lock entry does not lift the freeze."""
+        deleting a lock entry does not lift the freeze.
+
+        After a stage has written external results (``verify``), neither it nor anything
+        upstream of it may run; after a stage has written ``frozen`` artifacts
+        (``freeze``), nothing upstream of it may run (it may itself, until verification).
+        """
+        for seal, rule, itself in ((EXTERNAL_RESULTS, RULE_AFTER_VERIFY, True), (FROZEN, RULE_AFTER_FREEZE, False)):
+            for producer in self.sealed_writers(seal, lock):
+                if (itself and s.name == producer) or s.name in self.definitions.ancestors(producer):
+                    what = ("external verification results" if seal == EXTERNAL_RESULTS else
+                            "the frozen designs, bounds and certificate")
+                    raise SealError(rule, f"stage '{s.name}' may not run again: '{producer}' has written {what} "
+                                          "for this study; start a new study (`wingopt study new`) in a fresh "
+                                          "workspace")
+
+    def sealed_writers(self, seal: str, lock: lf.Lock | None = None) -> list[str]:
+        """Stages with outputs of class ``seal`` that have written them here (a lock entry
+        or any of the files)."""
+        lock = lf.load(self.workspace) if lock is None else lock
+        out = []
         for v in self.definitions.stages:
-            outs = [o for o in v.outputs if o.seal == EXTERNAL_RESULTS]
-            if not outs:
-                continue
-            producer = v.name
-            written = producer in lock.stages or any(self._path(producer, o).exists() for o in outs)
-            if written:
-                if s.name == producer or s.name in self.definitions.ancestors(producer):
-                    raise SealError(RULE_AFTER_VERIFY, f"stage '{s.name}' may not run again: '{producer}' has "
-                                                       "written external verification results for this study; "
-                                                       "start a new study in a fresh workspace")
+            outs = [o for o in v.outputs if o.seal == seal]
+            if outs and (v.name in lock.stages or any(self._path(v.name, o).exists() for o in outs)):
+                out.append(v.name)
+        return out
 
     def _refuse_after_test_evaluation(self, s: StageDef, lock: lf.Lock) -> None:
         """Sealed test labels are used once. After a stage has unsealed labels whose policy

@@ -2,7 +2,7 @@
 
 Every artifact carries
 
-* a seal class: ``open``, ``sealed-labels`` or ``external-results``;
+* a seal class: ``open``, ``sealed-labels``, ``frozen`` or ``external-results``;
 * ``labels``: the partitions whose label values it holds or was derived from
   (``all`` for unpartitioned solver outputs, before ``split``);
 * ``unseal``: for sealed labels, ``never`` or ``after:<stage>.<output>`` (the artifact
@@ -25,7 +25,10 @@ from wingopt.pipeline.errors import SealError
 OPEN = "open"
 SEALED_LABELS = "sealed-labels"
 EXTERNAL_RESULTS = "external-results"
-SEAL_CLASSES = (OPEN, SEALED_LABELS, EXTERNAL_RESULTS)
+#: Frozen decisions (the designs, bounds and certificate handed to verification): anyone
+#: may read them, but once written nothing they derive from may run again.
+FROZEN = "frozen"
+SEAL_CLASSES = (OPEN, SEALED_LABELS, EXTERNAL_RESULTS, FROZEN)
 
 #: Label tag of unpartitioned solver outputs (raw tables, database).
 ALL_LABELS = "all"
@@ -33,6 +36,7 @@ ALL_LABELS = "all"
 #: Rule names, as documented in docs/pipeline.md.
 RULE_EXTERNAL = "external-results-are-not-inputs"
 RULE_AFTER_VERIFY = "no-upstream-rerun-after-verify"
+RULE_AFTER_FREEZE = "no-upstream-rerun-after-freeze"
 RULE_AFTER_TEST = "no-upstream-rerun-after-test-evaluation"
 RULE_LABEL_ACCESS = "label-access"
 RULE_HIDDEN = "hidden-labels-never-read"

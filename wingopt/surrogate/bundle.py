@@ -24,7 +24,7 @@ import torch
 from wingopt.conventions import FEATURE_COLUMNS, TARGET_COLUMNS
 from wingopt.surrogate.baselines import Ridge, predict_lightgbm
 from wingopt.surrogate.fit import predict_std
-from wingopt.surrogate.nets import DualHeadEnsemble, StackedMLP, compact_mlp
+from wingopt.surrogate.nets import AERO_INDEX, SIM_INDEX, DualHeadEnsemble, StackedMLP, compact_mlp
 from wingopt.surrogate.scaling import Standardizer
 
 MODELS = ("physics_ensemble", "physics_single", "lightgbm", "compact_mlp", "ridge")
@@ -68,6 +68,13 @@ class Bundle:
         """Every ensemble member's prediction ``y[M, n, 16]``."""
         z = predict_std(self.ensemble, self.x_scaler.transform(x))
         return self.y_scaler.inverse(z)
+
+    def aero_members(self, x: np.ndarray) -> np.ndarray:
+        """The aero/load head's member predictions ``y[M, n, 9]`` (``AERO_TARGETS`` order),
+        evaluating that head only: the same numbers as ``members`` at half the cost."""
+        z = self.x_scaler.transform(x)[:, SIM_INDEX]
+        y = predict_std(self.ensemble.aero, z)
+        return y * self.y_scaler.std[AERO_INDEX] + self.y_scaler.mean[AERO_INDEX]
 
     def ensemble_mean_sigma(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Member mean and sample standard deviation (``ddof = 1``) per paper Eq. B7."""
