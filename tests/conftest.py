@@ -81,8 +81,9 @@ def drop_stages(ws: Path, *names: str) -> None:
         ledger.write_text(json.dumps({"unsealed": kept})) if kept else ledger.unlink()
 
 
-#: The stages that run after ``train`` in the smoke study.
-AFTER_TRAIN = ("calibrate", "evaluate")
+#: The stages of the smoke study after ``evaluate``, and after ``train``.
+AFTER_EVALUATE = ("search", "freeze", "verify")
+AFTER_TRAIN = ("calibrate", "evaluate", *AFTER_EVALUATE)
 
 
 @pytest.fixture
@@ -97,5 +98,26 @@ def trained(copy) -> Path:
 def calibrated(copy) -> Path:
     """A private copy of the smoke study through ``calibrate``, before ``evaluate`` has
     read the test labels."""
-    drop_stages(copy, "evaluate")
+    drop_stages(copy, "evaluate", *AFTER_EVALUATE)
+    return copy
+
+
+@pytest.fixture
+def evaluated(copy) -> Path:
+    """A private copy of the smoke study through ``evaluate``, before the search."""
+    drop_stages(copy, *AFTER_EVALUATE)
+    return copy
+
+
+@pytest.fixture
+def searched(copy) -> Path:
+    """A private copy of the smoke study through ``search``, before anything is frozen."""
+    drop_stages(copy, "freeze", "verify")
+    return copy
+
+
+@pytest.fixture
+def frozen(copy) -> Path:
+    """A private copy of the smoke study through ``freeze``, before verification."""
+    drop_stages(copy, "verify")
     return copy

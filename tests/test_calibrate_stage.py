@@ -250,52 +250,52 @@ def test_test_labels_stay_sealed_until_the_trained_models_are_locked(calibrated)
         Definitions.model_validate({"stages": stages})
 
 
-def test_nothing_upstream_reruns_after_the_test_labels_were_read(copy):
+def test_nothing_upstream_reruns_after_the_test_labels_were_read(evaluated):
     """Test labels judge one model and one calibration, once: after evaluate, calibrate,
     train and everything upstream are frozen in this workspace; evaluate itself may re-run."""
-    before = (copy / "wingopt.lock").read_bytes()
+    before = (evaluated / "wingopt.lock").read_bytes()
     for args in (("run", "train", "--force"), ("run", "calibrate", "--set", "calibrate.floor_fraction=0.02"),
                  ("run", "split", "--force"), ("run", "ingest", "--force"), ("run", "generate", "--force"),
                  ("run", "all", "--set", "train.epochs=3")):
-        res = invoke(*args, "--workspace", copy)
+        res = invoke(*args, "--workspace", evaluated)
         assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output, (args, res.output)
         assert "fresh workspace" in res.output
-    assert (copy / "wingopt.lock").read_bytes() == before
-    res = invoke("run", "evaluate", "--force", "--workspace", copy)
+    assert (evaluated / "wingopt.lock").read_bytes() == before
+    res = invoke("run", "evaluate", "--force", "--workspace", evaluated)
     assert res.exit_code == 0, res.output
     # the unseal ledger alone keeps the freeze: deleting evaluate's entry and files does not lift it
-    drop_lock_entries(copy, "evaluate")
+    drop_lock_entries(evaluated, "evaluate")
     import shutil
-    shutil.rmtree(copy / "artifacts/evaluate")
-    res = invoke("run", "calibrate", "--force", "--workspace", copy)
+    shutil.rmtree(evaluated / "artifacts/evaluate")
+    res = invoke("run", "calibrate", "--force", "--workspace", evaluated)
     assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
-    ledger = json.loads((copy / UNSEAL_LEDGER).read_text())["unsealed"]
+    ledger = json.loads((evaluated / UNSEAL_LEDGER).read_text())["unsealed"]
     assert [e["stage"] for e in ledger] == ["evaluate", "evaluate"]
     assert set(ledger[0]["unsealed"]) == {"split.id_test_labels", "split.ood_labels"}
-    assert ledger[0]["after"]["train.model"] == stage_hashes(copy, "train")["train.model"]
-    assert ledger[0]["inputs"]["calibrate.intervals"] == stage_hashes(copy, "calibrate")["calibrate.intervals"]
+    assert ledger[0]["after"]["train.model"] == stage_hashes(evaluated, "train")["train.model"]
+    assert ledger[0]["inputs"]["calibrate.intervals"] == stage_hashes(evaluated, "calibrate")["calibrate.intervals"]
 
 
-def test_the_freeze_holds_on_any_one_of_ledger_lock_entry_and_files(copy):
-    (copy / UNSEAL_LEDGER).unlink()  # lock entry and files remain
-    res = invoke("run", "train", "--force", "--workspace", copy)
+def test_the_freeze_holds_on_any_one_of_ledger_lock_entry_and_files(evaluated):
+    (evaluated / UNSEAL_LEDGER).unlink()  # lock entry and files remain
+    res = invoke("run", "train", "--force", "--workspace", evaluated)
     assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
-    drop_lock_entries(copy, "evaluate")  # files remain
-    res = invoke("run", "train", "--force", "--workspace", copy)
+    drop_lock_entries(evaluated, "evaluate")  # files remain
+    res = invoke("run", "train", "--force", "--workspace", evaluated)
     assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
-    assert "frozen" in invoke("status", "--workspace", copy).output
+    assert "frozen" in invoke("status", "--workspace", evaluated).output
 
 
 @pytest.mark.parametrize("text", ["not json", '{"unsealed": 5}', "[1]", '{"unsealed": [{}]}'])
-def test_a_damaged_ledger_is_a_one_line_refusal_and_status_warns(copy, text):
-    (copy / UNSEAL_LEDGER).write_text(text)
-    res = invoke("run", "evaluate", "--force", "--workspace", copy)
+def test_a_damaged_ledger_is_a_one_line_refusal_and_status_warns(evaluated, text):
+    (evaluated / UNSEAL_LEDGER).write_text(text)
+    res = invoke("run", "evaluate", "--force", "--workspace", evaluated)
     assert res.exit_code == 2 and "unseal ledger" in res.output and len(res.output.strip().splitlines()) == 1
-    res = invoke("run", "train", "--force", "--workspace", copy)
+    res = invoke("run", "train", "--force", "--workspace", evaluated)
     assert res.exit_code == 2 and "unseal ledger" in res.output
-    status = invoke("status", "--workspace", copy)
+    status = invoke("status", "--workspace", evaluated)
     assert status.exit_code == 0 and "warning" in status.output and "unseal ledger" in status.output
-    assert (copy / UNSEAL_LEDGER).read_text() == text  # nothing rewritten
+    assert (evaluated / UNSEAL_LEDGER).read_text() == text  # nothing rewritten
 
 
 def test_a_failed_evaluation_still_counts_as_reading_the_labels(calibrated, monkeypatch):

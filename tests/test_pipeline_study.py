@@ -18,7 +18,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
-from wingopt.pipeline import Runner, partition_sizes
+from wingopt.pipeline import Runner, load_definitions, partition_sizes
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.stages.split import OOD_CATEGORIES
 
@@ -34,7 +34,7 @@ def content_hashes(ws: Path) -> dict[str, str]:
 
 def test_smoke_run_all_writes_every_artifact_and_then_does_nothing(smoke):
     lock = json.loads((smoke / "wingopt.lock").read_text())
-    assert list(lock["stages"]) == ["calibrate", "evaluate", "generate", "ingest", "split", "train"]  # sorted
+    assert list(lock["stages"]) == sorted(s.name for s in load_definitions().stages)  # sorted
     assert len(lock["stages"]["split"]["outs"]) == 13
     for e in lock["stages"].values():
         for o in e["outs"]:
@@ -51,7 +51,7 @@ def test_status_json_reports_states_seals_and_metrics(smoke):
     assert res.exit_code == 0
     doc = json.loads(res.output)
     assert doc["preset"] == "smoke"
-    assert [s["state"] for s in doc["stages"]] == ["done"] * 6
+    assert [s["state"] for s in doc["stages"]] == ["done"] * len(load_definitions().stages) == ["done"] * 9
     seals = {o["artifact"]: o["seal"] for s in doc["stages"] for o in s["outputs"]}
     assert {a for a, v in seals.items() if v == "sealed-labels"} == \
         {"split.id_test_labels", "split.ood_labels", "split.hidden_labels"}
@@ -161,7 +161,8 @@ def test_external_ingest_gives_the_generate_database(smoke, trained, tmp_path):
     assert content_hashes(trained)["ingest.database"] == content_hashes(smoke)["ingest.database"]
     # run all with an external source does not need generate
     runner = Runner(trained)
-    assert [s.name for s in runner.needed()] == ["ingest", "split", "train", "calibrate", "evaluate"]
+    assert [s.name for s in runner.needed()] == ["ingest", "split", "train", "calibrate", "evaluate", "search",
+                                                 "freeze", "verify"]
 
 
 def test_tornado_adapter_maps_axis_signs(smoke, trained, tmp_path):

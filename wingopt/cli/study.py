@@ -15,6 +15,7 @@ from rich.table import Table
 from wingopt.pipeline import PipelineError, Runner, StageFailed
 from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline.seals import EXTERNAL_RESULTS, FROZEN
 
 err = Console(stderr=True)
 out = Console()
@@ -23,6 +24,7 @@ WORKSPACE = typer.Option(Path("workspace"), "--workspace", "-w", help="Study fol
 REPORT_LINES = 20
 
 lock_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Lockfile commands.")
+study_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Study (lineage) commands.")
 
 
 def _fail(exc: PipelineError):
@@ -60,6 +62,29 @@ def register(app: typer.Typer) -> None:
     app.command("run")(run_cmd)
     app.command("status")(status_cmd)
     app.add_typer(lock_app, name="lock")
+    app.add_typer(study_app, name="study")
+
+
+@study_app.command("new")
+def study_new_cmd(
+    workspace: Path = typer.Argument(..., help="An empty or new folder for the study."),
+    preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper (default: the parent's, else quick)."),
+    set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
+    parent: Path = typer.Option(None, "--from", help="The study this one follows (its settings are the defaults)."),
+):
+    """Start a new study: a new lineage in a fresh workspace, which needs its own test
+    evaluation, freeze and verification."""
+    from wingopt.pipeline.runner import start_study
+
+    try:
+        record = start_study(workspace, preset, set_ or [], parent)
+    except PipelineError as exc:
+        _fail(exc)
+    lineage = record["lineage"]
+    src = f" from {lineage['parent']['workspace']}" if lineage["parent"] else ""
+    out.print(f"new study {lineage['id']} in {workspace}{src} (preset {record['preset']}"
+              + (f", {' '.join(record['overrides'])}" if record["overrides"] else "") + ")", highlight=False)
+    out.print(f"run it with: wingopt run all --workspace {workspace}", highlight=False)
 
 
 def run_cmd(
@@ -128,8 +153,10 @@ def status_cmd(workspace: Path = WORKSPACE,
         frozen = runner.test_label_readers()
     except PipelineError as exc:
         unsealed, ledger_problem, frozen = [], str(exc), []
+    sealed_by = {"frozen": runner.sealed_writers(FROZEN), "external_results": runner.sealed_writers(EXTERNAL_RESULTS)}
     if as_json:
         doc = {"workspace": str(workspace), "preset": runner.preset_name, "overrides": runner.overrides,
+               "lineage": runner.lineage, "sealed_by": sealed_by,
                "stages": rows, "metrics": metrics, "unsealed": unsealed, "frozen_by": frozen,
                "ledger_problem": ledger_problem}
         typer.echo(json.dumps(doc, indent=2, sort_keys=True))
@@ -151,6 +178,17 @@ def status_cmd(workspace: Path = WORKSPACE,
     for v in frozen:
         out.print(f"stages upstream of {v} are frozen in this study (it has read sealed test labels)",
                   highlight=False, soft_wrap=True)
+    for v in sealed_by["frozen"]:
+        out.print(f"stages upstream of {v} are frozen in this study (it has frozen the designs)",
+                  highlight=False, soft_wrap=True)
+    for v in sealed_by["external_results"]:
+        out.print(f"{v} and every stage upstream of it are frozen in this study (it has written external results); "
+                  "a new study starts with `wingopt study new`", highlight=False, soft_wrap=True)
+    lineage = runner.lineage
+    if lineage:
+        parent = lineage.get("parent")
+        out.print(f"lineage {lineage.get('id')} (created {lineage.get('created')}"
+                  + (f", follows {parent.get('workspace')}" if parent else "") + ")", highlight=False, soft_wrap=True)
     if ledger_problem:
         err.print(f"[bold red]warning:[/] {escape(ledger_problem)}", highlight=False, soft_wrap=True)
 

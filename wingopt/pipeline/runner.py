@@ -34,7 +34,7 @@ from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 from wingopt.pipeline.inputs import Sources, load_inputs
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline.seals import (EXTERNAL_RESULTS, FROZEN, RULE_AFTER_FREEZE, RULE_AFTER_TEST, RULE_AFTER_VERIFY,
-                                   SEALED_LABELS, Seal)
+                                   RULE_NEW_SEED, SEALED_LABELS, Seal)
 
 STUDY_NAME = "study.json"
 EXTENSION = {"table": ".parquet", "json": ".json"}
@@ -98,6 +98,68 @@ class RunResult:
     outputs: list[str] = field(default_factory=list)
 
 
+def read_study(workspace: Path) -> dict:
+    """``study.json`` of a workspace (``{}`` when there is none); a damaged one is refused."""
+    path = Path(workspace) / STUDY_NAME
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError:
+        data = None
+    ok = isinstance(data, dict) and isinstance(data.get("preset", ""), str) and \
+        isinstance(data.get("overrides", []), list) and all(isinstance(x, str) for x in data.get("overrides", [])) \
+        and isinstance(data.get("lineage") or {}, dict)
+    if not ok:
+        raise ConfigError(f"{path} is not a valid study record; delete it or pass --preset")
+    return data
+
+
+def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[str] | None = None,
+                parent: Path | None = None, clock: Callable[[], float] = time.time) -> dict:
+    """Begin a new study (a new lineage) in an empty ``workspace``; returns its record.
+
+    With ``parent``, the new study starts from the parent's preset and overrides (those
+    given here win) and records where it came from. If the parent has spent its sealed
+    test labels or frozen or verified designs, the new study must use another
+    ``study.seed``: the same seed would reproduce the same, already-seen test labels.
+    """
+    ws = Path(workspace)
+    if ws.exists() and (not ws.is_dir() or any(ws.iterdir())):
+        raise ConfigError(f"{ws} is not an empty folder: a new study needs a fresh workspace")
+    parent_record, base = None, []
+    if parent is not None:
+        if not (Path(parent) / lf.LOCK_NAME).is_file():
+            raise ConfigError(f"--from {parent}: no study there (no {lf.LOCK_NAME})")
+        old = Runner(Path(parent))
+        preset = preset or old.preset_name
+        base = old.overrides if preset == old.preset_name else []
+        spent = sorted(set(old.test_label_readers()) | set(old.sealed_writers(FROZEN)) |
+                       set(old.sealed_writers(EXTERNAL_RESULTS)))
+        parent_record = {"workspace": str(Path(parent).resolve()), "lineage": (old.lineage or {}).get("id"),
+                         "lock_sha256": sha256_file(Path(parent) / lf.LOCK_NAME),
+                         "seed": old.preset.study.seed, "spent_by": spent}
+    preset = preset or DEFAULT_PRESET
+    merged = merge_overrides(base, overrides or [])
+    settings = load_preset(preset, merged)  # refuses bad settings before anything is written
+    if parent_record and parent_record["spent_by"] and settings.study.seed == parent_record["seed"]:
+        raise SealError(RULE_NEW_SEED, f"the new study has the seed {settings.study.seed} of {parent}, whose test "
+                                       f"labels or designs {', '.join(parent_record['spent_by'])} have used; the "
+                                       "same seed reproduces the same test labels: pass --set study.seed=<new>")
+    record = {"preset": preset, "overrides": merged,
+              "lineage": new_lineage(preset, merged, parent_record, clock())}
+    ws.mkdir(parents=True, exist_ok=True)
+    store.write_text_atomic(ws / STUDY_NAME, canonical_json(record))
+    return record
+
+
+def new_lineage(preset: str, overrides: list[str], parent: dict | None, now: float) -> dict:
+    """A lineage record: an id from the settings, the parent and the time of creation."""
+    created = _utc(now)
+    ident = params_hash({"preset": preset, "overrides": overrides, "parent": parent, "created": created})[:16]
+    return {"id": ident, "created": created, "parent": parent}
+
+
 class Runner:
     """Runs and inspects the stages of one workspace.
 
@@ -135,24 +197,21 @@ class Runner:
     def _recorded_study(self) -> dict:
         if self.workspace.exists() and not self.workspace.is_dir():
             raise ConfigError(f"workspace {self.workspace} is a file, not a folder")
-        path = self.workspace / STUDY_NAME
-        if not path.is_file():
-            return {}
-        try:
-            data = json.loads(path.read_text(encoding="utf-8"))
-        except ValueError:
-            data = None
-        ok = isinstance(data, dict) and isinstance(data.get("preset", ""), str) and \
-            isinstance(data.get("overrides", []), list) and all(isinstance(x, str) for x in data.get("overrides", []))
-        if not ok:
-            raise ConfigError(f"{path} is not a valid study record; delete it or pass --preset")
-        return data
+        return read_study(self.workspace)
 
     def _record_study(self) -> None:
-        text = canonical_json({"preset": self.preset_name, "overrides": self.overrides})
+        """Write the study's settings; its lineage is kept, or begun on a first record."""
+        lineage = read_study(self.workspace).get("lineage") or new_lineage(self.preset_name, self.overrides, None,
+                                                                          self.clock())
+        text = canonical_json({"preset": self.preset_name, "overrides": self.overrides, "lineage": lineage})
         path = self.workspace / STUDY_NAME
         if not path.is_file() or path.read_text(encoding="utf-8") != text:
             store.write_text_atomic(path, text)
+
+    @property
+    def lineage(self) -> dict | None:
+        """The study's lineage record (``id``, ``created``, ``parent``), if any."""
+        return self._recorded_study().get("lineage")
 
     def params(self, stage: StageDef) -> dict:
         return {s: self.preset.section(s) for s in stage.params}
@@ -290,7 +349,7 @@ class Runner:
                     results.append(RunResult(s.name, False, "up to date"))
                     continue
                 results.append(self._run(s, None))
-            if self.explicit:
+            if self.explicit or not (self.workspace / STUDY_NAME).is_file():
                 self._record_study()
         return results
 
@@ -341,7 +400,7 @@ class Runner:
                          package_version=__version__, deps=sorted(deps, key=lambda d: d.path),
                          outs=sorted(outs, key=lambda o: o.path), started=_utc(started), finished=_utc(self.clock()))
         lf.save(self.workspace, lock.with_entry(entry))
-        if self.explicit:
+        if self.explicit or not (self.workspace / STUDY_NAME).is_file():
             self._record_study()
         shutil.rmtree(self.workspace / "cache" / s.name, ignore_errors=True)  # this run's and older chunks
         return RunResult(s.name, True, f"done in {seconds:.1f} s", seconds, [o.path for o in outs])

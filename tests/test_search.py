@@ -1,0 +1,246 @@
+"""The search's building blocks: trim bisection, decoded screens and objectives, the
+Pareto mask and the choice of representatives (paper App. E)."""
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, TARGET_COLUMNS, dynamic_pressure, reference_geometry
+from wingopt.search.mission import GEOMETRY_COLUMNS, Mission, features, sobol_geometries
+from wingopt.search.pareto import nondominated, normalise, representatives
+from wingopt.search.robust import Limits, lift_error, magnitude_bound, objectives, screens
+from wingopt.search.trim import bisect_trim
+
+T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
+
+
+def brute_nondominated(J):
+    n = len(J)
+    keep = np.ones(n, bool)
+    for i in range(n):
+        for h in range(n):
+            if h != i and np.all(J[h] <= J[i]) and np.any(J[h] < J[i]):
+                keep[i] = False
+                break
+    return keep
+
+
+# ------------------------------------------------------------------ Pareto mask
+
+def test_pareto_mask_equals_the_definition_with_ties():
+    rng = np.random.default_rng(0)
+    J = rng.integers(0, 6, size=(300, 3)).astype(float)  # many exact ties and duplicates
+    J[:40, 2] = 0.0  # J_dir = 0 for many designs
+    mask = nondominated(J)
+    assert np.array_equal(mask, brute_nondominated(J))
+    front = J[mask]
+    for i in range(len(J)):  # no kept point is dominated by any point
+        if mask[i]:
+            assert not np.any(np.all(J <= J[i], axis=1) & np.any(J < J[i], axis=1))
+    assert len(front) > 1
+
+
+def test_pareto_mask_is_invariant_to_row_order():
+    rng = np.random.default_rng(1)
+    J = np.vstack([rng.normal(size=(500, 3)), np.repeat(rng.normal(size=(5, 3)), 3, axis=0)])
+    mask = nondominated(J)
+    for seed in range(5):
+        perm = np.random.default_rng(seed).permutation(len(J))
+        assert np.array_equal(nondominated(J[perm]), mask[perm])
+    assert np.array_equal(mask, brute_nondominated(J))
+
+
+def test_pareto_mask_refuses_nan():
+    with pytest.raises(ValueError, match="NaN"):
+        nondominated(np.array([[1.0, np.nan, 0.0]]))
+
+
+# ------------------------------------------------------------ representatives
+
+def hand_front():
+    """A hand-made front of eight designs: ids, (J_D, J_B, J_dir)."""
+    ids = np.array([10, 11, 12, 13, 14, 15, 16, 17])
+    J = np.array([
+        [1.0, 9.0, 0.0],   # 10 min drag
+        [9.0, 1.0, 0.0],   # 11 min bending (ties on J_dir = 0 with 10, 12, 13)
+        [5.0, 5.0, 0.0],   # 12 knee
+        [2.0, 6.0, 0.0],   # 13
+        [6.0, 2.0, 0.5],   # 14
+        [3.0, 3.0, 1.0],   # 15
+        [8.0, 8.0, 0.2],   # 16 (12 dominates it: representatives take any set of designs)
+        [4.0, 4.5, 0.8],   # 17
+    ])
+    return ids, J
+
+
+def test_normalisation_maps_each_objective_to_unit_range():
+    ids, J = hand_front()
+    Z = normalise(J)
+    assert np.allclose(Z.min(axis=0), 0) and np.allclose(Z.max(axis=0), 1)
+    assert np.array_equal(normalise(np.array([[1.0, 0.0], [2.0, 0.0]]))[:, 1], [0.0, 0.0])  # constant -> 0
+
+
+def test_minima_knee_and_farthest_points_on_a_hand_made_front():
+    ids, J = hand_front()
+    reps = representatives(J, ids, k=6)
+    got = [i for i, _ in reps]
+    roles = dict(reps)
+    assert roles[10] == ["min_drag"] and roles[11] == ["min_bending"]
+    # J_dir = 0 for 10, 11, 12, 13: the tie goes to the smallest (J_D, J_B) distance to the ideal
+    Z = normalise(J)
+    tied = [0, 1, 2, 3]
+    best = tied[int(np.argmin(np.linalg.norm(Z[tied, :2], axis=1)))]
+    assert roles[int(ids[best])][0] == "min_directional"
+    knee = int(ids[np.argmin(np.linalg.norm(Z, axis=1))])
+    assert "knee" in roles[knee]
+    # farthest-point sampling, recomputed by hand
+    chosen = list(dict.fromkeys([10, 11, int(ids[best]), knee]))
+    pos = {int(i): r for r, i in enumerate(ids)}
+    while len(chosen) < 6:
+        d = [min(np.linalg.norm(Z[pos[i]] - Z[pos[c]]) for c in chosen) if i not in chosen else -1 for i in ids]
+        chosen.append(int(ids[int(np.argmax(d))]))
+    assert got == chosen
+    assert all(r == ["diverse"] for i, r in reps[len(dict.fromkeys([10, 11, int(ids[best]), knee])):])
+
+
+def test_representatives_do_not_depend_on_row_order_and_break_ties_by_id():
+    ids, J = hand_front()
+    ref = representatives(J, ids, k=8)
+    for seed in range(4):
+        perm = np.random.default_rng(seed).permutation(len(ids))
+        assert representatives(J[perm], ids[perm], k=8) == ref
+    # two identical designs: the smaller id is chosen
+    J2 = np.vstack([J, J[4]])
+    ids2 = np.append(ids, 3)
+    reps = representatives(J2, ids2, k=4)
+    assert len({i for i, _ in reps}) == len(reps)
+    assert [i for i, _ in representatives(np.array([[1.0, 1, 0], [1.0, 1, 0]]), np.array([7, 5]), k=1)] == [5]
+
+
+def test_a_small_front_is_frozen_whole_and_bad_ids_are_refused():
+    ids, J = hand_front()
+    assert sorted(i for i, _ in representatives(J[:3], ids[:3], k=20)) == [10, 11, 12]
+    with pytest.raises(ValueError, match="distinct id"):
+        representatives(J, np.zeros(len(J), int))
+
+
+# ------------------------------------------------------------------------ trim
+
+def test_trim_bisection_matches_brentq_on_the_same_function():
+    rng = np.random.default_rng(3)
+    n = 200
+    a, b, c = rng.uniform(0.05, 0.12, n), rng.uniform(-0.1, 0.3, n), rng.uniform(-2e-3, 2e-3, n)
+    qS = rng.uniform(5e3, 2e4, n)
+    lift = lambda alpha, rows: (a[rows] * alpha + b[rows] + c[rows] * alpha**2) * qS[rows]  # noqa: E731
+    W = 5886.0
+    alpha, ok = bisect_trim(lift, n, -2.5, 7.5, W, steps=15)
+    tol = 10.0 / 2**16
+    for i in range(n):
+        f = lambda x: lift(np.array([x]), np.array([i]))[0] - W  # noqa: E731
+        if f(-2.5) * f(7.5) <= 0:
+            assert ok[i]
+            assert abs(alpha[i] - brentq(f, -2.5, 7.5, xtol=1e-12)) <= tol
+        else:
+            assert not ok[i] and np.isnan(alpha[i])
+    assert ok.sum() > 20 and (~ok).sum() > 5
+
+
+def test_trim_bisection_on_the_trained_surrogate_matches_brentq(smoke):
+    """Against brentq on the same ensemble-mean lift of the smoke study's model."""
+    import pyarrow.parquet as pq
+
+    from wingopt.stages.search import Surrogate
+    from wingopt.surrogate.bundle import Bundle
+
+    bundle = Bundle.from_table(pq.read_table(smoke / "artifacts" / "train" / "model.parquet"))
+    G = sobol_geometries(5, seed=1)
+    sur = Surrogate(bundle, G, (38.0, 45.0, 52.0))
+    n = len(sur.V)
+    alpha, ok = bisect_trim(sur.mean_lift, n, -2.5, 7.5, 5886.0, 15)
+    assert ok.sum() >= 10
+    for i in np.flatnonzero(ok)[:12]:
+        f = lambda x: sur.mean_lift(np.array([x]), np.array([i]))[0] - 5886.0  # noqa: E731
+        assert abs(alpha[i] - brentq(f, -2.5, 7.5, xtol=1e-10)) <= 10.0 / 2**16 + 1e-9
+
+
+def test_trim_refuses_non_finite_lift():
+    with pytest.raises(ValueError, match="non-finite"):
+        bisect_trim(lambda a, r: np.full(len(r), np.nan), 3, -2.5, 7.5, 1.0)
+
+
+# --------------------------------------------------------- mission, features
+
+def test_sobol_geometries_are_seeded_and_in_the_frozen_box():
+    G = sobol_geometries(10, seed=5)
+    assert G.shape == (1024, 6)
+    for j, c in enumerate(GEOMETRY_COLUMNS):
+        lo, hi = BOUNDS[c]
+        assert G[:, j].min() >= lo and G[:, j].max() <= hi
+        assert G[:, j].max() - G[:, j].min() > 0.99 * (hi - lo)
+    assert np.array_equal(G, sobol_geometries(10, seed=5))
+    assert not np.array_equal(G, sobol_geometries(10, seed=6))
+
+
+def test_features_match_ingest_definitions():
+    G = sobol_geometries(4, seed=0)
+    x = features(G, np.full(16, 3.0), np.full(16, 45.0))
+    S, AR, mac = reference_geometry(G[:, 0], G[:, 2], G[:, 4])
+    assert np.array_equal(x[:, FEATURE_COLUMNS.index("S")], S)
+    assert np.array_equal(x[:, FEATURE_COLUMNS.index("AR")], AR)
+    assert np.array_equal(x[:, FEATURE_COLUMNS.index("mac")], mac)
+    assert np.array_equal(x[:, FEATURE_COLUMNS.index("q")], dynamic_pressure(np.full(16, 45.0)))
+    assert np.array_equal(x[:, FEATURE_COLUMNS.index("twist")], G[:, 3])
+
+
+@pytest.mark.parametrize("kw, msg", [({"speeds": (38.0, 45.0), "speed_weights": (1.0,)}, "one weight"),
+                                     ({"speed_weights": (0.5, 0.5, 0.5)}, "sum to 1"),
+                                     ({"speeds": (30.0, 45.0, 52.0)}, "trained range of V"),
+                                     ({"alpha_range": (5.0, -1.0)}, "alpha range")])
+def test_bad_missions_are_refused(kw, msg):
+    with pytest.raises(ValueError, match=msg):
+        Mission(**kw)
+
+
+# ------------------------------------------------- screens and objectives
+
+def one_point(**vals):
+    y = np.zeros((1, 1, 16))
+    for k, v in vals.items():
+        y[0, 0, T[k]] = v
+    return y
+
+
+def test_screens_follow_the_stated_formulas():
+    qS = np.array([[1000.0]])
+    lim = Limits(weight=5886.0, lift_tolerance=0.05, shear=0.4, twist=0.1, support=1.5)
+    base = dict(Cm_alpha=-1.0, Cl_p=-0.5, Cm_q=-3.0, C_shear=0.2, C_twist=0.05)
+    lo = one_point(CL=5.7, **base)
+    hi = one_point(CL=6.1, **base)
+    s = screens(lo, hi, np.array([[1.0]]), qS, lim, [True])
+    assert all(bool(s[k][0]) for k in ("lift", "signs", "support", "shear", "twist", "all"))
+    assert lift_error(lo, hi, qS, 5886.0)[0, 0] == pytest.approx(max(abs(5700 - 5886), abs(6100 - 5886)) / 5886)
+    hi2 = one_point(CL=6.2, **{**base, "Cm_q": 0.0})  # 6200 N is 5.3% high; Cm_q upper bound not negative
+    s = screens(lo, hi2, np.array([[1.6]]), qS, lim, [True])
+    assert not s["lift"][0] and not s["signs"][0] and not s["support"][0] and not s["all"][0]
+    # a sign-changing load: the magnitude bound is the larger end (paper Eq. C6)
+    lo3, hi3 = one_point(CL=5.9, **{**base, "C_shear": -0.45}), one_point(CL=5.9, **base)
+    assert magnitude_bound(-0.45, 0.2) == 0.45
+    assert not screens(lo3, hi3, np.array([[1.0]]), qS, lim, [True])["shear"][0]
+    # untrimmable geometries pass nothing; no support limit passes any d20
+    assert not screens(lo, hi, np.array([[1.0]]), qS, lim, [False])["lift"][0]
+    free = Limits(5886.0, 0.05, 0.4, 0.1, None)
+    assert screens(lo, hi, np.array([[99.0]]), qS, free, [True])["support"][0]
+
+
+def test_objectives_follow_the_stated_formulas():
+    qS = np.array([[1000.0, 1200.0, 1500.0]])
+    lo, hi = np.zeros((1, 3, 16)), np.zeros((1, 3, 16))
+    hi[0, :, T["CD"]] = [0.02, 0.018, 0.017]
+    lo[0, :, T["C_bend"]], hi[0, :, T["C_bend"]] = [-0.09, 0.01, 0.02], [0.05, 0.06, 0.05]
+    lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = [-10.0, 5.0, 1.0], [-1.0, 3.0, -2.0]
+    J = objectives(lo, hi, qS, [16.0], (0.25, 0.5, 0.25), 100.0, 20.0)
+    assert J[0, 0] == pytest.approx(0.25 * 20 + 0.5 * 21.6 + 0.25 * 25.5)
+    assert J[0, 1] == pytest.approx(max(1000 * 16 * 0.09, 1200 * 16 * 0.06, 1500 * 16 * 0.05))
+    assert J[0, 2] == pytest.approx(max(0.1, 3.0 / 20.0))
+    lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = 1.0, -1.0  # every sign certified: no deficit
+    assert objectives(lo, hi, qS, [16.0], (0.25, 0.5, 0.25), 100.0, 20.0)[0, 2] == 0.0

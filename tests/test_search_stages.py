@@ -1,0 +1,336 @@
+"""Stages ``search``, ``freeze`` and ``verify`` on the smoke study: the lock and metrics
+they leave, recomputation from their artifacts, and every refusal after a freeze and
+after verification."""
+
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from conftest import drop_lock_entries, invoke, stage_hashes
+from wingopt.calibration.conformal import OPT_INDEX, ConformalIntervals
+from wingopt.conventions import FEATURE_COLUMNS, INPUT_COLUMNS, TARGET_COLUMNS
+from wingopt.pipeline import Definitions, load_definitions, load_preset
+from wingopt.pipeline import seals
+from wingopt.search.mission import GEOMETRY_COLUMNS, sobol_geometries
+from wingopt.search.pareto import nondominated
+from wingopt.search.robust import OBJECTIVES, SCREENS
+from wingopt.stages.freeze import interval_methods, method_key
+from wingopt.stages.verify import error_table
+
+T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
+
+
+def art(ws, stage, name):
+    p = ws / "artifacts" / stage / name
+    return json.loads(p.read_text()) if name.endswith(".json") else pq.read_table(p).to_pandas()
+
+
+def lock(ws):
+    return json.loads((ws / "wingopt.lock").read_text())
+
+
+# ------------------------------------------------------------- lock, metrics
+
+def test_run_all_leaves_every_stage_done_with_the_declared_seals(smoke):
+    status = json.loads(invoke("status", "--json", "--workspace", smoke).output)
+    assert {r["stage"]: r["state"] for r in status["stages"]} == {s.name: "done" for s in load_definitions().stages}
+    outs = {o["artifact"]: o["seal"] for e in lock(smoke)["stages"].values() for o in e["outs"]}
+    for name in ("designs", "operating_points", "bounds", "certificate"):
+        assert outs[f"freeze.{name}"] == seals.FROZEN
+    assert outs["freeze.metrics"] == seals.OPEN
+    assert all(outs[a] == seals.EXTERNAL_RESULTS for a in outs if a.startswith("verify."))
+    assert len([a for a in outs if a.startswith("verify.")]) == 7
+    assert status["sealed_by"] == {"frozen": ["freeze"], "external_results": ["verify"]}
+    assert status["lineage"]["id"] and status["lineage"]["parent"] is None
+    # no test, OOD or hidden labels behind anything the search, freeze or verify wrote
+    for stage in ("search", "freeze", "verify"):
+        for o in lock(smoke)["stages"][stage]["outs"]:
+            assert set(o["labels"]) <= {"train", "validation", "calibration"}, o["artifact"]
+
+
+def test_search_metrics_hold_the_screening_table_and_sensitivity(smoke):
+    m = json.loads(invoke("status", "--json", "--workspace", smoke).output)["metrics"]["search"]
+    preset = load_preset("smoke")
+    assert m["n_geometries"] == 2 ** preset.search.log2_geometries
+    assert set(m["counts"]) == {*SCREENS, "all"}
+    assert m["feasible"] == m["counts"]["all"] <= min(m["counts"][s] for s in SCREENS)
+    assert 0 < m["nondominated"] <= m["feasible"]
+    by_speed = m["untrimmable_by_speed"].values()
+    assert max(by_speed) <= m["untrimmable"] <= sum(by_speed)
+    s = m["sensitivity"]
+    base = s[f"lift_tolerance_{round(100 * preset.search.lift_tolerance):g}"]
+    assert base["feasible"] == m["feasible"] == s["global_joint_95"]["feasible"] == s["load_q95"]["feasible"]
+    # nested bounds and thresholds give nested feasible sets
+    assert s["mean_only"]["feasible"] >= s["global_joint_90"]["feasible"] >= s["global_joint_95"]["feasible"]
+    tol = sorted(preset.search.sensitivity_lift_tolerances)
+    assert [s[f"lift_tolerance_{round(100 * t):g}"]["feasible"] for t in tol] == \
+        sorted(s[f"lift_tolerance_{round(100 * t):g}"]["feasible"] for t in tol)
+    assert s["load_q90"]["feasible"] <= s["load_q95"]["feasible"] <= s["load_q99"]["feasible"]
+    assert s["no_support_limit"]["feasible"] >= m["feasible"]
+    for v in s.values():
+        assert 0 <= v["nondominated"] <= v["feasible"]
+
+
+def test_search_tables_reproduce_the_metrics_and_the_front(smoke):
+    c = art(smoke, "search", "candidates.parquet")
+    m = art(smoke, "search", "metrics.json")
+    preset = load_preset("smoke")
+    G = sobol_geometries(preset.search.log2_geometries, preset.study.seed)
+    assert np.array_equal(c[list(GEOMETRY_COLUMNS)].to_numpy(), G)  # the stored geometries are the seeded draw
+    for s in SCREENS:
+        assert int(c[f"pass_{s}"].sum()) == m["counts"][s]
+    assert np.array_equal(c.feasible, np.logical_and.reduce([c[f"pass_{s}"] for s in SCREENS]))
+    assert not c.feasible[~c.trimmed].any()
+    feas = c[c.feasible]
+    front = nondominated(feas[list(OBJECTIVES)].to_numpy())
+    assert np.array_equal(feas.nondominated.to_numpy(), front)
+    assert not c.nondominated[~c.feasible].any()
+    pts = art(smoke, "search", "points.parquet")
+    assert len(pts) == 3 * len(c)
+    assert np.isnan(pts.alpha[~pts.trimmed]).all()
+    ok = pts[pts.trimmed]
+    assert ok.alpha.between(-2.5, 7.5).all()
+    assert np.all(np.diff(pts.V.to_numpy().reshape(-1, 3), axis=1) > 0)
+
+
+def test_freeze_picks_the_representatives_of_the_front(smoke):
+    c = art(smoke, "search", "candidates.parquet")
+    d = art(smoke, "freeze", "designs.parquet")
+    fm = art(smoke, "freeze", "metrics.json")
+    front = c[c.nondominated]
+    assert fm["ids"] == d.candidate_id.tolist()
+    assert len(d) == min(load_preset("smoke").freeze.designs, len(front)) and d.candidate_id.is_unique
+    assert set(d.candidate_id) <= set(front.candidate_id)
+    roles = dict(zip(d.candidate_id, d.roles.str.split("+")))
+    for role, obj in (("min_drag", "J_D"), ("min_bending", "J_B")):
+        assert front.loc[front[obj].idxmin(), "candidate_id"] == fm[f"{role}_id"]
+        assert role in roles[fm[f"{role}_id"]]
+    assert front.J_dir.min() == front.set_index("candidate_id").J_dir[fm["min_directional_id"]]
+    # the frozen objectives are the search's
+    merged = d.merge(c, on="candidate_id", suffixes=("", "_search"))
+    for o in OBJECTIVES:
+        assert np.allclose(merged[o], merged[f"{o}_search"], rtol=1e-12, atol=0)
+    for g in GEOMETRY_COLUMNS:
+        assert np.array_equal(merged[g], merged[f"{g}_search"])
+
+
+def test_frozen_points_and_bounds_are_recomputed_from_the_search_and_the_intervals(smoke):
+    pts = art(smoke, "freeze", "operating_points.parquet")
+    b = art(smoke, "freeze", "bounds.parquet")
+    front = art(smoke, "search", "front.parquet")
+    cand = art(smoke, "search", "candidates.parquet").set_index("candidate_id")
+    ci = ConformalIntervals.from_dict(art(smoke, "calibrate", "intervals.json"))
+    f = pts.merge(front, on=["candidate_id", "point"], suffixes=("", "_front"))
+    assert len(f) == len(pts) == 3 * len(art(smoke, "freeze", "designs.parquet"))
+    assert np.array_equal(f.alpha, f.alpha_front) and np.array_equal(f.V, f.V_front)
+    for g in GEOMETRY_COLUMNS:
+        assert np.array_equal(pts[g].to_numpy(), cand.loc[pts.candidate_id, g].to_numpy())
+    mu = f[[f"mu_{t}" for t in TARGET_COLUMNS]].to_numpy()
+    sig = f[[f"sigma_{t}" for t in TARGET_COLUMNS]].to_numpy()
+    assert set(map(tuple, b[["method", "level"]].drop_duplicates().to_numpy())) == \
+        set(interval_methods(ci, 0.95))
+    for method, level in interval_methods(ci, 0.95):
+        lo, hi = ci.predict_interval(mu, sig, method, level, support=f.d20.to_numpy())
+        sub = b[(b.method == method) & (b.level == level)]
+        assert np.array_equal(sub.lo.to_numpy().reshape(-1, 16), lo)
+        assert np.array_equal(sub.hi.to_numpy().reshape(-1, 16), hi)
+    cert = art(smoke, "freeze", "certificate.json")
+    assert cert["quantiles"]["global_joint_95"] == ci.quantile("global_joint", 0.95)
+    assert cert["support_thresholds"] == ci.support_thresholds_.tolist()
+    assert cert["limits"]["support"] == ci.support_thresholds_[-1]
+
+
+def test_verify_tables_are_recomputed_from_the_solver_and_the_frozen_bounds(smoke):
+    from wingopt.solver import LatticeSettings, SolverConfig, solve
+
+    pts = art(smoke, "freeze", "operating_points.parquet")
+    b = art(smoke, "freeze", "bounds.parquet")
+    truth = art(smoke, "verify", "truth.parquet")
+    preset = load_preset("smoke")
+    fresh = solve({c: pts[c].to_numpy() for c in INPUT_COLUMNS},
+                  config=SolverConfig(lattice=LatticeSettings(n_chord=preset.solver.n_chord,
+                                                              n_span=preset.solver.n_span)))
+    y = truth[list(TARGET_COLUMNS)].to_numpy()
+    assert np.allclose(np.column_stack([np.asarray(fresh[t]) for t in TARGET_COLUMNS]), y, rtol=1e-10,
+                       atol=1e-12)
+    cert = b[(b.method == "global_joint") & (b.level == 0.95)]
+    mu = cert.mu.to_numpy().reshape(-1, 16)
+    t = art(smoke, "verify", "targets.parquet")
+    e = error_table(y, mu)
+    for k in ("mae", "rmse", "nrmse", "r2"):
+        assert np.allclose(t[k], e[k], rtol=1e-12)
+    assert np.allclose(t.r2, 1 - t.nrmse**2, rtol=1e-9)
+    vm = art(smoke, "verify", "metrics.json")
+    assert vm["nrmse_mean"] == pytest.approx(t.nrmse.mean()) and vm["r2_min"] == pytest.approx(t.r2.min())
+    cov = art(smoke, "verify", "coverage.parquet").set_index("method")
+    for method, level in interval_methods(ConformalIntervals.from_dict(art(smoke, "calibrate", "intervals.json")),
+                                          0.95):
+        sub = b[(b.method == method) & (b.level == level)]
+        lo, hi = sub.lo.to_numpy().reshape(-1, 16), sub.hi.to_numpy().reshape(-1, 16)
+        joint = ((y >= lo) & (y <= hi))[:, OPT_INDEX].all(axis=1).mean()
+        assert cov.loc[method_key(method, level), "joint_coverage"] == pytest.approx(joint)
+        assert vm["joint_coverage"][method_key(method, level)] == pytest.approx(joint)
+    # decoded lift and drag against the solver's own dimensional outputs
+    dim = art(smoke, "verify", "dimensional.parquet").set_index("quantity")
+    qS = pts.q.to_numpy() * pts.S.to_numpy()
+    assert dim.loc["L", "mae"] == pytest.approx(np.abs(mu[:, T["CL"]] * qS - truth.L).mean())
+    assert dim.loc["D", "relative_mae"] == pytest.approx(np.abs(mu[:, T["CD"]] * qS - truth.D).mean()
+                                                         / np.abs(truth.D).mean())
+    assert vm["input_mismatch_max"] < 1e-12
+
+
+def test_verify_objectives_constraints_and_realised_front(smoke):
+    o = art(smoke, "verify", "objectives.parquet")
+    truth = art(smoke, "verify", "truth.parquet")
+    cert = art(smoke, "freeze", "certificate.json")
+    vm = art(smoke, "verify", "metrics.json")
+    w = np.array(cert["mission"]["speed_weights"])
+    D = truth.D.to_numpy().reshape(-1, 3)
+    Mb = np.abs(truth.M_bend.to_numpy()).reshape(-1, 3)
+    assert np.allclose(o.J_D_realised, D @ w, rtol=1e-12)
+    assert np.allclose(o.J_B_realised, Mb.max(axis=1), rtol=1e-9)
+    s = cert["scales"]
+    deficit = np.maximum.reduce([np.zeros(len(truth)), -truth.N_beta / s["s_n_beta"], truth.N_r / s["s_n_r"]])
+    assert np.allclose(o.J_dir_realised, np.asarray(deficit).reshape(-1, 3).max(axis=1))
+    for j, key in enumerate(("drag", "bending", "directional")):
+        obj = OBJECTIVES[j]
+        assert vm["bounds_ok"][key] == int((o[f"{obj}_realised"] <= o[f"{obj}_bound"]).sum())
+    lim = cert["limits"]
+    lift_ok = (np.abs(truth.L - lim["weight"]) <= lim["lift_tolerance"] * lim["weight"]).to_numpy()
+    signs_ok = ((truth.Cm_alpha < 0) & (truth.Cl_p < 0) & (truth.Cm_q < 0)).to_numpy()
+    c = art(smoke, "verify", "constraints.parquet").set_index("constraint")
+    assert c.loc["lift", "passing"] == lift_ok.sum() and c.loc["signs", "passing"] == signs_ok.sum()
+    assert c.loc["all", "passing"] <= min(c.loc[k, "passing"] for k in ("lift", "signs", "support", "shear", "twist"))
+    assert vm["hard_feasible"] == int(o.hard_feasible.sum())
+    real = o[[f"{x}_realised" for x in OBJECTIVES]].to_numpy()
+    assert np.array_equal(o.nondominated.to_numpy(), nondominated(real))
+    assert vm["nondominated"] == int(o.nondominated.sum())
+
+
+# ---------------------------------------------------------------- refusals
+
+def test_every_stage_upstream_of_verify_is_refused_after_verification(copy):
+    before = (copy / "wingopt.lock").read_bytes()
+    for args in (("run", "train", "--force"), ("run", "calibrate", "--force"), ("run", "search", "--force"),
+                 ("run", "freeze", "--force"), ("run", "verify", "--force"), ("run", "split", "--force"),
+                 ("run", "generate", "--force"), ("run", "search", "--set", "search.lift_tolerance=0.2"),
+                 ("run", "all", "--set", "freeze.designs=5")):
+        res = invoke(*args, "--workspace", copy)
+        assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output, (args, res.output)
+        assert "wingopt study new" in res.output
+    assert (copy / "wingopt.lock").read_bytes() == before
+    # neither deleting verify's lock entry nor its files lifts the freeze
+    drop_lock_entries(copy, "verify")
+    assert seals.RULE_AFTER_VERIFY in invoke("run", "freeze", "--force", "--workspace", copy).output
+    # deleting both lifts it (the seals guard against mistakes, not deliberate edits);
+    # upstream of freeze stays frozen by freeze's own artifacts
+    shutil.rmtree(copy / "artifacts" / "verify")
+    assert invoke("run", "freeze", "--force", "--workspace", copy).exit_code == 0
+    assert seals.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", copy).output
+
+
+def test_verify_lock_entry_alone_keeps_the_verification_freeze(copy):
+    shutil.rmtree(copy / "artifacts" / "verify")
+    res = invoke("run", "search", "--force", "--workspace", copy)
+    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+    status = invoke("status", "--workspace", copy)
+    assert "external results" in status.output
+
+
+def test_no_stage_may_take_verify_outputs_as_input():
+    stages = [s.model_dump() for s in load_definitions().stages]
+    stages.append({"name": "report_stage", "function": "wingopt.stages.verify:run", "inputs": ["verify.truth"],
+                   "reads_labels": ["train", "validation", "calibration"],
+                   "outputs": [{"name": "metrics", "kind": "json"}]})
+    with pytest.raises(ValueError, match="external results"):
+        Definitions.model_validate({"stages": stages})
+
+
+def test_verify_outputs_handed_to_an_upstream_stage_are_refused(frozen):
+    """Handing verify's truth to freeze as its candidates is refused before anything is
+    read (the stage-level check of verify's results as inputs is the definitions')."""
+    res = invoke("run", "verify", "--workspace", frozen)
+    assert res.exit_code == 0, res.output
+    truth = frozen / "artifacts" / "verify" / "truth.parquet"
+    res = invoke("run", "freeze", "--workspace", frozen, "--force", "--input", f"candidates={truth}")
+    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+
+
+def test_nothing_upstream_of_freeze_reruns_after_a_freeze(frozen, smoke):
+    before = (frozen / "wingopt.lock").read_bytes()
+    for args in (("run", "search", "--force"), ("run", "calibrate", "--force"), ("run", "train", "--force"),
+                 ("run", "split", "--force"), ("run", "search", "--set", "search.lift_tolerance=0.2")):
+        res = invoke(*args, "--workspace", frozen)
+        assert res.exit_code == 2, (args, res.output)
+        assert seals.RULE_AFTER_FREEZE in res.output or seals.RULE_AFTER_TEST in res.output, (args, res.output)
+    assert seals.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", frozen).output
+    assert (frozen / "wingopt.lock").read_bytes() == before
+    # the freeze holds on the files alone
+    drop_lock_entries(frozen, "freeze")
+    assert seals.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", frozen).output
+    # freeze itself may re-run before verification, and gives the same artifacts
+    res = invoke("run", "freeze", "--workspace", frozen)
+    assert res.exit_code == 0, res.output
+    assert stage_hashes(frozen, "freeze") == stage_hashes(smoke, "freeze")
+    res = invoke("run", "verify", "--workspace", frozen)
+    assert res.exit_code == 0, res.output
+    assert stage_hashes(frozen, "verify") == stage_hashes(smoke, "verify")
+
+
+def test_search_is_deterministic_and_independent_of_workers(searched, smoke):
+    res = invoke("run", "search", "--force", "--set", "execution.workers=1", "--workspace", searched)
+    assert res.exit_code == 0, res.output
+    assert stage_hashes(searched, "search") == stage_hashes(smoke, "search")
+
+
+def test_a_search_with_no_feasible_geometry_stops_freeze_with_one_line(searched):
+    res = invoke("run", "search", "--set", "search.lift_tolerance=0.0001", "--workspace", searched)
+    assert res.exit_code == 0, res.output
+    assert art(searched, "search", "metrics.json")["feasible"] == 0
+    res = invoke("run", "freeze", "--workspace", searched)
+    assert res.exit_code != 0 and "nothing to freeze" in res.output
+    assert "freeze" not in lock(searched)["stages"] and not (searched / "artifacts" / "freeze").exists()
+
+
+@pytest.mark.parametrize("setting, message", [
+    ("search.speed_weights=[0.5,0.5,0.5]", "sum to 1"),
+    ("search.speeds=[30,45,52]", "trained range of V"),
+    ("search.alpha_range=[5,-1]", "alpha range"),
+    ("search.level=0.8", "was not calibrated"),
+    ("search.support_percentile=90", "support percentiles"),
+    ("freeze.designs=2", "greater than or equal to 4"),
+])
+def test_bad_search_settings_are_one_line_errors(searched, setting, message):
+    stage = setting.split(".")[0]
+    before = (searched / "wingopt.lock").read_bytes()
+    res = invoke("run", stage, "--set", setting, "--workspace", searched)
+    assert res.exit_code != 0 and message in res.output, res.output
+    assert len(res.output.strip().splitlines()) == 1
+    assert (searched / "wingopt.lock").read_bytes() == before
+
+
+# --------------------------------------------------------------- new study
+
+def test_a_new_study_is_an_explicit_new_lineage(smoke, tmp_path):
+    res = invoke("study", "new", tmp_path / "same", "--from", smoke)
+    assert res.exit_code == 2 and seals.RULE_NEW_SEED in res.output, res.output
+    assert not (tmp_path / "same").exists()
+    res = invoke("study", "new", tmp_path / "next", "--from", smoke, "--set", "study.seed=7")
+    assert res.exit_code == 0, res.output
+    study = json.loads((tmp_path / "next" / "study.json").read_text())
+    parent_lineage = json.loads((smoke / "study.json").read_text())["lineage"]
+    assert study["preset"] == "smoke" and "study.seed=7" in study["overrides"]
+    assert study["lineage"]["parent"]["lineage"] == parent_lineage["id"] != study["lineage"]["id"]
+    assert study["lineage"]["parent"]["spent_by"] == ["evaluate", "freeze", "verify"]
+    status = json.loads(invoke("status", "--json", "--workspace", tmp_path / "next").output)
+    assert status["preset"] == "smoke" and status["lineage"] == study["lineage"]
+    assert all(r["state"] == "missing" for r in status["stages"])
+    res = invoke("study", "new", tmp_path / "next")
+    assert res.exit_code == 2 and "not an empty folder" in res.output
+    res = invoke("study", "new", tmp_path / "bad", "--set", "study.seed=-1")
+    assert res.exit_code == 2 and not (tmp_path / "bad").exists()
