@@ -25,6 +25,7 @@ bench: install
 	$(PYTHON) bench/train_bench.py
 	$(PYTHON) bench/calibrate_bench.py
 	$(PYTHON) bench/calibrate_bench.py --uniform
+	$(PYTHON) bench/search_bench.py
 
 clean:
 	rm -rf $(WORKSPACE) .pytest_cache build *.egg-info
