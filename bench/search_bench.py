@@ -4,9 +4,10 @@ ten sensitivity scenarios -- the whole ``search`` stage function (target: under 
 cores).
 
 The surrogate cost depends on the architecture and the number of points, not on the
-weights, so the bench uses the model and intervals of a smoke study (built in a temporary
-folder in about 20 s, or read from ``--workspace``) with the default (paper) search
-settings. The baseline, in the same process, is the same bisection with every step
+weights, so the bench uses the model and intervals of a smoke study with the default
+(paper) search settings. Without ``--workspace`` it first runs the whole smoke study
+(``wingopt run all --preset smoke``) in a temporary folder and times it too (target:
+under 3 minutes on 2 cores). The baseline, in the same process, is the same bisection with every step
 evaluating both heads of the ensemble on every point, reachable or not; the ratio is
 reported.
 
@@ -44,18 +45,25 @@ class Ctx:
         print(m)
 
 
-def study(workspace: Path | None) -> Path:
+SMOKE_LIMIT_S = 180.0
+
+
+def study(workspace: Path | None) -> tuple[Path, float | None]:
     if workspace is not None:
-        return workspace
+        return workspace, None
     from typer.testing import CliRunner
 
     from wingopt.cli.main import app
 
     ws = Path(tempfile.mkdtemp(prefix="wingopt-search-bench-")) / "ws"
-    res = CliRunner().invoke(app, ["run", "calibrate", "--preset", "smoke", "--workspace", str(ws)])
+    t0 = time.perf_counter()
+    res = CliRunner().invoke(app, ["run", "all", "--preset", "smoke", "--workspace", str(ws)])
+    seconds = time.perf_counter() - t0
     if res.exit_code:
-        sys.exit(f"could not build the smoke study: {res.output}")
-    return ws
+        sys.exit(f"could not run the smoke study: {res.output}")
+    print(f"smoke study, run all from an empty workspace (generate to verify): {seconds:.1f} s; target: under "
+          f"{SMOKE_LIMIT_S:.0f} s")
+    return ws, seconds
 
 
 def main():
@@ -64,7 +72,7 @@ def main():
     ap.add_argument("--log2", type=int, default=14)
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args()
-    ws = study(a.workspace)
+    ws, smoke_seconds = study(a.workspace)
     art = lambda s, o: pq.read_table(ws / "artifacts" / s / f"{o}.parquet")  # noqa: E731
     inputs = {"train_features": art("split", "train_features"), "train_labels": art("split", "train_labels"),
               "model": art("train", "model"),
@@ -100,7 +108,7 @@ def main():
     print(f"baseline trim (both heads on every point each step): {t_base:.1f} s; the stage's trim is "
           f"{t_base / m['timing']['trim_seconds']:.2f}x faster; same trim angles: {same}")
     print(f"feasible {m['feasible']:,}, nondominated {m['nondominated']:,}; target: under {LIMIT_S:.0f} s")
-    if t_stage > LIMIT_S or not same:
+    if t_stage > LIMIT_S or not same or (smoke_seconds or 0.0) > SMOKE_LIMIT_S:
         sys.exit(1)
 
 

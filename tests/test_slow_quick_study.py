@@ -1,4 +1,4 @@
-"""Slow tier (`make test-slow`): the quick preset's calibration acceptance (issue 5).
+"""Slow tier (`make test-slow`): the quick preset's acceptance (issues 5 and 6).
 
 Runs the whole default study (about 2–3 minutes on 2 cores) and checks what the closing
 note reports: the global joint 95% interval covers the ID test within 1.5 points of 95%,
@@ -29,3 +29,18 @@ def test_quick_preset_calibration_acceptance(tmp_path):
     # the physics ensemble is the most accurate model on the ID test and on the OOD set
     for key in ("id", "ood"):
         assert min(ev["nrmse"], key=lambda m: ev["nrmse"][m][key]) == "physics_ensemble"
+    # issue 6 on the same study: the whole loop, search to verify
+    se = json.loads((ws / "artifacts/search/metrics.json").read_text())
+    fr = json.loads((ws / "artifacts/freeze/metrics.json").read_text())
+    ve = json.loads((ws / "artifacts/verify/metrics.json").read_text())
+    assert se["n_geometries"] == 16384 and se["nondominated"] >= 20
+    assert len(fr["ids"]) == 20 and ve["n_runs"] == 60
+    assert ve["r2_min"] > 0.99 and ve["nrmse_mean"] < 0.05
+    assert ve["joint_coverage"]["global_joint_95"] >= 0.9
+    assert ve["hard_feasible"] >= 18 and min(ve["bounds_ok"].values()) >= 18
+    # the Sobol inputs match the committed reference exactly on any machine
+    from pathlib import Path
+    ref = json.loads((Path(__file__).parents[1] / "lockfiles" / "quick-full-study.lock").read_text())
+    mine = json.loads((ws / "wingopt.lock").read_text())
+    pick = lambda lk: {o["artifact"]: o["content_hash"] for o in lk["stages"]["generate"]["outs"]}  # noqa: E731
+    assert pick(mine)["generate.inputs"] == pick(ref)["generate.inputs"]
