@@ -109,11 +109,12 @@ def test_representatives_do_not_depend_on_row_order_and_break_ties_by_id():
     for seed in range(4):
         perm = np.random.default_rng(seed).permutation(len(ids))
         assert representatives(J[perm], ids[perm], k=8) == ref
-    # two identical designs: the smaller id is chosen
+    # two identical designs (ids 3 and 14): the smaller id is chosen first; its twin is
+    # then at distance zero, so it comes last
     J2 = np.vstack([J, J[4]])
     ids2 = np.append(ids, 3)
-    reps = representatives(J2, ids2, k=4)
-    assert len({i for i, _ in reps}) == len(reps)
+    got = [i for i, _ in representatives(J2, ids2, k=9)]
+    assert len(set(got)) == 9 and got.index(3) < got.index(14) and got[-1] == 14
     assert [i for i, _ in representatives(np.array([[1.0, 1, 0], [1.0, 1, 0]]), np.array([7, 5]), k=1)] == [5]
 
 

@@ -20,6 +20,7 @@ from wingopt.search.mission import GEOMETRY_COLUMNS, sobol_geometries
 from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SCREENS
 from wingopt.stages.freeze import interval_methods, method_key
+from wingopt.stages.partitions import level_key
 from wingopt.stages.verify import error_table
 
 T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
@@ -63,13 +64,14 @@ def test_search_metrics_hold_the_screening_table_and_sensitivity(smoke):
     by_speed = m["untrimmable_by_speed"].values()
     assert max(by_speed) <= m["untrimmable"] <= sum(by_speed)
     s = m["sensitivity"]
-    base = s[f"lift_tolerance_{round(100 * preset.search.lift_tolerance):g}"]
+    base = s[f"lift_tolerance_{level_key(preset.search.lift_tolerance)}"]
     assert base["feasible"] == m["feasible"] == s["global_joint_95"]["feasible"] == s["load_q95"]["feasible"]
     # nested bounds and thresholds give nested feasible sets
     assert s["mean_only"]["feasible"] >= s["global_joint_90"]["feasible"] >= s["global_joint_95"]["feasible"]
     tol = sorted(preset.search.sensitivity_lift_tolerances)
-    assert [s[f"lift_tolerance_{round(100 * t):g}"]["feasible"] for t in tol] == \
-        sorted(s[f"lift_tolerance_{round(100 * t):g}"]["feasible"] for t in tol)
+    assert [s[f"lift_tolerance_{level_key(t)}"]["feasible"] for t in tol] == \
+        sorted(s[f"lift_tolerance_{level_key(t)}"]["feasible"] for t in tol)
+    assert len(s) == 1 + 2 + 1 + len(tol) + len(preset.search.sensitivity_load_percentiles)
     assert s["load_q90"]["feasible"] <= s["load_q95"]["feasible"] <= s["load_q99"]["feasible"]
     assert s["no_support_limit"]["feasible"] >= m["feasible"]
     for v in s.values():
@@ -178,9 +180,15 @@ def test_verify_tables_are_recomputed_from_the_solver_and_the_frozen_bounds(smok
     # decoded lift and drag against the solver's own dimensional outputs
     dim = art(smoke, "verify", "dimensional.parquet").set_index("quantity")
     qS = pts.q.to_numpy() * pts.S.to_numpy()
-    assert dim.loc["L", "mae"] == pytest.approx(np.abs(mu[:, T["CL"]] * qS - truth.L).mean())
-    assert dim.loc["D", "relative_mae"] == pytest.approx(np.abs(mu[:, T["CD"]] * qS - truth.D).mean()
-                                                         / np.abs(truth.D).mean())
+    factor = {"L": qS, "D": qS, "F_root": qS, "M_bend": qS * 2 * pts.b.to_numpy(), "M_twist": qS * pts.mac.to_numpy()}
+    lo_c, hi_c = cert.lo.to_numpy().reshape(-1, 16), cert.hi.to_numpy().reshape(-1, 16)
+    for name, coef in (("L", "CL"), ("D", "CD"), ("F_root", "C_shear"), ("M_bend", "C_bend"), ("M_twist", "C_twist")):
+        e = mu[:, T[coef]] * factor[name] - truth[name].to_numpy()
+        assert dim.loc[name, "mae"] == pytest.approx(np.abs(e).mean(), rel=1e-12)
+        assert dim.loc[name, "rmse"] == pytest.approx(np.sqrt((e**2).mean()), rel=1e-12)
+        assert dim.loc[name, "relative_mae"] == pytest.approx(np.abs(e).mean() / np.abs(truth[name]).mean())
+        inside = (truth[name] >= lo_c[:, T[coef]] * factor[name]) & (truth[name] <= hi_c[:, T[coef]] * factor[name])
+        assert dim.loc[name, "coverage"] == pytest.approx(inside.mean())
     assert vm["input_mismatch_max"] < 1e-12
 
 
@@ -251,13 +259,30 @@ def test_no_stage_may_take_verify_outputs_as_input():
         Definitions.model_validate({"stages": stages})
 
 
-def test_verify_outputs_handed_to_an_upstream_stage_are_refused(frozen):
-    """Handing verify's truth to freeze as its candidates is refused before anything is
-    read (the stage-level check of verify's results as inputs is the definitions')."""
-    res = invoke("run", "verify", "--workspace", frozen)
+def test_verify_outputs_handed_to_a_stage_are_refused(smoke, copy):
+    """evaluate is not upstream of verify, so it may still run; handed verify's truth as
+    its OOD labels, it is refused by the external-results rule before anything is read."""
+    truth = copy / "artifacts" / "verify" / "truth.parquet"
+    before = (copy / "wingopt.lock").read_bytes()
+    res = invoke("run", "evaluate", "--workspace", copy, "--input", f"ood_labels={truth}")
+    assert res.exit_code == 2 and seals.RULE_EXTERNAL in res.output, res.output
+    res = invoke("run", "freeze", "--workspace", copy, "--force", "--input", f"candidates={truth}")
+    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+    assert (copy / "wingopt.lock").read_bytes() == before
+
+
+def test_a_verify_killed_while_writing_may_finish_but_nothing_upstream_may_run(copy, smoke):
+    """Files of verify without its lock entry: verify may run (its inputs are frozen and it
+    writes the same results), freeze and everything upstream may not."""
+    drop_lock_entries(copy, "verify")
+    for name in ("targets", "coverage"):
+        (copy / "artifacts" / "verify" / f"{name}.parquet").unlink()
+    res = invoke("run", "freeze", "--force", "--workspace", copy)
+    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+    res = invoke("run", "verify", "--workspace", copy)
     assert res.exit_code == 0, res.output
-    truth = frozen / "artifacts" / "verify" / "truth.parquet"
-    res = invoke("run", "freeze", "--workspace", frozen, "--force", "--input", f"candidates={truth}")
+    assert stage_hashes(copy, "verify") == stage_hashes(smoke, "verify")
+    res = invoke("run", "verify", "--force", "--workspace", copy)
     assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
 
 
@@ -266,9 +291,7 @@ def test_nothing_upstream_of_freeze_reruns_after_a_freeze(frozen, smoke):
     for args in (("run", "search", "--force"), ("run", "calibrate", "--force"), ("run", "train", "--force"),
                  ("run", "split", "--force"), ("run", "search", "--set", "search.lift_tolerance=0.2")):
         res = invoke(*args, "--workspace", frozen)
-        assert res.exit_code == 2, (args, res.output)
-        assert seals.RULE_AFTER_FREEZE in res.output or seals.RULE_AFTER_TEST in res.output, (args, res.output)
-    assert seals.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", frozen).output
+        assert res.exit_code == 2 and seals.RULE_AFTER_FREEZE in res.output, (args, res.output)
     assert (frozen / "wingopt.lock").read_bytes() == before
     # the freeze holds on the files alone
     drop_lock_entries(frozen, "freeze")

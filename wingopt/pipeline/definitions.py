@@ -319,6 +319,10 @@ class SearchParams(_Strict):
         if any(not 0 < t < 1 for t in self.sensitivity_lift_tolerances) or \
                 any(not 0 < q < 100 for q in self.sensitivity_load_percentiles):
             raise ValueError("search: sensitivity lift tolerances must lie in (0, 1) and load percentiles in (0, 100)")
+        for name, values in (("sensitivity_lift_tolerances", [100 * t for t in self.sensitivity_lift_tolerances]),
+                             ("sensitivity_load_percentiles", self.sensitivity_load_percentiles)):
+            if len({round(v, 6) for v in values}) != len(values):
+                raise ValueError(f"search.{name} holds the same value twice: {getattr(self, name)}")
         return self
 
 

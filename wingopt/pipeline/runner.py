@@ -409,13 +409,18 @@ class Runner:
         """Judged from the definitions and the files, not only the lock: editing or
         deleting a lock entry does not lift the freeze.
 
-        After a stage has written external results (``verify``), neither it nor anything
-        upstream of it may run; after a stage has written ``frozen`` artifacts
-        (``freeze``), nothing upstream of it may run (it may itself, until verification).
+        After a stage has written external results (``verify``), nothing upstream of it
+        may run, nor, once it is recorded in the lock, the stage itself; after a stage has
+        written ``frozen`` artifacts (``freeze``), nothing upstream of it may run (it may
+        itself, until verification).
         """
         for seal, rule, itself in ((EXTERNAL_RESULTS, RULE_AFTER_VERIFY, True), (FROZEN, RULE_AFTER_FREEZE, False)):
             for producer in self.sealed_writers(seal, lock):
-                if (itself and s.name == producer) or s.name in self.definitions.ancestors(producer):
+                # the producer is refused once it is recorded; files without a lock entry
+                # (a run killed while writing) let it finish: its inputs are frozen, so it
+                # can only write the same results again
+                again = itself and s.name == producer and producer in lock.stages
+                if again or s.name in self.definitions.ancestors(producer):
                     what = ("external verification results" if seal == EXTERNAL_RESULTS else
                             "the frozen designs, bounds and certificate")
                     raise SealError(rule, f"stage '{s.name}' may not run again: '{producer}' has written {what} "

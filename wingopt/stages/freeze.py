@@ -55,7 +55,12 @@ def run(inputs, params, ctx):
     if not is_front.any():
         raise PipelineError("freeze: the search found no geometry that passes every hard screen, so there is "
                             "nothing to freeze (see search's metrics: counts)")
+    missing = [k for k in ("mission", "certificate", "scales", "limits") if k not in sm]
+    if missing:
+        raise PipelineError(f"freeze: search.metrics lacks {', '.join(missing)}")
     ids_all = _column(cand, CANDIDATE, "search.candidates")
+    if len(np.unique(ids_all)) != len(ids_all):
+        raise PipelineError("freeze: search.candidates holds a candidate id twice")
     J_all = np.column_stack([_column(cand, o, "search.candidates") for o in OBJECTIVES])
     ids, J = ids_all[is_front], J_all[is_front]
     chosen = representatives(J, ids, k)

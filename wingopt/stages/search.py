@@ -80,7 +80,7 @@ def _scenarios(ci: ConformalIntervals, p: dict, base: Limits, scales: dict) -> l
     out += [(f"global_joint_{level_key(v)}", "global_joint", v, base) for v in ci.levels]
     out.append(("no_support_limit", p["method"], p["level"], Limits(base.weight, base.lift_tolerance, base.shear,
                                                                      base.twist, None)))
-    out += [(f"lift_tolerance_{round(100 * t):g}", p["method"], p["level"],
+    out += [(f"lift_tolerance_{level_key(t)}", p["method"], p["level"],
              Limits(base.weight, t, base.shear, base.twist, base.support)) for t in p["sensitivity_lift_tolerances"]]
     for q in p["sensitivity_load_percentiles"]:
         lim = scales["load_limits"][f"q{q:g}"]
@@ -96,14 +96,15 @@ def run(inputs, params, ctx):
         mission = mission_of(p)
         ci = ConformalIntervals.from_dict(inputs["intervals"])
         bundle = Bundle.from_table(inputs["model"])
-    except ValueError as exc:
+        y_train = targets_matrix(inputs["train_labels"])
+        support = SupportScore(int(inputs["intervals"]["neighbours"])).fit(features_matrix(inputs["train_features"]))
+    except (KeyError, ValueError) as exc:
         raise PipelineError(f"search: {exc}") from None
     if p["level"] not in ci.levels:
         raise PipelineError(f"search.level {p['level']} was not calibrated (calibrate.levels: {list(ci.levels)})")
     if p["support_percentile"] not in ci.support_percentiles:
         raise PipelineError(f"search.support_percentile {p['support_percentile']} is not one of the calibrated "
                             f"support percentiles {list(ci.support_percentiles)}")
-    y_train = targets_matrix(inputs["train_labels"])
     percentiles = sorted({p["load_percentile"], *p["sensitivity_load_percentiles"]})
     scales = training_scales(y_train, percentiles)
     lim = scales["load_limits"][f"q{p['load_percentile']:g}"]
@@ -120,8 +121,7 @@ def run(inputs, params, ctx):
     t1 = time.perf_counter()
     x = sur.x(np.where(reach, alpha, mission.alpha_range[0]))
     mu, sigma = bundle.ensemble_mean_sigma(x)
-    d20 = SupportScore(int(inputs["intervals"]["neighbours"])).fit(features_matrix(inputs["train_features"])) \
-        .score(x, workers=workers)
+    d20 = support.score(x, workers=workers)
     t2 = time.perf_counter()
 
     trimmed = reach.reshape(n, K).all(axis=1)
@@ -154,6 +154,9 @@ def run(inputs, params, ctx):
     t3 = time.perf_counter()
 
     err = lift_error(lo, hi, qS, mission.weight)
+    # an untrimmed point was evaluated at the lower angle only to keep the arrays whole
+    err[~reach.reshape(n, K)] = np.nan
+    d20_out = np.where(reach, d20, np.nan)
     candidates = pa.table({
         CANDIDATE: np.arange(n, dtype=np.int64),
         **{c: G[:, j] for j, c in enumerate(GEOMETRY_COLUMNS)},
@@ -161,12 +164,12 @@ def run(inputs, params, ctx):
         **{f"pass_{s}": passed[s] for s in SCREENS}, "feasible": passed["all"],
         **{o: J[:, j] for j, o in enumerate(OBJECTIVES)},
         "nondominated": front,
-        "lift_error_max": np.where(trimmed, err.max(axis=1), np.nan),
-        "d20_max": d.max(axis=1),
+        "lift_error_max": np.where(trimmed, np.nanmax(np.where(trimmed[:, None], err, 0.0), axis=1), np.nan),
+        "d20_max": np.where(trimmed, d.max(axis=1), np.nan),
     })
     points = pa.table({
         CANDIDATE: np.repeat(np.arange(n, dtype=np.int64), K), "point": np.tile(np.arange(K, dtype=np.int64), n),
-        "V": sur.V, "alpha": alpha, "trimmed": reach, "d20": d20, "qS": sur.qS, "lift_error": err.ravel(),
+        "V": sur.V, "alpha": alpha, "trimmed": reach, "d20": d20_out, "qS": sur.qS, "lift_error": err.ravel(),
     })
     rows = np.flatnonzero(np.repeat(front, K))
     front_table = pa.table({

@@ -37,6 +37,8 @@ from wingopt.stages.search import CANDIDATE
 DECODED = (("L", "CL", "qS"), ("D", "CD", "qS"), ("F_root", "C_shear", "qS"), ("M_bend", "C_bend", "qSB"),
            ("M_twist", "C_twist", "qSc"))
 CONSTRAINTS = ("lift", "signs", "support", "shear", "twist", "all")
+#: Largest relative difference allowed between the frozen and the solver's S, AR, mac, q.
+INPUT_RTOL = 1e-9
 
 
 def _solve(points: pa.Table, lattice: dict, batch_size: int) -> dict[str, np.ndarray]:
@@ -80,6 +82,10 @@ def run(inputs, params, ctx):
     y = np.column_stack([out[t] for t in TARGET_COLUMNS])
     frozen_x = {c: points.column(c).to_numpy() for c in DERIVED_COLUMNS}
     mismatch = max(float(np.max(np.abs(out[c] - frozen_x[c]) / np.abs(frozen_x[c]))) for c in DERIVED_COLUMNS)
+    if not mismatch <= INPUT_RTOL:
+        raise PipelineError(f"verify: the solver's S, AR, mac, q differ from the frozen operating points by "
+                            f"{mismatch:.3g} (relative, more than {INPUT_RTOL:g}): the frozen features are not those "
+                            "of the frozen inputs")
 
     # frozen bounds, per method, as [n, 16] in the points' order
     col = {c: bounds.column(c).to_numpy(zero_copy_only=False) for c in (CANDIDATE, "point", "target", "mu", "lo", "hi")}
