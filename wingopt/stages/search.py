@@ -164,7 +164,7 @@ def run(inputs, params, ctx):
         **{f"pass_{s}": passed[s] for s in SCREENS}, "feasible": passed["all"],
         **{o: J[:, j] for j, o in enumerate(OBJECTIVES)},
         "nondominated": front,
-        "lift_error_max": np.where(trimmed, np.nanmax(np.where(trimmed[:, None], err, 0.0), axis=1), np.nan),
+        "lift_error_max": np.where(trimmed, np.nan_to_num(err).max(axis=1), np.nan),  # NaN only where untrimmed
         "d20_max": np.where(trimmed, d.max(axis=1), np.nan),
     })
     points = pa.table({
