@@ -52,18 +52,23 @@ class ChunkTask:
     batch_size: int
 
 
-def solve_chunk(task: ChunkTask) -> pa.Table:
-    """Solve one chunk; returns ``case_id`` and every solver output column."""
+def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int) -> dict[str, np.ndarray]:
+    """Every solver output of the cases ``x[n, 8]`` (``INPUT_COLUMNS`` order), which must
+    lie in the design box."""
     from wingopt.solver import LatticeSettings, SolverConfig, solve_batch
     from wingopt.solver.table import validate_cases
 
-    cases = {c: task.x[:, j] for j, c in enumerate(INPUT_COLUMNS)}
-    wing = validate_cases(cases, check_bounds=True)
-    config = SolverConfig(lattice=LatticeSettings(n_chord=task.n_chord, n_span=task.n_span))
+    wing = validate_cases({c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}, check_bounds=True)
+    config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span))
     # Multi-threaded BLAS changes the last bits of the LU solves with the thread count;
-    # one thread per chunk makes the tables identical whatever the executor or workers.
+    # one thread makes the tables identical whatever the executor or workers.
     with threadpool_limits(limits=1, user_api="blas"):
-        out = solve_batch(wing, config, batch_size=task.batch_size)
+        return solve_batch(wing, config, batch_size=batch_size)
+
+
+def solve_chunk(task: ChunkTask) -> pa.Table:
+    """Solve one chunk; returns ``case_id`` and every solver output column."""
+    out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size)
     cols = {ID_COLUMN: task.case_id}
     cols.update({k: out[k] for k in AERO_COLUMNS + DYNAMICS_TARGETS})
     return pa.table(cols)

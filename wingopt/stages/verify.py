@@ -22,16 +22,18 @@ from __future__ import annotations
 
 import numpy as np
 import pyarrow as pa
-from threadpoolctl import threadpool_limits
 
 from wingopt.calibration.conformal import OPT_INDEX
+from wingopt.calibration.evaluation import covered
 from wingopt.conventions import DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLUMNS, OUTPUT_UNITS, TARGET_COLUMNS
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SIGN_TARGETS, Limits, lift_error, point_screens, realised_objectives
 from wingopt.stages.freeze import method_key
+from wingopt.stages.generate import solve_inputs
 from wingopt.stages.partitions import group_rows
 from wingopt.stages.search import CANDIDATE
+from wingopt.surrogate.selection import nrmse, r2
 
 #: Decoded quantities of paper Table 9: (solver output, coefficient, dimensional factor).
 DECODED = (("L", "CL", "qS"), ("D", "CD", "qS"), ("F_root", "C_shear", "qS"), ("M_bend", "C_bend", "qSB"),
@@ -41,26 +43,12 @@ CONSTRAINTS = ("lift", "signs", "support", "shear", "twist", "all")
 INPUT_RTOL = 1e-9
 
 
-def _solve(points: pa.Table, lattice: dict, batch_size: int) -> dict[str, np.ndarray]:
-    from wingopt.solver import LatticeSettings, SolverConfig, solve_batch
-    from wingopt.solver.table import validate_cases
-
-    cases = {c: points.column(c).to_numpy() for c in INPUT_COLUMNS}
-    wing = validate_cases(cases, check_bounds=True)
-    config = SolverConfig(lattice=LatticeSettings(n_chord=lattice["n_chord"], n_span=lattice["n_span"]))
-    with threadpool_limits(limits=1, user_api="blas"):  # as generate: tables independent of threads
-        return solve_batch(wing, config, batch_size=batch_size)
-
-
 def error_table(y, mu) -> dict[str, np.ndarray]:
     """MAE, RMSE, NRMSE (by the sd of ``y``, ddof 0) and R2 per column of ``y[n, p]``."""
     e = mu - y
-    mae, rmse = np.abs(e).mean(axis=0), np.sqrt((e**2).mean(axis=0))
     sd = y.std(axis=0)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        nrmse = np.where(sd > 0, rmse / sd, np.nan)
-        r2 = np.where(sd > 0, 1.0 - (e**2).sum(axis=0) / ((y - y.mean(axis=0)) ** 2).sum(axis=0), np.nan)
-    return {"mae": mae, "rmse": rmse, "nrmse": nrmse, "r2": r2}
+    return {"mae": np.abs(e).mean(axis=0), "rmse": np.sqrt((e**2).mean(axis=0)),
+            "nrmse": nrmse(y, mu, np.where(sd > 0, sd, np.nan)), "r2": r2(y, mu)}
 
 
 def run(inputs, params, ctx):
@@ -77,7 +65,8 @@ def run(inputs, params, ctx):
         raise PipelineError("verify: freeze.operating_points does not hold each frozen design's points in order")
 
     ctx.progress("solver runs", 0, n)
-    out = _solve(points, params["solver"], ex.get("batch_size", 16))
+    x_in = np.column_stack([points.column(c).to_numpy() for c in INPUT_COLUMNS])
+    out = solve_inputs(x_in, params["solver"]["n_chord"], params["solver"]["n_span"], ex.get("batch_size", 16))
     ctx.progress("solver runs", n, n)
     y = np.column_stack([out[t] for t in TARGET_COLUMNS])
     frozen_x = {c: points.column(c).to_numpy() for c in DERIVED_COLUMNS}
@@ -103,7 +92,7 @@ def run(inputs, params, ctx):
 
     # per-target accuracy (the appendix's target-metrics table)
     err = error_table(y, mu)
-    covered_c = (y >= lo_c) & (y <= hi_c)
+    covered_c = covered(y, lo_c, hi_c)
     targets = pa.table({"target": list(TARGET_COLUMNS), "unit": [OUTPUT_UNITS[t] for t in TARGET_COLUMNS],
                         **err, "coverage": covered_c.mean(axis=0)})
 
@@ -120,14 +109,14 @@ def run(inputs, params, ctx):
         dim["mae"].append(float(np.abs(e).mean()))
         dim["rmse"].append(float(np.sqrt((e**2).mean())))
         dim["relative_mae"].append(float(np.abs(e).mean() / np.abs(truth).mean()))
-        dim["coverage"].append(float(np.mean((truth >= lo_c[:, j] * factor[f]) & (truth <= hi_c[:, j] * factor[f]))))
+        dim["coverage"].append(float(np.mean(covered(truth, lo_c[:, j] * factor[f], hi_c[:, j] * factor[f]))))
     dimensional = pa.table(dim)
 
     # paper Table 10: joint coverage of every frozen method
     cov = {k: [] for k in ("method", "covered", "n", "joint_coverage", "marginal_coverage")}
     for key in sorted(frozen):
         lo, hi, _ = frozen[key]
-        inside = (y >= lo) & (y <= hi)
+        inside = covered(y, lo, hi)
         cov["method"].append(key)
         cov["covered"].append(int(inside[:, OPT_INDEX].all(axis=1).sum()))
         cov["n"].append(n)
