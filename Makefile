@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP := $(PYTHON) -m pip
 WORKSPACE ?= workspace
 
-.PHONY: install run test test-slow bench clean
+.PHONY: install run test test-slow bench browser clean
 
 install:
 	$(PIP) install -q -e ".[dev]"
@@ -12,6 +12,7 @@ install:
 run: install
 	$(PYTHON) -m wingopt run all --workspace $(WORKSPACE)
 	$(PYTHON) -m wingopt status --workspace $(WORKSPACE)
+	$(PYTHON) -m wingopt report --workspace $(WORKSPACE)
 
 test: install
 	$(PYTHON) -m pytest -q
@@ -26,6 +27,13 @@ bench: install
 	$(PYTHON) bench/calibrate_bench.py
 	$(PYTHON) bench/calibrate_bench.py --uniform
 	$(PYTHON) bench/search_bench.py
+
+# Debian's Chromium for the report's page test (tests/test_report_page.py); needs root
+# or sudo. Without it that test is skipped and says why.
+browser:
+	@command -v chromium >/dev/null 2>&1 && echo "chromium: $$(command -v chromium)" || { \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends chromium; }
 
 clean:
 	rm -rf $(WORKSPACE) .pytest_cache build *.egg-info

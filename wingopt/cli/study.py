@@ -61,6 +61,7 @@ class _Bars:
 def register(app: typer.Typer) -> None:
     app.command("run")(run_cmd)
     app.command("status")(status_cmd)
+    app.command("report")(report_cmd)
     app.add_typer(lock_app, name="lock")
     app.add_typer(study_app, name="study")
 
@@ -209,3 +210,19 @@ def lock_check_cmd(workspace: Path = WORKSPACE,
         raise typer.Exit(1)
     out.print(f"lock check passed: all {n} recorded artifact(s) match their hashes"
               + (f" and the content hashes of {against}" if against else ""))
+
+
+def report_cmd(workspace: Path = WORKSPACE):
+    """Write report/index.html (self-contained) and report/summary.md from the locked study."""
+    from wingopt.report import write_report
+
+    try:
+        page, summary, rep = write_report(workspace)
+    except PipelineError as exc:
+        _fail(exc)
+    missing = rep.study.missing
+    if missing:
+        err.print(f"[yellow]incomplete study:[/] stage(s) {', '.join(missing)} have not run; "
+                  f"{len(rep.unavailable)} table(s)/figure(s) are listed as missing", highlight=False, soft_wrap=True)
+    out.print(f"report: {page} ({len(rep.tables)} tables, {rep.figure_count} figures) and {summary}",
+              highlight=False, soft_wrap=True)

@@ -1,0 +1,98 @@
+""""Differences from the paper", generated from the study's configuration: the solver
+and its lattice, the reference aircraft as built, the sign conventions, the preset's
+sizes against the paper preset, and what the data themselves show (e.g. a degenerate
+directional objective)."""
+
+from __future__ import annotations
+
+from dataclasses import fields
+
+from wingopt.conventions import RHO_1200M
+from wingopt.pipeline import load_preset
+from wingopt.report import paper
+from wingopt.report.study import Study
+from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft
+
+#: Sign and definition differences the solver makes on purpose (docs/conventions.md).
+CONVENTIONS = (
+    ("Axes and lateral signs", "Tornado: x aft, z up; Cl, Cn, CX, CZ, P, R of opposite sign to standard body axes",
+     "standard body axes (x forward, y right, z down)"),
+    ("Directional stability", "Tornado convention: a weathercock-stable aircraft has Cn_beta < 0",
+     "standard: stable N_beta > 0; the directional deficit uses N_beta > 0 and N_r < 0 as the good signs"),
+    ("Root shear", "sum of panel-force magnitudes (never negative)", "signed resultant along +z"),
+    ("Root twist moment", "about the vertical axis", "pitching moment about the spanwise y axis (so twist MAE in N m "
+                                                     "is not comparable; relative figures are)"),
+    ("Root bending arms", "strip outer edges", "bound-leg midpoints"),
+    ("Twist on a tapered wing", "one partition lofts LE and TE linearly (twist not linear in span)",
+     "section incidence exactly linear in span"),
+    ("Stability derivatives", "frozen-flow derivatives (velocities of the base state in the force evaluation)",
+     "complete: the perturbed flow enters both the solve and the force evaluation"),
+)
+
+
+def _aircraft_text(a: ReferenceAircraft) -> str:
+    h, v = a.htail, a.vtail
+    return (f"wing root LE at x = {a.wing_x_le} m, z = {a.wing_z} m; horizontal tail {h.root_chord}/{h.tip_chord} m "
+            f"root/tip chord, {h.span} m read as its semi-span, root LE x = {h.x_le} m; fin {v.root_chord}/"
+            f"{v.tip_chord} m, {v.span} m height, root LE x = {v.x_le} m; flat plates, unswept quarter chord, "
+            f"{h.n_chord} x {h.n_span} panels each; fuselage a {a.fuselage_length} x {a.fuselage_diameter} m prolate "
+            "spheroid contributing its Munk moments only; the table's masses are not used")
+
+
+def _flatten(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def setting_differences(s: Study) -> list[tuple[str, str, str]]:
+    """(parameter, this study, paper preset) for every hashed parameter that differs."""
+    ref = load_preset("paper")
+    here: dict[str, object] = {}
+    for entry in s.lock.stages.values():
+        for section, values in entry.params.items():
+            here.update(_flatten(values, section + "."))
+    rows = []
+    for key in sorted(here):
+        section, _, name = key.partition(".")
+        theirs = _flatten(ref.section(section), section + ".").get(key)
+        if theirs != here[key] and key != "study.seed":  # a seed is the study's own, not a size
+            rows.append((key, str(here[key]), str(theirs)))
+    return rows
+
+
+def differences(s: Study) -> list[tuple[str, str, str]]:
+    """(aspect, paper, this study) rows."""
+    solver = s.params("generate", "solver") or s.params("verify", "solver")
+    rows = [("Solver", paper.SOLVER,
+             "wingopt.solver: batched vortex lattice with fixed tails and fuselage Munk moments, derivatives by "
+             "linear perturbation solves (docs/solver.md)")]
+    if solver:
+        rows.append(("Wing lattice", f"{paper.LATTICE[0]} x {paper.LATTICE[1]} chordwise x spanwise",
+                     f"{solver['n_chord']} x {solver['n_span']} chordwise x spanwise per semi-span"
+                     + ("" if (solver["n_chord"], solver["n_span"]) == paper.LATTICE else " (coarser: preset setting)")))
+    core = {f.name: f.default for f in fields(LatticeSettings)}["wake_core_fraction"]
+    rows.append(("Wake model", "Tornado's fixed wake", f"flat fixed wake; wing wake legs seen by the tail have a vortex "
+                 f"core of {core} panel widths (the tail lies in the wake sheet)"))
+    rows.append(("Density", f"ISA {paper.ALTITUDE_M:.0f} m, {paper.RHO} kg/m^3",
+                 f"{RHO_1200M} kg/m^3" + (" (the same)" if RHO_1200M == paper.RHO else "")))
+    rows.append(("Reference aircraft", "paper Table A2 values in MATLAB Aero.FixedWing", _aircraft_text(ReferenceAircraft())))
+    rows += [(a, p, h) for a, p, h in CONVENTIONS]
+    n = s.params("generate", "study")
+    if n:
+        rows.append(("Database size", f"{paper.N_CASES:,} cases", f"{n['n_cases']:,} cases (preset {s.preset})"))
+    search = s.m("search")
+    if search:
+        rows.append(("Search geometries", f"{paper.N_GEOMETRIES:,}", f"{search['n_geometries']:,}"))
+        jd = search.get("front_ranges", {}).get("J_dir")
+        if jd and max(jd) == 0:
+            rows.append(("Directional objective", "J_dir spans 0.36–1.56 over the front (Tornado signs)",
+                         "J_dir = 0 on the whole front: every feasible point has a certified N_beta > 0 and N_r < 0, "
+                         "so the front is two-dimensional and the best directional design is chosen by the tie-break "
+                         "(closest to the drag–bending ideal)"))
+    return rows

@@ -1,0 +1,329 @@
+"""Assemble the report: ``report/index.html`` (self-contained, figures as data URIs,
+no scripts, no external resources) and ``report/summary.md`` (the same tables).
+
+Only :func:`write_report` touches the filesystem; both files are written atomically,
+and only after every table and figure has been built.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import json
+import re
+from dataclasses import dataclass, field
+from importlib import metadata
+from pathlib import Path
+
+from wingopt import __version__
+from wingopt.pipeline.proclock import WorkspaceLock
+from wingopt.pipeline.store import write_text_atomic
+from wingopt.report import figures as F
+from wingopt.report import tables as T
+from wingopt.report.differences import differences, setting_differences
+from wingopt.report.study import Study
+
+REPORT_DIR = "report"
+LIBRARIES = ("numpy", "scipy", "torch", "lightgbm", "pyarrow", "matplotlib", "moocore")
+
+#: Page sections: (anchor, title, table and figure keys in reading order).
+SECTIONS = (
+    ("data", "Data and partitions", ("partitions", "naca2412")),
+    ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_fig", "ood_heatmap")),
+    ("calibration", "Calibration and support",
+     ("coverage", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage")),
+    ("search", "Robust three-speed search",
+     ("screening", "screening_fig", "pareto_drag_bending", "pareto_drag_directional", "representatives",
+      "planforms", "trim_angles", "sensitivity")),
+    ("verification", "Verification on new solver runs",
+     ("external_targets", "external_nrmse", "dimensional", "parity", "external_coverage",
+      "external_coverage_fig", "constraints", "lift_error", "named_objectives", "objective_bounds",
+      "realised_vs_bound")),
+)
+#: Figure keys that share a name with a table get a suffix on the page.
+_FIG_ALIAS = {"benchmark": "benchmark_fig", "screening": "screening_fig", "external_coverage": "external_coverage_fig"}
+
+
+@dataclass
+class Report:
+    study: Study
+    tables: dict[str, T.Table] = field(default_factory=dict)
+    images: dict[str, tuple[F.Plot, bytes]] = field(default_factory=dict)
+    unavailable: dict[str, list[str]] = field(default_factory=dict)  # item -> stages it still needs
+
+    @property
+    def figure_count(self) -> int:
+        return len(self.images)
+
+
+def build(study: Study) -> Report:
+    """Every table and figure the study's locked stages allow."""
+    rep = Report(study)
+    for builder, needs in T.TABLES:
+        key = builder.__name__
+        lacking = [n for n in needs if not study.has(n)]
+        if lacking:
+            rep.unavailable[key] = lacking
+        else:
+            rep.tables[key] = builder(study)
+    with F.style():
+        for builder, needs in F.FIGURES:
+            key = _FIG_ALIAS.get(builder.__name__, builder.__name__)
+            lacking = [n for n in needs if not study.has(n)]
+            if lacking:
+                rep.unavailable[key] = lacking
+                continue
+            plot = builder(study)
+            rep.images[key] = (plot, F.png(plot))
+            plot.figure.clear()
+    return rep
+
+
+def write_report(workspace: Path) -> tuple[Path, Path, Report]:
+    """Check the workspace's lock, build the report and write both files; returns their
+    paths and the report. Holds the workspace lock so no stage writes meanwhile."""
+    workspace = Path(workspace)
+    Study.require(workspace)
+    with WorkspaceLock(workspace):
+        rep = build(Study.load(workspace))
+        page, summary = to_html(rep), to_markdown(rep)
+        folder = workspace / REPORT_DIR
+        folder.mkdir(exist_ok=True)
+        write_text_atomic(folder / "summary.md", summary)
+        write_text_atomic(folder / "index.html", page)
+    return folder / "index.html", folder / "summary.md", rep
+
+
+# ------------------------------------------------------------------------ shared
+
+def _headline(rep: Report) -> list[tuple[str, str]]:
+    s = rep.study
+    items = [("Preset", s.preset + (f" ({', '.join(s.overrides)})" if s.overrides else "")),
+             ("Stages locked", f"{len(s.lock.stages)} of {len(s.stage_order)}")]
+    if s.has("generate"):
+        g = s.m("generate")
+        items.append(("Database", f"{g['n_cases']:,} solver cases, {g['lattice']['n_chord']} x "
+                                  f"{g['lattice']['n_span']} lattice"))
+    if s.has("train"):
+        items.append(("Selected surrogate", T.MODEL_NAMES.get(s.m("train")["selected"], s.m("train")["selected"])))
+    if s.has("evaluate"):
+        c = s.m("evaluate")["coverage"]["global_joint"]
+        items.append(("Certificate joint coverage", f"ID {c['id']:.2%}, OOD {c['ood']:.2%}"))
+    if s.has("search"):
+        m = s.m("search")
+        items.append(("Search", f"{m['feasible']:,} hard-feasible and {m['nondominated']:,} nondominated of "
+                                f"{m['n_geometries']:,} geometries"))
+    if s.has("verify"):
+        v = s.m("verify")
+        items.append(("Verification", f"{v['n_runs']} runs: certificate joint coverage "
+                                      f"{v['joint_coverage'].get('global_joint_95', float('nan')):.2%}, hard "
+                                      f"constraints {v['constraints']['all']}/{v['n_runs']}, bounds met "
+                                      f"{min(v['bounds_ok'].values())}/{v['n_designs']}"))
+    return items
+
+
+def _status_note(rep: Report) -> str:
+    s = rep.study
+    parts = []
+    if s.missing:
+        parts.append("The study is incomplete: stage(s) " + ", ".join(s.missing) + " have not run; the tables and "
+                     "figures that need them are listed as missing.")
+    if s.stale:
+        parts.append("Stale stage(s) " + ", ".join(s.stale) + ": their locked results are shown, but the current "
+                     "settings or inputs would change them (see `wingopt status`).")
+    return " ".join(parts)
+
+
+def _provenance(rep: Report) -> list[dict]:
+    s = rep.study
+    rows = []
+    for name in s.stage_order:
+        e = s.lock.stages.get(name)
+        if e is None:
+            rows.append({"stage": name, "state": "missing"})
+            continue
+        rows.append({"stage": name, "state": s.states.get(name, "?"), "params_hash": e.params_hash,
+                     "package_version": e.package_version, "finished": e.finished, "params": e.params,
+                     "outputs": [(o.artifact, o.content_hash, o.seal) for o in e.outs]})
+    return rows
+
+
+def _versions() -> list[tuple[str, str]]:
+    out = [("wingopt", __version__)]
+    for lib in LIBRARIES:
+        try:
+            out.append((lib, metadata.version(lib)))
+        except metadata.PackageNotFoundError:
+            out.append((lib, "not installed"))
+    return out
+
+
+# -------------------------------------------------------------------------- HTML
+
+CSS = """
+body{font-family:'DejaVu Sans',Helvetica,Arial,sans-serif;margin:0;color:#222;background:#fafafa;font-size:14px}
+header{background:#14365d;color:#fff;padding:18px 32px}header h1{margin:0 0 4px;font-size:24px}
+nav{background:#fff;border-bottom:1px solid #ddd;padding:8px 32px;position:sticky;top:0}
+nav a{margin-right:16px;color:#14365d;text-decoration:none;font-weight:bold}
+main{padding:8px 32px 40px;max-width:1200px}
+section{margin-top:28px}h2{border-bottom:2px solid #14365d;padding-bottom:4px;color:#14365d}
+h3{margin:22px 0 6px}
+table{border-collapse:collapse;margin:6px 0;background:#fff;font-size:12.5px}
+th,td{border:1px solid #ccc;padding:3px 7px;text-align:left;vertical-align:top}th{background:#eef2f7}
+td.n{text-align:right;font-variant-numeric:tabular-nums}td.h{font-family:monospace;font-size:11.5px}
+td.paper,th.paper{background:#f6f1e4;color:#5a4a1f}
+p.note{color:#555;font-size:12.5px;max-width:1000px;margin:4px 0 0}
+figure{margin:14px 0;background:#fff;border:1px solid #ddd;padding:8px;display:table;max-width:100%}
+figure img{max-width:100%;height:auto;display:block}
+figcaption{display:table-caption;caption-side:bottom;font-size:12.5px;color:#444;padding:4px 8px}
+.missing{color:#8a1f11;background:#fbe9e7;border:1px solid #e0b4ae;padding:6px 10px;margin:10px 0}
+.warn{color:#6b4e00;background:#fff4ce;border:1px solid #e6d190;padding:8px 12px;margin:12px 0}
+dl.head{display:grid;grid-template-columns:220px auto;gap:3px 12px;margin:12px 0}dl.head dt{font-weight:bold}
+dl.head dd{margin:0}pre{background:#f4f4f4;padding:8px;overflow-x:auto;font-size:11.5px}
+details{margin:6px 0}code{font-size:12px}
+"""
+
+_E = html.escape
+_NUMBER = re.compile(r"^[−+-]?[\d,]*\.?\d+(e[+-]?\d+)?%?( / [−+-]?[\d,]*\.?\d+%?)?$|^\d+/\d+$|^—$")
+
+
+def _cls(i: int, cell: str, paper_columns: set[int]) -> str:
+    """The CSS classes of a cell: right-aligned numbers, shaded paper values."""
+    c = (["n"] if _NUMBER.match(cell) else []) + (["paper"] if i in paper_columns else [])
+    return f' class="{" ".join(c)}"' if c else ""
+
+
+def _html_table(t: T.Table) -> str:
+    head = "".join(f'<th{" class=paper" if i in t.paper_columns else ""}>{_E(c.strip())}</th>'
+                   for i, c in enumerate(t.columns))
+    body = "".join("<tr>" + "".join(f"<td{_cls(i, c, t.paper_columns)}>{_E(c)}</td>" for i, c in enumerate(r))
+                   + "</tr>" for r in t.rows)
+    note = f'<p class="note">{_E(t.note)}</p>' if t.note else ""
+    return (f'<div class="table" id="table-{t.key}" data-table="{t.key}"><h3>{_E(t.title)} '
+            f'<small>(paper {_E(t.source)})</small></h3><table><thead><tr>{head}</tr></thead>'
+            f"<tbody>{body}</tbody></table>{note}</div>")
+
+
+def _html_figure(key: str, plot: F.Plot, data: bytes) -> str:
+    src = base64.b64encode(data).decode("ascii")
+    return (f'<figure id="figure-{key}" data-figure="{key}"><img alt="{_E(plot.title)}" '
+            f'src="data:image/png;base64,{src}"><figcaption><b>{_E(plot.title)}.</b> {_E(plot.caption)}</figcaption>'
+            "</figure>")
+
+
+def _html_missing(key: str, needs: list[str]) -> str:
+    return f'<div class="missing" data-missing="{key}">{_E(key)}: not available; needs stage(s) {_E(", ".join(needs))}</div>'
+
+
+def _html_rows(rows, head, mono: tuple[int, ...] = ()) -> str:
+    h = "".join(f"<th>{_E(c)}</th>" for c in head)
+    b = "".join("<tr>" + "".join(f'<td{" class=h" if i in mono else ""}>{_E(str(c))}</td>' for i, c in enumerate(r))
+                + "</tr>" for r in rows)
+    return f"<table><thead><tr>{h}</tr></thead><tbody>{b}</tbody></table>"
+
+
+def to_html(rep: Report) -> str:
+    s = rep.study
+    parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>wingopt study report: {_E(str(s.workspace))}"
+             '</title><link rel="icon" href="data:,"><meta name=viewport content="width=device-width,initial-scale=1">'
+             f"<style>{CSS}</style></head><body>",
+             f"<header><h1>wingopt design-study report</h1><div>{_E(str(s.workspace))} · preset {_E(s.preset)} · "
+             f"wingopt {_E(__version__)}</div></header><nav>"
+             + "".join(f'<a href="#{a}">{_E(t)}</a>' for a, t, _ in SECTIONS)
+             + '<a href="#differences">Differences</a><a href="#provenance">Provenance</a></nav><main>']
+    parts.append('<section id="summary"><h2>Summary</h2><dl class="head">'
+                 + "".join(f"<dt>{_E(k)}</dt><dd>{_E(v)}</dd>" for k, v in _headline(rep)) + "</dl>")
+    note = _status_note(rep)
+    if note:
+        parts.append(f'<div class="warn" id="incomplete">{_E(note)}</div>')
+    parts.append('<p class="note">Columns shaded beige hold the paper\'s published values. Every number comes '
+                 "from the locked artifacts of this workspace (lock check passed when the page was written).</p>"
+                 "</section>")
+    for anchor, title, keys in SECTIONS:
+        parts.append(f'<section id="{anchor}"><h2>{_E(title)}</h2>')
+        for k in keys:
+            if k in rep.tables:
+                parts.append(_html_table(rep.tables[k]))
+            elif k in rep.images:
+                parts.append(_html_figure(k, *rep.images[k]))
+            elif k in rep.unavailable:
+                parts.append(_html_missing(k, rep.unavailable[k]))
+        parts.append("</section>")
+    parts.append('<section id="differences"><h2>Differences from the paper</h2>'
+                 + _html_rows(differences(s), ("Aspect", "Paper", "This study")))
+    settings = setting_differences(s)
+    if settings:
+        parts.append("<h3>Settings that differ from the paper preset</h3>"
+                     + _html_rows(settings, ("Parameter", "This study", "Paper preset")))
+    parts.append("</section>")
+    parts.append('<section id="provenance"><h2>Provenance</h2>')
+    if s.lineage:
+        parent = (s.lineage.get("parent") or {}).get("workspace")
+        parts.append(f"<p>Lineage <code>{_E(str(s.lineage.get('id')))}</code>, created "
+                     f"{_E(str(s.lineage.get('created')))}" + (f", follows {_E(parent)}" if parent else "") + ".</p>")
+    parts.append("<p>Package versions: " + ", ".join(f"{_E(k)} {_E(v)}" for k, v in _versions()) + ".</p>")
+    prov = _provenance(rep)
+    rows = [(r["stage"], "missing", "", "", "") if r["state"] == "missing" else
+            (r["stage"], r["state"], r["params_hash"], r["package_version"], r["finished"]) for r in prov]
+    parts.append('<div id="provenance-stages">' + _html_rows(rows, ("Stage", "State", "Params hash", "wingopt",
+                                                                     "Finished"), mono=(2,)) + "</div>")
+    outs = [(a, seal, h) for r in prov if r["state"] != "missing" for a, h, seal in r["outputs"]]
+    parts.append("<h3>Artifacts</h3><p class=note>Content hashes as recorded in the lock; "
+                 "<code>wingopt lock check --against</code> compares them with another study's lockfile.</p>"
+                 '<div id="provenance-artifacts">' + _html_rows(outs, ("Artifact", "Seal", "Content hash"), mono=(2,))
+                 + "</div>")
+    for r in _provenance(rep):
+        if r["state"] != "missing":
+            parts.append(f"<details><summary>{_E(r['stage'])} parameters</summary><pre>"
+                         f"{_E(json.dumps(r['params'], indent=2, sort_keys=True))}</pre></details>")
+    parts.append("</section></main></body></html>")
+    return "".join(parts)
+
+
+# ---------------------------------------------------------------------- Markdown
+
+def _md_cell(x: str) -> str:
+    return str(x).replace("|", "\\|").replace("\n", " ")
+
+
+def _md_rows(rows, head) -> str:
+    lines = ["| " + " | ".join(_md_cell(c) for c in head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(_md_cell(c) for c in r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def to_markdown(rep: Report) -> str:
+    s = rep.study
+    out = [f"# wingopt design-study report: {s.workspace}", "",
+           f"Preset {s.preset}; wingopt {__version__}. The HTML page (`index.html`) has the figures.", ""]
+    out += [f"- **{k}:** {v}" for k, v in _headline(rep)]
+    note = _status_note(rep)
+    if note:
+        out += ["", f"> {note}"]
+    for _, title, keys in SECTIONS:
+        out += ["", f"## {title}"]
+        for k in keys:
+            if k in rep.tables:
+                t = rep.tables[k]
+                out += ["", f"### {t.title} (paper {t.source})", "", _md_rows(t.rows, [c.strip() for c in t.columns])]
+                if t.note:
+                    out += ["", t.note]
+            elif k in rep.images:
+                out += ["", f"*Figure: {rep.images[k][0].title}* (in index.html)"]
+            elif k in rep.unavailable:
+                out += ["", f"*{k}: not available; needs stage(s) {', '.join(rep.unavailable[k])}*"]
+    out += ["", "## Differences from the paper", "", _md_rows(differences(s), ("Aspect", "Paper", "This study"))]
+    settings = setting_differences(s)
+    if settings:
+        out += ["", "### Settings that differ from the paper preset", "",
+                _md_rows(settings, ("Parameter", "This study", "Paper preset"))]
+    out += ["", "## Provenance", "", "Package versions: " + ", ".join(f"{k} {v}" for k, v in _versions()), ""]
+    rows = []
+    for r in _provenance(rep):
+        if r["state"] == "missing":
+            rows.append((r["stage"], "missing", "", ""))
+        else:
+            rows.append((r["stage"], r["state"], r["params_hash"][:16],
+                         "; ".join(f"{a.split('.', 1)[1]} {h[:16]}" for a, h, _ in r["outputs"])))
+    out += [_md_rows(rows, ("Stage", "State", "Params hash", "Outputs: content hash")), ""]
+    return "\n".join(out)

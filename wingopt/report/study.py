@@ -1,0 +1,112 @@
+"""The locked study as the report sees it: lock entries, metrics and the artifacts the
+report may read, after ``lock check`` has passed.
+
+The report reads only what the lock records and what re-hashes to it. Sealed test and
+hidden labels are never read (the report needs none of them); verify's external
+results are read here, where no stage can take them as inputs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pyarrow as pa
+
+from wingopt.pipeline import Runner
+from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline import store
+from wingopt.pipeline.errors import PipelineError
+from wingopt.pipeline.seals import SEALED_LABELS
+
+
+class ReportError(PipelineError):
+    """The workspace cannot be reported (no lock, a failed lock check)."""
+
+
+@dataclass
+class Study:
+    """A checked workspace: its lock, stage states, settings and metrics.
+
+    ``table(artifact)`` and ``json(artifact)`` load a recorded artifact (``None`` when its
+    stage has not run); ``missing`` lists the stages without a usable result.
+    """
+
+    workspace: Path
+    lock: lf.Lock
+    preset: str
+    overrides: list[str]
+    lineage: dict | None
+    states: dict[str, str]
+    reasons: dict[str, str]
+    stage_order: list[str]
+    metrics: dict[str, dict]
+    _cache: dict = field(default_factory=dict, repr=False)
+
+    @staticmethod
+    def require(workspace: Path) -> None:
+        """Refuse a folder that holds no study (before anything is created in it)."""
+        if not (Path(workspace) / lf.LOCK_NAME).is_file():
+            raise ReportError(f"no study to report in {workspace}: it has no {lf.LOCK_NAME} "
+                              "(run `wingopt run all` first)")
+
+    @classmethod
+    def load(cls, workspace: Path) -> "Study":
+        workspace = Path(workspace)
+        cls.require(workspace)
+        runner = Runner(workspace)
+        problems = runner.check()
+        if problems:
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise ReportError(f"lock check failed, so no report is written: {problems[0]}{more}; "
+                              f"see `wingopt lock check --workspace {workspace}`")
+        states = runner.states()
+        return cls(workspace=workspace, lock=lf.load(workspace), preset=runner.preset_name,
+                   overrides=list(runner.overrides), lineage=runner.lineage,
+                   states={k: v.state for k, v in states.items()}, reasons={k: v.reason for k, v in states.items()},
+                   stage_order=[s.name for s in runner.definitions.stages], metrics=runner.metrics())
+
+    # ----------------------------------------------------------------- stages
+
+    def has(self, *stages: str) -> bool:
+        """Whether every named stage has a locked result (done or stale)."""
+        return all(s in self.lock.stages for s in stages)
+
+    @property
+    def missing(self) -> list[str]:
+        return [s for s in self.stage_order if s not in self.lock.stages]
+
+    @property
+    def stale(self) -> list[str]:
+        return [s for s in self.stage_order if self.states.get(s) == "stale"]
+
+    def params(self, stage: str, section: str) -> dict | None:
+        entry = self.lock.stages.get(stage)
+        return None if entry is None else entry.params.get(section)
+
+    def m(self, stage: str) -> dict:
+        """A stage's metrics ({} when it has not run)."""
+        return self.metrics.get(stage, {})
+
+    # -------------------------------------------------------------- artifacts
+
+    def _record(self, artifact: str) -> lf.Out | None:
+        hit = self.lock.outputs().get(artifact)
+        if hit is None:
+            return None
+        out = hit[1]
+        if out.seal == SEALED_LABELS:
+            raise ReportError(f"the report does not read sealed labels ({artifact})")
+        return out
+
+    def _read(self, artifact: str):
+        if artifact not in self._cache:
+            out = self._record(artifact)
+            self._cache[artifact] = None if out is None else store.read_artifact(self.workspace / out.path, out.kind)[0]
+        return self._cache[artifact]
+
+    def table(self, artifact: str) -> pa.Table | None:
+        return self._read(artifact)
+
+    def json(self, artifact: str) -> dict | None:
+        return self._read(artifact)

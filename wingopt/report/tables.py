@@ -1,0 +1,328 @@
+"""The report's tables: this study's numbers beside the paper's published ones.
+
+Each builder takes a checked :class:`~wingopt.report.study.Study` and returns a
+:class:`Table`; the registry ``TABLES`` names the stages each one needs, so an
+incomplete study renders the tables it can and lists the others as missing.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+from wingopt.report import paper
+from wingopt.report.study import Study
+
+DASH = "—"
+
+MODEL_NAMES = {"physics_ensemble": "Physics ensemble", "physics_single": "Physics single", "lightgbm": "LightGBM",
+               "compact_mlp": "Compact MLP", "ridge": "Ridge"}
+METHOD_NAMES = {"raw": "Raw ensemble", "marginal": "Marginal normalised", "global_joint": "Global joint",
+                "support_mondrian": "Support-Mondrian"}
+EXTERNAL_METHOD_NAMES = {"raw_95": "Raw ensemble 95%", "global_joint_90": "Global joint 90%",
+                         "global_joint_95": "Global joint 95%", "support_mondrian_95": "Support-Mondrian 95%"}
+PARTITION_NAMES = {"train": "Training", "validation": "Validation", "calibration": "Calibration",
+                   "id_test": "ID test", "hidden": "Hidden candidate pool", "ood": "Structured OOD"}
+SCREEN_NAMES = {"lift": "Robust lift at all speeds", "signs": "Derivative signs at all speeds",
+                "support": "Support at all speeds", "shear": "Root-shear limit at all speeds",
+                "twist": "Root-twist limit at all speeds", "all": "All hard constraints",
+                "nondominated": "Nondominated geometries", "frozen": "Frozen representatives"}
+CONSTRAINT_NAMES = {"lift": "Lift within the tolerance of W", "signs": "Cm_alpha < 0, Cl_p < 0 and Cm_q < 0",
+                    "support": "Input-state support below the frozen limit",
+                    "shear": "Root-shear coefficient below its frozen limit",
+                    "twist": "Root-twist coefficient below its frozen limit",
+                    "all": "All hard constraints simultaneously"}
+ROLE_NAMES = {"min_drag": "Minimum drag", "min_bending": "Minimum bending",
+              "min_directional": "Best directional compromise", "knee": "Balanced knee", "diverse": "Diverse Pareto"}
+NAMED_ROLES = ("min_drag", "min_bending", "min_directional", "knee")
+DECODED_NAMES = {"L": "Lift", "D": "Drag", "F_root": "Root shear", "M_bend": "Root bending", "M_twist": "Root twist"}
+
+
+@dataclass
+class Table:
+    """A rendered table: cells are already formatted strings."""
+
+    key: str
+    title: str
+    source: str  # the paper's table it mirrors
+    columns: list[str]
+    rows: list[list[str]]
+    note: str = ""
+    paper_columns: set[int] = field(default_factory=set)  # indices of columns holding the paper's values
+
+
+def num(x, fmt: str = ".4f") -> str:
+    """``x`` formatted, or a dash when it is absent or not finite."""
+    if x is None or (isinstance(x, float) and not math.isfinite(x)):
+        return DASH
+    return format(x, fmt)
+
+
+def pct(x, digits: int = 2) -> str:
+    return DASH if x is None else f"{100 * x:.{digits}f}%"
+
+
+def count(x) -> str:
+    return DASH if x is None else f"{int(x):,}"
+
+
+def _paper_cols(columns: list[str]) -> set[int]:
+    return {i for i, c in enumerate(columns) if c.startswith("paper")}
+
+
+def _table(key, title, source, columns, rows, note="") -> Table:
+    return Table(key, title, source, columns, rows, note, _paper_cols(columns))
+
+
+# ------------------------------------------------------------------ data and models
+
+def partitions(s: Study) -> Table:
+    sizes = s.m("split")["sizes"]
+    n = sum(sizes.values())
+    rows = [[PARTITION_NAMES[p], count(sizes.get(p)), pct(sizes.get(p, 0) / n), count(paper.PARTITIONS[p]),
+             pct(paper.PARTITIONS[p] / paper.N_CASES)] for p in PARTITION_NAMES]
+    rows.append(["Total", count(n), pct(1.0), count(paper.N_CASES), pct(1.0)])
+    return _table("partitions", "Frozen data partitions", "Table 3",
+                  ["Partition", "Rows", "Fraction", "paper rows", "paper fraction"], rows,
+                  "Partition sizes scale with the number of cases in the proportions of paper Table 3.")
+
+
+def benchmark(s: Study) -> Table:
+    models, nr = s.m("train")["models"], s.m("evaluate")["nrmse"]
+    selected = s.m("train").get("selected")
+    rows = []
+    for key, name in MODEL_NAMES.items():
+        m, p = models[key], paper.BENCHMARK[key]
+        here = [m["val_nrmse"], m["boundary"], m["rank"], m["score"], nr[key]["id"], nr[key]["ood"]]
+        cells = []
+        for h, q in zip(here, p):
+            cells += [num(h, ".5f"), num(q, ".5f")]
+        rows.append([name + (" (selected)" if key == selected else "")] + cells)
+    cols = ["Model"]
+    for c in ("Val.", "Boundary", "Rank", "Score", "ID", "OOD"):
+        cols += [c, f"paper {c}"]
+    return _table("benchmark", "Surrogate benchmark", "Table 5", cols, rows,
+                  "NRMSE averaged over the 16 outputs, normalised by the training sd; Boundary: near-boundary "
+                  "sign accuracy; Rank: ranking statistic; Score: validation compound (paper Eq. 19). "
+                  "ID and OOD are the sealed test partitions, read once by evaluate.")
+
+
+def coverage(s: Study) -> Table:
+    cov = s.m("evaluate")["coverage"]
+    level = s.m("evaluate").get("certificate_level", 0.95)
+    rows = []
+    for key, name in METHOD_NAMES.items():
+        c, p = cov[key], paper.COVERAGE[key]
+        rows.append([name, num(c["id"]), num(p[0]), num(c["ood"]), num(p[1]), num(c["id_width"]), num(p[2]),
+                     num(c["ood_width"]), num(p[3])])
+    return _table("coverage", f"Joint coverage and mean normalised width at {level:.0%}", "Table 6",
+                  ["Method", "ID coverage", "paper", "OOD coverage", "paper ", "ID width", "paper  ",
+                   "OOD width", "paper   "], rows,
+                  "Joint coverage of the 14 optimisation outputs; width in units of the training sd. The global "
+                  "joint interval is the optimisation certificate; support-Mondrian is a diagnosis.")
+
+
+# ------------------------------------------------------------------------ search
+
+def screening(s: Study) -> Table:
+    m = s.m("search")
+    n = m["n_geometries"]
+    counts = dict(m["counts"], nondominated=m["nondominated"])
+    if s.has("freeze"):
+        counts["frozen"] = s.m("freeze")["n_designs"]
+    rows = [[SCREEN_NAMES[k], count(counts.get(k)), pct(counts[k] / n) if k in counts else DASH,
+             count(paper.SCREENING[k]), pct(paper.SCREENING[k] / paper.N_GEOMETRIES)] for k in SCREEN_NAMES]
+    note = (f"Of {n:,} scrambled-Sobol geometries (paper: {paper.N_GEOMETRIES:,}). Counts are independent, not "
+            f"sequential. {m['untrimmable']:,} geometries cannot be trimmed within the alpha range at some speed "
+            "and fail every screen.")
+    return _table("screening", "Screening counts of the three-speed search", "Table 7",
+                  ["Screen", "Geometries", "Fraction", "paper geometries", "paper fraction"], rows, note)
+
+
+def _designs_by_role(s: Study) -> dict[str, dict]:
+    d = s.table("freeze.designs").to_pylist()
+    out = {}
+    for role in NAMED_ROLES:
+        hits = [r for r in d if role in r["roles"].split("+")]
+        if hits:
+            out[role] = hits[0]
+    return out
+
+
+def representatives(s: Study) -> Table:
+    named = _designs_by_role(s)
+    rows = []
+    for role in NAMED_ROLES:
+        p = paper.REPRESENTATIVES[role]
+        r = named.get(role)
+        here = [DASH] * 8 if r is None else [
+            str(r["candidate_id"]), num(r["c_r"], ".3f"), num(r["span"], ".3f"), num(r["taper"], ".3f"),
+            num(r["sweep"], ".3f"), num(r["J_D"], ".2f"), num(r["J_B"] / 1e3, ".2f"), num(r["J_dir"], ".3f")]
+        rows.append([ROLE_NAMES[role], "this study"] + here)
+        rows.append(["", "paper", str(p[0])] + [num(v, f) for v, f in zip(p[1:], (".3f",) * 4 + (".2f", ".2f", ".3f"))])
+    return _table("representatives", "The four named frozen representatives", "Table 8",
+                  ["Role", "Study", "ID", "c_r [m]", "2b [m]", "taper", "sweep [deg]", "J_D [N]", "J_B [kN m]",
+                   "J_dir"], rows,
+                  "Conservative objectives at the certificate level; 2b is the full span. One design may hold "
+                  "several roles.")
+
+
+def sensitivity(s: Study) -> Table:
+    sens = s.m("search")["sensitivity"]
+    rows = []
+    for key, v in sorted(sens.items(), key=lambda kv: _scenario_order(*kv)):
+        p = paper.SENSITIVITY.get(key)
+        rows.append([_scenario_name(key, v), count(v["feasible"]), count(v["nondominated"]),
+                     count(p[0]) if p else DASH, count(p[1]) if p else DASH])
+    return _table("sensitivity", "Optimisation-setting sensitivity over the same geometries", "Table F3",
+                  ["Scenario", "Hard-feasible", "Nondominated", "paper hard-feasible", "paper nondominated"], rows,
+                  "The same trim, means and spreads re-screened; a dash: the paper has no such scenario.")
+
+
+def _scenario_order(key: str, v: dict) -> tuple:
+    """Paper F3's order: mean-only, global levels, without support, lift tolerances, loads."""
+    lim = v.get("limits", {})
+    for i, prefix in enumerate(("mean_only", "global_joint_", "no_support_limit", "lift_tolerance_", "load_q")):
+        if key.startswith(prefix):
+            return (i, v.get("level") or 0.0, lim.get("lift_tolerance", 0.0), lim.get("shear", 0.0), key)
+    return (9, key)
+
+
+def _scenario_name(key: str, v: dict) -> str:
+    lim = v.get("limits", {})
+    if key == "mean_only":
+        return "Mean-only bounds"
+    if key == "no_support_limit":
+        return f"{v['level']:.0%} without support limit"
+    if key.startswith("global_joint_"):
+        return f"Global joint {v['level']:.0%}"
+    if key.startswith("lift_tolerance_"):
+        return f"Lift tolerance {lim.get('lift_tolerance', 0):.0%}"
+    if key.startswith("load_q"):
+        return f"Load limits Q{key[len('load_q'):]}"
+    return key
+
+
+# ------------------------------------------------------------------------ verify
+
+def method_order(key: str) -> tuple[int, str]:
+    """The paper's order of the frozen interval methods (Table 10)."""
+    names = list(EXTERNAL_METHOD_NAMES)
+    return (names.index(key) if key in names else len(names), key)
+
+
+def external_targets(s: Study) -> Table:
+    t = s.table("verify.targets").to_pylist()
+    rows = [[r["target"], r["unit"], num(r["mae"], ".4g"), num(r["rmse"], ".4g"), num(r["nrmse"], ".4f"),
+             num(paper.TARGETS[r["target"]][0], ".4f"), num(r["r2"], ".5f"), num(paper.TARGETS[r["target"]][1], ".5f"),
+             pct(r["coverage"])] for r in t]
+    m, p = s.m("verify"), paper.TARGETS_SUMMARY
+    note = (f"NRMSE by the sd of the new solver outputs. Mean NRMSE {m['nrmse_mean']:.4f} (paper {p['nrmse_mean']}), "
+            f"median {m['nrmse_median']:.4f} (paper {p['nrmse_median']}), minimum R² {m['r2_min']:.5f} "
+            f"(paper {p['r2_min']}). Coverage: the certificate interval, per target.")
+    return _table("external_targets", "External point accuracy on the new solver runs", "Table E1",
+                  ["Target", "Unit", "MAE", "RMSE", "NRMSE", "paper NRMSE", "R²", "paper R²", "Coverage"], rows, note)
+
+
+def dimensional(s: Study) -> Table:
+    rows = []
+    for r in s.table("verify.dimensional").to_pylist():
+        p = paper.DIMENSIONAL[r["quantity"]]
+        rows.append([f"{DECODED_NAMES[r['quantity']]} [{r['unit']}]", num(r["mae"], ".4g"), num(p[0], ".4g"),
+                     num(r["rmse"], ".4g"), num(p[1], ".4g"), pct(r["relative_mae"]), f"{p[2]:.2f}%",
+                     pct(r["coverage"]), f"{p[3]:.2f}%"])
+    return _table("dimensional", "External dimensional accuracy", "Table 9",
+                  ["Quantity", "MAE", "paper MAE", "RMSE", "paper RMSE", "Relative MAE", "paper rel. MAE",
+                   "Coverage", "paper coverage"], rows,
+                  "Relative MAE: by the mean absolute solver value. Coverage: the certificate interval decoded into "
+                  "dimensional units. The root twist is about a different axis here (see Differences), so only its "
+                  "relative figures compare.")
+
+
+def external_coverage(s: Study) -> Table:
+    rows = []
+    for r in sorted(s.table("verify.coverage").to_pylist(), key=lambda r: method_order(r["method"])):
+        p = paper.EXTERNAL_COVERAGE.get(r["method"])
+        rows.append([EXTERNAL_METHOD_NAMES.get(r["method"], r["method"]), f"{r['covered']}/{r['n']}",
+                     num(r["joint_coverage"]), f"{p}/{paper.N_RUNS}" if p is not None else DASH,
+                     num(p / paper.N_RUNS) if p is not None else DASH, pct(r["marginal_coverage"])])
+    return _table("external_coverage", "Joint coverage over the new solver runs", "Table 10",
+                  ["Method", "Covered runs", "Joint coverage", "paper covered", "paper joint", "Marginal (16 outputs)"],
+                  rows, f"Paper marginal coverage of the global 95% interval: {paper.MARGINAL_COVERAGE_95:.2%}.")
+
+
+def constraints(s: Study) -> Table:
+    tol = s.json("freeze.certificate")["limits"]["lift_tolerance"] if s.has("freeze") else None
+    rows = []
+    for r in s.table("verify.constraints").to_pylist():
+        name = CONSTRAINT_NAMES[r["constraint"]]
+        if r["constraint"] == "lift" and tol is not None:
+            name = f"Lift within ±{tol:.0%} of W"
+        p = paper.CONSTRAINTS[r["constraint"]]
+        rows.append([name, f"{r['passing']}/{r['n']}", pct(r["success"], 1), f"{p}/{paper.N_RUNS}",
+                     pct(p / paper.N_RUNS, 1)])
+    note = (f"Largest lift mismatch {s.m('verify')['lift_error_max']:.2%} of W (paper {paper.LIFT_ERROR_MAX:.2%}). "
+            "Support is the frozen input-state criterion, checked before the solver runs.")
+    return _table("constraints", "Hard-constraint success on the new solver runs", "Table 11",
+                  ["Constraint", "Passing runs", "Success", "paper passing", "paper success"], rows, note)
+
+
+def named_objectives(s: Study) -> Table:
+    obj = {r["candidate_id"]: r for r in s.table("verify.objectives").to_pylist()}
+    named = _designs_by_role(s)
+    rows = []
+    for role in NAMED_ROLES:
+        d = named.get(role)
+        r = obj.get(d["candidate_id"]) if d else None
+        pd_, pb, pj = paper.OBJECTIVES[role]
+        here = [DASH] * 4 if r is None else [
+            str(r["candidate_id"]), f"{r['J_D_realised']:.2f} / {r['J_D_bound']:.2f}",
+            f"{r['J_B_realised'] / 1e3:.2f} / {r['J_B_bound'] / 1e3:.2f}",
+            f"{r['J_dir_realised']:.3f} / {r['J_dir_bound']:.3f}"]
+        rows.append([ROLE_NAMES[role]] + here + [str(paper.REPRESENTATIVES[role][0]), f"{pd_[0]:.2f} / {pd_[1]:.2f}",
+                                                 f"{pb[0]:.2f} / {pb[1]:.2f}", f"{pj[0]:.3f} / {pj[1]:.3f}"])
+    return _table("named_objectives", "Realised objectives of the named four against their frozen bounds", "Table 12",
+                  ["Role", "ID", "Drag [N]", "Bending [kN m]", "Directional", "paper ID", "paper drag",
+                   "paper bending", "paper directional"], rows, "Each cell: realised / frozen upper bound.")
+
+
+def objective_bounds(s: Study) -> Table:
+    rows = []
+    yes = lambda b: "yes" if b else "NO"  # noqa: E731
+    for r in s.table("verify.objectives").to_pylist():
+        roles = ", ".join(ROLE_NAMES[x] for x in r["roles"].split("+"))
+        rows.append([str(r["rank"]), str(r["candidate_id"]), roles,
+                     f"{r['J_D_realised']:.2f} / {r['J_D_bound']:.2f}",
+                     f"{r['J_B_realised'] / 1e3:.3f} / {r['J_B_bound'] / 1e3:.3f}",
+                     f"{r['J_dir_realised']:.3f} / {r['J_dir_bound']:.3f}",
+                     yes(r["J_D_ok"] and r["J_B_ok"] and r["J_dir_ok"]), yes(r["hard_feasible"]),
+                     yes(r["nondominated"]), pct(r["lift_error_max"])])
+    m = s.m("verify")
+    ok = m["bounds_ok"]
+    note = (f"Bounds met: drag {ok['drag']}/{m['n_designs']}, bending {ok['bending']}/{m['n_designs']}, directional "
+            f"{ok['directional']}/{m['n_designs']} (paper {paper.BOUNDS_OK['drag']}/20 each); realised nondominated "
+            f"{m['nondominated']}/{m['n_designs']} (paper {paper.NONDOMINATED}/20).")
+    return _table("objective_bounds", "Objective bounds per frozen design", "Tables 11–12, §4.5.4",
+                  ["Rank", "ID", "Roles", "Drag [N]", "Bending [kN m]", "Directional", "Bounds met",
+                   "Hard-feasible", "Nondominated", "Worst lift error"], rows,
+                  note + " Cells: realised / frozen upper bound.")
+
+
+#: (builder, stages it needs), in the order of the paper.
+TABLES = (
+    (partitions, ("split",)),
+    (benchmark, ("train", "evaluate")),
+    (coverage, ("evaluate",)),
+    (screening, ("search",)),
+    (representatives, ("freeze",)),
+    (sensitivity, ("search",)),
+    (external_targets, ("verify",)),
+    (dimensional, ("verify",)),
+    (external_coverage, ("verify",)),
+    (constraints, ("verify",)),
+    (named_objectives, ("freeze", "verify")),
+    (objective_bounds, ("verify",)),
+)
+
+#: Table keys and titles, for tests and the page's contents, without a study.
+TABLE_KEYS = tuple(b.__name__ for b, _ in TABLES)
