@@ -75,9 +75,10 @@ def test_summary_has_every_table(reported):
 
 
 def test_same_study_gives_the_same_report(reported):
-    before = page(reported)
+    md = reported / "report" / "summary.md"
+    before, before_md = page(reported), md.read_bytes()
     assert invoke("report", "--workspace", reported).exit_code == 0
-    assert page(reported) == before
+    assert page(reported) == before and md.read_bytes() == before_md
 
 
 def _row(table: T.Table, first: str) -> list[str]:
@@ -100,9 +101,41 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
         assert _row(scr, name)[3] == f"{paper.SCREENING[key]:,}"
 
     bench = T.benchmark(s)
-    ens = _row(bench, "Physics ensemble (selected)")
-    assert ens[1] == f"{s.m('train')['models']['physics_ensemble']['val_nrmse']:.5f}" and ens[2] == "0.02181"
-    assert ens[9] == f"{s.m('evaluate')['nrmse']['physics_ensemble']['id']:.5f}" and ens[10] == "0.02234"
+    models, nr = s.m("train")["models"], s.m("evaluate")["nrmse"]
+    for key, name in T.MODEL_NAMES.items():
+        row = _row(bench, name + (" (selected)" if key == s.m("train")["selected"] else ""))
+        m = models[key]
+        assert row[1::2] == [f"{v:.5f}" for v in (m["val_nrmse"], m["boundary"], m["rank"], m["score"],
+                                                  nr[key]["id"], nr[key]["ood"])]
+    # the paper's Table 5, typed here independently of paper.py
+    assert _row(bench, "Physics ensemble (selected)")[2::2] == ["0.02181", "0.93250", "0.99976", "0.03197",
+                                                                "0.02234", "0.05951"]
+    assert _row(bench, "Ridge")[2::2] == ["0.24585", "0.80464", "0.99656", "0.27567", "0.24662", "0.35830"]
+
+    cov = T.coverage(s)
+    levels = s.m("evaluate")["coverage"]
+    for key, name in T.METHOD_NAMES.items():
+        c = levels[key]["by_level"]["95"]
+        assert _row(cov, name)[1::2] == [f"{c[k]:.4f}" for k in ("id", "ood", "id_width", "ood_width")]
+    assert _row(cov, "Global joint")[2::2] == ["0.9471", "0.7381", "0.1733", "0.2316"]
+    assert _row(cov, "Support-Mondrian")[2::2] == ["0.9497", "0.9108", "0.1763", "0.3599"]
+
+    dim = T.dimensional(s)
+    for r in s.table("verify.dimensional").to_pylist():
+        row = _row(dim, f"{T.DECODED_NAMES[r['quantity']]} [{r['unit']}]")
+        f = T.DECODED_FORMATS[r["quantity"]]
+        assert [row[1], row[3], row[5], row[7]] == [f"{r['mae']:{f}}", f"{r['rmse']:{f}}",
+                                                    f"{100 * r['relative_mae']:.2f}%", f"{100 * r['coverage']:.2f}%"]
+    assert _row(dim, "Drag [N]")[2::2] == ["0.726", "1.215", "1.33%", "96.67%"]
+    assert _row(dim, "Root bending [N m]")[2::2] == ["81.75", "113.09", "0.82%", "100.00%"]
+    assert _row(dim, "Lift [N]")[2] == "35.336"
+
+    targets = T.external_targets(s)
+    for r in s.table("verify.targets").to_pylist():
+        row = _row(targets, r["target"])
+        assert (row[4], row[6]) == (f"{r['nrmse']:.4f}", f"{r['r2']:.5f}")
+    assert _row(targets, "CD")[5::2] == ["0.0357", "0.99873"]
+    assert _row(targets, "L_beta")[5::2] == ["0.0135", "0.99982"]
 
     cov = T.external_coverage(s)
     assert [r[0] for r in cov.rows] == list(T.EXTERNAL_METHOD_NAMES.values())
@@ -115,13 +148,71 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
     assert _row(con, "All hard constraints simultaneously")[1] == f"{verify['constraints']['all']}/{n}"
 
     sens = T.sensitivity(s)
-    assert sens.rows[0][0] == "Mean-only bounds"
-    assert {r[0]: (r[1], r[2]) for r in sens.rows} == {
-        T._scenario_name(k, v): (f"{v['feasible']:,}", f"{v['nondominated']:,}")
-        for k, v in search["sensitivity"].items()}
+    # the smoke preset screens at +-15% lift (the paper: 5%), with sensitivity at 12/15/20%
+    assert [r[0] for r in sens.rows] == [
+        "Mean-only bounds", "Global joint 90%", "Global joint 95%", "95% without support limit",
+        "Lift tolerance 12%", "Lift tolerance 15%", "Lift tolerance 20%",
+        "Load limits Q90", "Load limits Q95", "Load limits Q99"]
+    by_key = {"Mean-only bounds": "mean_only", "Global joint 90%": "global_joint_90",
+              "Global joint 95%": "global_joint_95", "95% without support limit": "no_support_limit",
+              "Lift tolerance 12%": "lift_tolerance_12", "Lift tolerance 15%": "lift_tolerance_15",
+              "Lift tolerance 20%": "lift_tolerance_20", "Load limits Q90": "load_q90",
+              "Load limits Q95": "load_q95", "Load limits Q99": "load_q99"}
+    for r in sens.rows:
+        v = search["sensitivity"][by_key[r[0]]]
+        assert r[1:3] == [f"{v['feasible']:,}", f"{v['nondominated']:,}"]
     baseline = _row(sens, "Global joint 95%")
     assert baseline[1:3] == [f"{search['feasible']:,}", f"{search['nondominated']:,}"]
-    assert baseline[3:] == ["2,998", "198"]
+    # no paper row has a 15% lift tolerance, so no scenario is paired with the paper's
+    assert all(r[3:] == [T.DASH, T.DASH] for r in sens.rows)
+    assert "lift tolerance 15% (paper 5%)" in sens.note and "lift tolerance 15% (paper 5%)" in scr.note
+
+
+def test_sensitivity_pairs_the_paper_row_with_the_same_settings():
+    """At the paper's baseline settings every F3 row pairs with its own paper row."""
+    from wingopt.report.tables import _paper_scenario
+
+    class Fake:
+        def params(self, stage, section):
+            return {"method": "global_joint", "level": 0.95, "lift_tolerance": 0.05, "load_percentile": 95.0,
+                    "support_percentile": 95.0}
+
+    lim = lambda t, sup=1.9: {"lift_tolerance": t, "support": sup}  # noqa: E731
+    cases = {"mean_only": ("mean", None, lim(0.05)), "global_joint_90": ("global_joint", 0.9, lim(0.05)),
+             "global_joint_95": ("global_joint", 0.95, lim(0.05)),
+             "no_support_limit": ("global_joint", 0.95, lim(0.05, None)),
+             "lift_tolerance_3": ("global_joint", 0.95, lim(0.03)), "lift_tolerance_7": ("global_joint", 0.95, lim(0.07)),
+             "load_q90": ("global_joint", 0.95, lim(0.05)), "load_q99": ("global_joint", 0.95, lim(0.05))}
+    expected = {"mean_only": (9409, 363), "global_joint_90": (5736, 271), "global_joint_95": (2998, 198),
+                "no_support_limit": (3077, 200), "lift_tolerance_3": (40, 24), "lift_tolerance_7": (7078, 294),
+                "load_q90": (2170, 166), "load_q99": (4031, 201)}
+    for key, (method, level, limits) in cases.items():
+        assert _paper_scenario(Fake(), key, {"method": method, "level": level, "limits": limits}) == expected[key]
+    # a scenario at a tolerance the paper did not run has no paper row
+    assert _paper_scenario(Fake(), "lift_tolerance_4", {"method": "global_joint", "level": 0.95,
+                                                        "limits": lim(0.04)}) is None
+
+
+def test_figures_draw_the_study_data(reported):
+    from wingopt.report import figures as F
+
+    s = Study.load(reported)
+    with F.style():
+        hist = F.history(s)
+    epochs = s.table("train.history").column("epoch").to_pylist()
+    line = next(l for l in hist.figure.axes[0].get_lines() if l.get_label() == "physics ensemble")
+    np.testing.assert_array_equal(line.get_xdata(), epochs)
+    assert epochs[0] == 1
+    np.testing.assert_array_equal(line.get_ydata(), s.table("train.history").column("val_rmse_physics_ensemble"))
+    # the parity plot's predictions: the frozen certificate means, decoded; their error is verify's
+    truth, mu, lo, hi = F._external(s)
+    dim = {r["quantity"]: r for r in s.table("verify.dimensional").to_pylist()}
+    q, S, b = (np.asarray(truth[k]) for k in ("q", "S", "b"))
+    j_d, j_b = F.TARGET_COLUMNS.index("CD"), F.TARGET_COLUMNS.index("C_bend")
+    np.testing.assert_allclose(np.abs(mu[:, j_d] * q * S - np.asarray(truth["D"])).mean(), dim["D"]["mae"], rtol=1e-12)
+    np.testing.assert_allclose(np.abs(mu[:, j_b] * q * S * 2 * b - np.asarray(truth["M_bend"])).mean(),
+                               dim["M_bend"]["mae"], rtol=1e-12)
+    assert np.all(lo <= mu) and np.all(mu <= hi)
 
 
 def test_named_representatives_are_the_frozen_roles(reported):
@@ -133,7 +224,15 @@ def test_named_representatives_are_the_frozen_roles(reported):
         cid = int(row[2])
         assert role in designs[cid]["roles"].split("+")
         assert row[7] == f"{designs[cid]['J_D']:.2f}" and row[8] == f"{designs[cid]['J_B'] / 1e3:.2f}"
-    assert [r[2] for r in rep.rows[1::2]] == [str(paper.REPRESENTATIVES[r][0]) for r in T.NAMED_ROLES]
+    assert [r[2] for r in rep.rows[1::2]] == ["3055", "12349", "16074", "6996"]
+    assert rep.rows[1][3:] == ["0.702", "19.863", "0.400", "2.194", "29.81", "14.03", "1.561"]
+    assert rep.paper_rows == {1, 3, 5, 7}
+    named = T.named_objectives(s)
+    assert named.rows[0][5:] == ["3055", "27.15 / 29.81", "13.38 / 14.03", "1.363 / 1.561"]
+    obj = {r["candidate_id"]: r for r in s.table("verify.objectives").to_pylist()}
+    for row in named.rows:
+        r = obj[int(row[1])]
+        assert row[2] == f"{r['J_D_realised']:.2f} / {r['J_D_bound']:.2f}"
     bounds = T.objective_bounds(s)
     assert len(bounds.rows) == s.m("freeze")["n_designs"]
 
@@ -213,8 +312,9 @@ def test_planform_outline():
     y, x = planform_outline(c_r=1.0, b=10.0, taper=0.5, sweep=0.0, dihedral=0.0)
     np.testing.assert_allclose(y, [0, 10, 10, 0, 0])
     np.testing.assert_allclose(x, [0, 0.125, 0.625, 1.0, 0], atol=1e-15)
-    # 45 deg quarter-chord sweep moves the tip aft by its projected semi-span;
-    # 60 deg dihedral halves that projection
+    # 45 deg quarter-chord sweep moves the tip aft by b tan(45) = b, as in the solver's
+    # mesh (sweep measured along the dihedral line); 60 deg dihedral halves the
+    # projected span only
     y, x = planform_outline(c_r=1.0, b=10.0, taper=0.5, sweep=45.0, dihedral=60.0)
     np.testing.assert_allclose(y[1], 5.0)
-    np.testing.assert_allclose(x[1:3], [5.125, 5.625])
+    np.testing.assert_allclose(x[1:3], [10.125, 10.625])

@@ -91,7 +91,7 @@ def differences(s: Study) -> list[tuple[str, str, str]]:
         rows.append(("Search geometries", f"{paper.N_GEOMETRIES:,}", f"{search['n_geometries']:,}"))
         jd = search.get("front_ranges", {}).get("J_dir")
         if jd and max(jd) == 0:
-            rows.append(("Directional objective", "J_dir spans 0.36–1.56 over the front (Tornado signs)",
+            rows.append(("Directional objective", "J_dir of the named representatives spans 0.36–1.56 (Tornado signs)",
                          "J_dir = 0 on the whole front: every feasible point has a certified N_beta > 0 and N_r < 0, "
                          "so the front is two-dimensional and the best directional design is chosen by the tie-break "
                          "(closest to the drag–bending ideal)"))

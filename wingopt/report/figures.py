@@ -21,7 +21,7 @@ from wingopt.conventions import TARGET_COLUMNS
 from wingopt.report import paper
 from wingopt.report.study import Study
 from wingopt.report.tables import (EXTERNAL_METHOD_NAMES, METHOD_NAMES, MODEL_NAMES, NAMED_ROLES, PARTITION_NAMES,
-                                   ROLE_NAMES, SCREEN_NAMES, method_order)
+                                   ROLE_NAMES, SCREEN_NAMES, coverage_at_95, method_order)
 from wingopt.solver.camber import naca4_camber
 
 DPI = 110
@@ -35,6 +35,8 @@ COLOURS = {"raw": "#8c8c8c", "marginal": "#e1a03c", "global_joint": "#1f77b4", "
            "calibration": "#000000", "id_test": "#2ca02c", "hidden": "#9467bd", "ood": "#d62728",
            "min_drag": "#1f77b4", "min_bending": "#d62728", "min_directional": "#2ca02c", "knee": "#9467bd",
            "diverse": "#8c8c8c", "paper": "#000000"}
+SHORT_ROLES = {"min_drag": "min drag", "min_bending": "min bending", "min_directional": "best directional",
+               "knee": "knee", "diverse": "diverse"}
 MARKERS = {"min_drag": "o", "min_bending": "s", "min_directional": "^", "knee": "D"}
 
 
@@ -88,7 +90,7 @@ def history(s: Study) -> Plot:
     h = s.table("train.history").to_pydict()
     fig = _figure()
     ax = fig.add_subplot()
-    epochs = np.asarray(h["epoch"]) + 1
+    epochs = np.asarray(h["epoch"])  # numbered from one by train
     for k in sorted(c for c in h if c.startswith("val_rmse_member_")):
         ax.plot(epochs, h[k], color=COLOURS["physics_single"], lw=0.7, alpha=0.6,
                 label="ensemble members" if k.endswith("_0") else None)
@@ -102,7 +104,7 @@ def history(s: Study) -> Plot:
     ax.set(xlabel="epoch", ylabel="validation RMSE [standardised targets]", title="Validation history")
     ax.legend(ncols=2)
     return Plot("history", "Validation history",
-                "Scaled validation RMSE per epoch (epochs from one); horizontal lines: the paper's last checkpoint.",
+                "Scaled validation RMSE per epoch; horizontal lines: the paper's last checkpoint.",
                 fig)
 
 
@@ -149,8 +151,7 @@ def ood_heatmap(s: Study) -> Plot:
 
 
 def joint_coverage(s: Study) -> Plot:
-    cov = s.m("evaluate")["coverage"]
-    level = s.m("evaluate").get("certificate_level", 0.95)
+    cov, level = coverage_at_95(s)
     keys = list(METHOD_NAMES)
     x = np.arange(len(keys))
     fig = _figure()
@@ -169,7 +170,7 @@ def joint_coverage(s: Study) -> Plot:
 
 
 def coverage_width(s: Study) -> Plot:
-    cov = s.m("evaluate")["coverage"]
+    cov, level = coverage_at_95(s)
     fig = _figure()
     ax = fig.add_subplot()
     for k, name in METHOD_NAMES.items():
@@ -183,7 +184,9 @@ def coverage_width(s: Study) -> Plot:
            title="Coverage versus width (circles ID, squares OOD)")
     ax.legend(loc="lower right")
     return Plot("coverage_width", "Coverage versus width",
-                "Each method's ID and OOD joint coverage against its mean width; hollow diamonds: the paper.", fig)
+                f"Each method's ID and OOD joint coverage at {level:.0%} against its mean width; hollow diamonds: "
+                "the paper (95%).",
+                fig)
 
 
 def support_ecdf(s: Study) -> Plot:
@@ -222,7 +225,9 @@ def ood_category_coverage(s: Study) -> Plot:
     ax.set(ylim=(0, 1.22), yticks=np.linspace(0, 1, 6), ylabel="joint coverage [-]",
            title="Structured-OOD joint coverage by category")
     ax.legend(ncols=4, loc="upper center")
-    return Plot("ood_category_coverage", "OOD coverage by category", "Joint coverage of each OOD category.", fig)
+    return Plot("ood_category_coverage", "OOD coverage by category",
+                f"Joint coverage of each OOD category at the certificate level "
+                f"({s.m('evaluate').get('certificate_level', 0.95):.0%}, dashed).", fig)
 
 
 # ------------------------------------------------------------------------ search
@@ -303,7 +308,7 @@ def planform_outline(c_r: float, b: float, taper: float, sweep: float, dihedral:
     ``b cos(dihedral)``."""
     c_t = taper * c_r
     y_t = b * np.cos(np.radians(dihedral))
-    x_qt = c_r / 4 + y_t * np.tan(np.radians(sweep))
+    x_qt = c_r / 4 + b * np.tan(np.radians(sweep))  # as the solver's mesh: along the dihedral line
     le_t, te_t = x_qt - c_t / 4, x_qt + 3 * c_t / 4
     return np.array([0.0, y_t, y_t, 0.0, 0.0]), np.array([0.0, le_t, te_t, c_r, 0.0])
 
@@ -324,8 +329,8 @@ def planforms(s: Study) -> Plot:
         ax.fill(y, -x, color=colour, alpha=0.35)
         ax.plot(y, -x, color=colour, lw=1)
         ax.set(xlim=(0, half), ylim=(-deep - 0.1, 0.1), aspect="equal")
-        ax.set_title(f"{r['candidate_id']} ({_role_label(roles)}): 2b = {r['span']:.2f} m, c_r = {r['c_r']:.2f} m, "
-                     f"taper {r['taper']:.2f}, sweep {r['sweep']:.1f}°", fontsize=7, loc="left")
+        ax.set_title(f"{r['candidate_id']} ({', '.join(SHORT_ROLES[x] for x in roles)}): 2b = {r['span']:.2f} m, "
+                     f"c_r = {r['c_r']:.2f} m, taper {r['taper']:.2f}, sweep {r['sweep']:.1f}°", fontsize=7, loc="left")
         ax.tick_params(labelsize=6)
         ax.grid(False)
     fig.supxlabel("spanwise position y [m] (right half; the wing is symmetric)", fontsize=8)
@@ -384,8 +389,11 @@ def parity(s: Study) -> Plot:
     ids, V = np.asarray(truth["candidate_id"]), np.asarray(truth["V"])
     panels = (("D", "CD", q * S, "drag D [N]"), ("M_bend", "C_bend", q * S * 2 * b, "root bending M_bend [N m]"))
     fig = _figure(8.0, 3.8)
-    mid = np.median(np.unique(V))
-    named = _named(s)
+    speeds = np.unique(V)
+    mid = speeds[len(speeds) // 2]
+    named = {}
+    for role, cid in _named(s).items():
+        named.setdefault(cid, role)  # one label per design
     for i, (name, coef, f, label) in enumerate(panels):
         ax = fig.add_subplot(1, 2, i + 1)
         j = TARGET_COLUMNS.index(coef)
@@ -394,7 +402,7 @@ def parity(s: Study) -> Plot:
                     ecolor="#9ecae1", elinewidth=0.8, label="60 runs, certificate interval")
         r = [min(y.min(), p.min()), max(y.max(), p.max())]
         ax.plot(r, r, color="black", lw=0.8, label="identity")
-        for role, cid in named.items():
+        for cid, role in named.items():
             k = np.flatnonzero((ids == cid) & (V == mid))
             if k.size:
                 ax.annotate(str(cid), (y[k[0]], p[k[0]]), xytext=(4, -10), textcoords="offset points", fontsize=7,

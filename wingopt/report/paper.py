@@ -96,6 +96,20 @@ SENSITIVITY = {
     "load_q99": (4_031, 201),
 }
 
+#: App. F text: the baseline is global joint 95%, lift tolerance 5%, Q95 load limits and
+#: the calibration-p95 support limit. Each F3 row as (method, level, lift tolerance,
+#: load percentile, support limit applied), for matching a study's scenario to it.
+BASELINE = ("global_joint", 0.95, 0.05, 95.0, True)
+SENSITIVITY_SETTINGS = {
+    "mean_only": ("mean", None, 0.05, 95.0, True),
+    "global_joint_90": ("global_joint", 0.90, 0.05, 95.0, True),
+    "global_joint_95": BASELINE,
+    "no_support_limit": ("global_joint", 0.95, 0.05, 95.0, False),
+    **{f"lift_tolerance_{t}": ("global_joint", 0.95, t / 100, 95.0, True) for t in (3, 5, 7)},
+    **{f"load_q{q}": ("global_joint", 0.95, 0.05, float(q), True) for q in (90, 95, 99)},
+}
+SUPPORT_PERCENTILE = 95.0
+
 #: App. A (tab:solver_settings_appendix, tab:fixed_aircraft_appendix).
 SOLVER = "Tornado vortex-lattice method (MATLAB), derivatives through MATLAB Aero.FixedWing"
 ALTITUDE_M = 1200.0

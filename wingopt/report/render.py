@@ -22,6 +22,7 @@ from wingopt.report import figures as F
 from wingopt.report import tables as T
 from wingopt.report.differences import differences, setting_differences
 from wingopt.report.study import Study
+from wingopt.stages.freeze import method_key
 
 REPORT_DIR = "report"
 LIBRARIES = ("numpy", "scipy", "torch", "lightgbm", "pyarrow", "matplotlib", "moocore")
@@ -107,16 +108,20 @@ def _headline(rep: Report) -> list[tuple[str, str]]:
     if s.has("train"):
         items.append(("Selected surrogate", T.MODEL_NAMES.get(s.m("train")["selected"], s.m("train")["selected"])))
     if s.has("evaluate"):
-        c = s.m("evaluate")["coverage"]["global_joint"]
-        items.append(("Certificate joint coverage", f"ID {c['id']:.2%}, OOD {c['ood']:.2%}"))
+        ev = s.m("evaluate")
+        c = ev["coverage"]["global_joint"]
+        items.append((f"Certificate joint coverage ({ev.get('certificate_level', 0.95):.0%})",
+                      f"ID {c['id']:.2%}, OOD {c['ood']:.2%}"))
     if s.has("search"):
         m = s.m("search")
         items.append(("Search", f"{m['feasible']:,} hard-feasible and {m['nondominated']:,} nondominated of "
                                 f"{m['n_geometries']:,} geometries"))
-    if s.has("verify"):
+    if s.has("verify", "freeze"):
         v = s.m("verify")
+        cert = s.json("freeze.certificate")["certificate"]
+        key = method_key(cert["method"], cert["level"])
         items.append(("Verification", f"{v['n_runs']} runs: certificate joint coverage "
-                                      f"{v['joint_coverage'].get('global_joint_95', float('nan')):.2%}, hard "
+                                      f"{v['joint_coverage'].get(key, float('nan')):.2%}, hard "
                                       f"constraints {v['constraints']['all']}/{v['n_runs']}, bounds met "
                                       f"{min(v['bounds_ok'].values())}/{v['n_designs']}"))
     return items
@@ -196,8 +201,9 @@ def _cls(i: int, cell: str, paper_columns: set[int]) -> str:
 def _html_table(t: T.Table) -> str:
     head = "".join(f'<th{" class=paper" if i in t.paper_columns else ""}>{_E(c.strip())}</th>'
                    for i, c in enumerate(t.columns))
-    body = "".join("<tr>" + "".join(f"<td{_cls(i, c, t.paper_columns)}>{_E(c)}</td>" for i, c in enumerate(r))
-                   + "</tr>" for r in t.rows)
+    every = set(range(len(t.columns)))
+    body = "".join("<tr>" + "".join(f"<td{_cls(i, c, every if j in t.paper_rows else t.paper_columns)}>{_E(c)}</td>"
+                                    for i, c in enumerate(r)) + "</tr>" for j, r in enumerate(t.rows))
     note = f'<p class="note">{_E(t.note)}</p>' if t.note else ""
     return (f'<div class="table" id="table-{t.key}" data-table="{t.key}"><h3>{_E(t.title)} '
             f'<small>(paper {_E(t.source)})</small></h3><table><thead><tr>{head}</tr></thead>'

@@ -35,6 +35,8 @@ CONSTRAINT_NAMES = {"lift": "Lift within the tolerance of W", "signs": "Cm_alpha
 ROLE_NAMES = {"min_drag": "Minimum drag", "min_bending": "Minimum bending",
               "min_directional": "Best directional compromise", "knee": "Balanced knee", "diverse": "Diverse Pareto"}
 NAMED_ROLES = ("min_drag", "min_bending", "min_directional", "knee")
+#: The paper's digits in Table 9, used for both columns.
+DECODED_FORMATS = {"L": ".3f", "D": ".3f", "F_root": ".3f", "M_bend": ".2f", "M_twist": ".4f"}
 DECODED_NAMES = {"L": "Lift", "D": "Drag", "F_root": "Root shear", "M_bend": "Root bending", "M_twist": "Root twist"}
 
 
@@ -49,6 +51,7 @@ class Table:
     rows: list[list[str]]
     note: str = ""
     paper_columns: set[int] = field(default_factory=set)  # indices of columns holding the paper's values
+    paper_rows: set[int] = field(default_factory=set)  # indices of rows holding the paper's values
 
 
 def num(x, fmt: str = ".4f") -> str:
@@ -103,13 +106,21 @@ def benchmark(s: Study) -> Table:
         cols += [c, f"paper {c}"]
     return _table("benchmark", "Surrogate benchmark", "Table 5", cols, rows,
                   "NRMSE averaged over the 16 outputs, normalised by the training sd; Boundary: near-boundary "
-                  "sign accuracy; Rank: ranking statistic; Score: validation compound (paper Eq. 19). "
+                  "sign accuracy; Rank: ranking statistic; Score: validation compound (paper Eq. 14). "
                   "ID and OOD are the sealed test partitions, read once by evaluate.")
 
 
+def coverage_at_95(s: Study) -> tuple[dict[str, dict], float]:
+    """evaluate's coverage and width of each method at 95%, the paper's level (at the
+    certificate level if 95% was not calibrated), and that level."""
+    cov, ev = s.m("evaluate")["coverage"], s.m("evaluate")
+    if all("95" in v.get("by_level", {}) for v in cov.values()):
+        return {k: v["by_level"]["95"] for k, v in cov.items()}, 0.95
+    return cov, ev.get("certificate_level", 0.95)
+
+
 def coverage(s: Study) -> Table:
-    cov = s.m("evaluate")["coverage"]
-    level = s.m("evaluate").get("certificate_level", 0.95)
+    cov, level = coverage_at_95(s)
     rows = []
     for key, name in METHOD_NAMES.items():
         c, p = cov[key], paper.COVERAGE[key]
@@ -134,9 +145,25 @@ def screening(s: Study) -> Table:
              count(paper.SCREENING[k]), pct(paper.SCREENING[k] / paper.N_GEOMETRIES)] for k in SCREEN_NAMES]
     note = (f"Of {n:,} scrambled-Sobol geometries (paper: {paper.N_GEOMETRIES:,}). Counts are independent, not "
             f"sequential. {m['untrimmable']:,} geometries cannot be trimmed within the alpha range at some speed "
-            "and fail every screen.")
+            "and fail every screen." + _settings_note(s))
     return _table("screening", "Screening counts of the three-speed search", "Table 7",
                   ["Screen", "Geometries", "Fraction", "paper geometries", "paper fraction"], rows, note)
+
+
+def _search_settings(s: Study) -> tuple:
+    p = s.params("search", "search") or {}
+    return (p.get("method"), p.get("level"), p.get("lift_tolerance"), p.get("load_percentile"), True)
+
+
+def _settings_note(s: Study) -> str:
+    """Where the study's screening settings differ from the paper's baseline."""
+    p = s.params("search", "search") or {}
+    here = {"lift tolerance": (p.get("lift_tolerance"), paper.BASELINE[2], "{:.0%}"),
+            "load percentile": (p.get("load_percentile"), paper.BASELINE[3], "Q{:g}"),
+            "support percentile": (p.get("support_percentile"), paper.SUPPORT_PERCENTILE, "p{:g}"),
+            "certificate level": (p.get("level"), paper.BASELINE[1], "{:.0%}")}
+    diff = [f"{k} {f.format(a)} (paper {f.format(b)})" for k, (a, b, f) in here.items() if a is not None and a != b]
+    return (" This study screens with " + ", ".join(diff) + ".") if diff else ""
 
 
 def _designs_by_role(s: Study) -> dict[str, dict]:
@@ -160,23 +187,41 @@ def representatives(s: Study) -> Table:
             num(r["sweep"], ".3f"), num(r["J_D"], ".2f"), num(r["J_B"] / 1e3, ".2f"), num(r["J_dir"], ".3f")]
         rows.append([ROLE_NAMES[role], "this study"] + here)
         rows.append(["", "paper", str(p[0])] + [num(v, f) for v, f in zip(p[1:], (".3f",) * 4 + (".2f", ".2f", ".3f"))])
-    return _table("representatives", "The four named frozen representatives", "Table 8",
-                  ["Role", "Study", "ID", "c_r [m]", "2b [m]", "taper", "sweep [deg]", "J_D [N]", "J_B [kN m]",
-                   "J_dir"], rows,
-                  "Conservative objectives at the certificate level; 2b is the full span. One design may hold "
-                  "several roles.")
+    t = _table("representatives", "The four named frozen representatives", "Table 8",
+               ["Role", "Study", "ID", "c_r [m]", "2b [m]", "taper", "sweep [deg]", "J_D [N]", "J_B [kN m]",
+                "J_dir"], rows,
+               "Conservative objectives at the certificate level; 2b is the full span. One design may hold "
+               "several roles.")
+    t.paper_rows = set(range(1, len(rows), 2))
+    return t
 
 
 def sensitivity(s: Study) -> Table:
     sens = s.m("search")["sensitivity"]
     rows = []
     for key, v in sorted(sens.items(), key=lambda kv: _scenario_order(*kv)):
-        p = paper.SENSITIVITY.get(key)
+        p = _paper_scenario(s, key, v)
         rows.append([_scenario_name(key, v), count(v["feasible"]), count(v["nondominated"]),
                      count(p[0]) if p else DASH, count(p[1]) if p else DASH])
     return _table("sensitivity", "Optimisation-setting sensitivity over the same geometries", "Table F3",
                   ["Scenario", "Hard-feasible", "Nondominated", "paper hard-feasible", "paper nondominated"], rows,
-                  "The same trim, means and spreads re-screened; a dash: the paper has no such scenario.")
+                  "The same trim, means and spreads re-screened. The paper's row is shown where its settings "
+                  "(interval, lift tolerance, load percentile, support limit) are the scenario's; a dash: the paper "
+                  "has no such scenario." + _settings_note(s))
+
+
+def _paper_scenario(s: Study, key: str, v: dict) -> tuple[int, int] | None:
+    """The paper's (feasible, nondominated) of the F3 row with this scenario's settings."""
+    p = s.params("search", "search") or {}
+    if p.get("support_percentile") != paper.SUPPORT_PERCENTILE:
+        return None
+    load = float(key[len("load_q"):]) if key.startswith("load_q") else p.get("load_percentile")
+    mine = (v["method"], v["level"], v["limits"]["lift_tolerance"], load, v["limits"]["support"] is not None)
+    same = lambda a, b: a == b or (isinstance(a, float) and isinstance(b, float) and abs(a - b) < 1e-9)  # noqa: E731
+    hits = [k for k, theirs in paper.SENSITIVITY_SETTINGS.items() if all(same(a, b) for a, b in zip(mine, theirs))]
+    if not hits:
+        return None
+    return paper.SENSITIVITY[key if key in hits else hits[0]]
 
 
 def _scenario_order(key: str, v: dict) -> tuple:
@@ -228,8 +273,9 @@ def dimensional(s: Study) -> Table:
     rows = []
     for r in s.table("verify.dimensional").to_pylist():
         p = paper.DIMENSIONAL[r["quantity"]]
-        rows.append([f"{DECODED_NAMES[r['quantity']]} [{r['unit']}]", num(r["mae"], ".4g"), num(p[0], ".4g"),
-                     num(r["rmse"], ".4g"), num(p[1], ".4g"), pct(r["relative_mae"]), f"{p[2]:.2f}%",
+        f = DECODED_FORMATS[r["quantity"]]
+        rows.append([f"{DECODED_NAMES[r['quantity']]} [{r['unit']}]", num(r["mae"], f), num(p[0], f),
+                     num(r["rmse"], f), num(p[1], f), pct(r["relative_mae"]), f"{p[2]:.2f}%",
                      pct(r["coverage"]), f"{p[3]:.2f}%"])
     return _table("dimensional", "External dimensional accuracy", "Table 9",
                   ["Quantity", "MAE", "paper MAE", "RMSE", "paper RMSE", "Relative MAE", "paper rel. MAE",
@@ -300,8 +346,8 @@ def objective_bounds(s: Study) -> Table:
     m = s.m("verify")
     ok = m["bounds_ok"]
     note = (f"Bounds met: drag {ok['drag']}/{m['n_designs']}, bending {ok['bending']}/{m['n_designs']}, directional "
-            f"{ok['directional']}/{m['n_designs']} (paper {paper.BOUNDS_OK['drag']}/20 each); realised nondominated "
-            f"{m['nondominated']}/{m['n_designs']} (paper {paper.NONDOMINATED}/20).")
+            f"{ok['directional']}/{m['n_designs']} (paper {paper.BOUNDS_OK['drag']}/{paper.N_DESIGNS} each); realised "
+            f"nondominated {m['nondominated']}/{m['n_designs']} (paper {paper.NONDOMINATED}/{paper.N_DESIGNS}).")
     return _table("objective_bounds", "Objective bounds per frozen design", "Tables 11–12, §4.5.4",
                   ["Rank", "ID", "Roles", "Drag [N]", "Bending [kN m]", "Directional", "Bounds met",
                    "Hard-feasible", "Nondominated", "Worst lift error"], rows,
