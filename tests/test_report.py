@@ -318,3 +318,17 @@ def test_planform_outline():
     y, x = planform_outline(c_r=1.0, b=10.0, taper=0.5, sweep=45.0, dihedral=60.0)
     np.testing.assert_allclose(y[1], 5.0)
     np.testing.assert_allclose(x[1:3], [10.125, 10.625])
+
+
+def test_stale_stages_are_shown_and_named(copy):
+    """A changed setting makes freeze stale: the report still shows its locked results
+    and says so."""
+    study = json.loads((copy / "study.json").read_text())
+    study["overrides"] = ["freeze.designs=5"]
+    (copy / "study.json").write_text(json.dumps(study))
+    res = invoke("report", "--workspace", copy)
+    assert res.exit_code == 0, res.output
+    html = page(copy)
+    note = re.search(r'<div class="warn" id="incomplete">([^<]*)</div>', html).group(1)
+    assert "Stale stage(s) freeze" in note and "not run" not in note
+    assert 'data-table="representatives"' in html and "data-missing" not in html
