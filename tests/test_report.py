@@ -332,3 +332,11 @@ def test_stale_stages_are_shown_and_named(copy):
     note = re.search(r'<div class="warn" id="incomplete">([^<]*)</div>', html).group(1)
     assert "Stale stage(s) freeze" in note and "not run" not in note
     assert 'data-table="representatives"' in html and "data-missing" not in html
+
+
+def test_an_item_its_artifacts_cannot_build_is_listed_not_raised(reported):
+    s = Study.load(reported)
+    del s.metrics["search"]["counts"]  # as if written by a wingopt without that metric
+    rep = build(s)
+    assert rep.unavailable["screening"].startswith("cannot be built from this study's artifacts (KeyError")
+    assert "screening" not in rep.tables and "sensitivity" in rep.tables

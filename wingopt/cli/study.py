@@ -224,5 +224,9 @@ def report_cmd(workspace: Path = WORKSPACE):
     if missing:
         err.print(f"[yellow]incomplete study:[/] stage(s) {', '.join(missing)} have not run; "
                   f"{len(rep.unavailable)} table(s)/figure(s) are listed as missing", highlight=False, soft_wrap=True)
+    broken = [k for k, why in rep.unavailable.items() if not why.startswith("needs stage")]
+    if broken:
+        err.print(f"[yellow]warning:[/] {len(broken)} item(s) could not be built, e.g. {broken[0]}: "
+                  f"{escape(rep.unavailable[broken[0]])}", highlight=False, soft_wrap=True)
     out.print(f"report: {page} ({len(rep.tables)} tables, {rep.figure_count} figures) and {summary}",
               highlight=False, soft_wrap=True)

@@ -21,8 +21,9 @@ from wingopt.conventions import TARGET_COLUMNS
 from wingopt.report import paper
 from wingopt.report.study import Study
 from wingopt.report.tables import (EXTERNAL_METHOD_NAMES, METHOD_NAMES, MODEL_NAMES, NAMED_ROLES, PARTITION_NAMES,
-                                   ROLE_NAMES, SCREEN_NAMES, coverage_at_95, method_order)
+                                   ROLE_NAMES, SCREEN_NAMES, coverage_at_95, designs_by_role, method_order)
 from wingopt.solver.camber import naca4_camber
+from wingopt.stages.verify import DECODED, decoding_factors
 
 DPI = 110
 STYLE = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8, "axes.grid": True,
@@ -72,12 +73,7 @@ def _roles(s: Study) -> dict[int, list[str]]:
 
 
 def _named(s: Study) -> dict[str, int]:
-    out = {}
-    for cid, roles in _roles(s).items():
-        for r in roles:
-            if r in NAMED_ROLES and r not in out:
-                out[r] = cid
-    return out
+    return {role: int(d["candidate_id"]) for role, d in designs_by_role(s).items()}
 
 
 def _role_label(roles: list[str]) -> str:
@@ -385,9 +381,10 @@ def _external(s: Study):
 
 def parity(s: Study) -> Plot:
     truth, mu, lo, hi = _external(s)
-    q, S, b = (np.asarray(truth[k]) for k in ("q", "S", "b"))
+    factor = decoding_factors(*(np.asarray(truth[k]) for k in ("q", "S", "b", "mac")))
     ids, V = np.asarray(truth["candidate_id"]), np.asarray(truth["V"])
-    panels = (("D", "CD", q * S, "drag D [N]"), ("M_bend", "C_bend", q * S * 2 * b, "root bending M_bend [N m]"))
+    units = {"D": "drag D [N]", "M_bend": "root bending M_bend [N m]"}
+    panels = [(name, coef, factor[f], units[name]) for name, coef, f in DECODED if name in units]
     fig = _figure(8.0, 3.8)
     speeds = np.unique(V)
     mid = speeds[len(speeds) // 2]

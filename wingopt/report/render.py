@@ -50,33 +50,41 @@ class Report:
     study: Study
     tables: dict[str, T.Table] = field(default_factory=dict)
     images: dict[str, tuple[F.Plot, bytes]] = field(default_factory=dict)
-    unavailable: dict[str, list[str]] = field(default_factory=dict)  # item -> stages it still needs
+    unavailable: dict[str, str] = field(default_factory=dict)  # item -> why it is not shown
 
     @property
     def figure_count(self) -> int:
         return len(self.images)
 
 
+def _attempt(rep: Report, key: str, needs: tuple[str, ...], make):
+    """``make()``, or None with the reason recorded: a stage has not run, or its locked
+    artifacts lack what the item needs (e.g. written by another wingopt version)."""
+    lacking = [n for n in needs if not rep.study.has(n)]
+    if lacking:
+        rep.unavailable[key] = "needs stage(s) " + ", ".join(lacking)
+        return None
+    try:
+        return make()
+    except (KeyError, IndexError, TypeError, ValueError, AttributeError) as exc:
+        rep.unavailable[key] = f"cannot be built from this study's artifacts ({type(exc).__name__}: {exc})"
+        return None
+
+
 def build(study: Study) -> Report:
     """Every table and figure the study's locked stages allow."""
     rep = Report(study)
     for builder, needs in T.TABLES:
-        key = builder.__name__
-        lacking = [n for n in needs if not study.has(n)]
-        if lacking:
-            rep.unavailable[key] = lacking
-        else:
-            rep.tables[key] = builder(study)
+        table = _attempt(rep, builder.__name__, needs, lambda: builder(study))
+        if table is not None:
+            rep.tables[builder.__name__] = table
     with F.style():
         for builder, needs in F.FIGURES:
             key = _FIG_ALIAS.get(builder.__name__, builder.__name__)
-            lacking = [n for n in needs if not study.has(n)]
-            if lacking:
-                rep.unavailable[key] = lacking
-                continue
-            plot = builder(study)
-            rep.images[key] = (plot, F.png(plot))
-            plot.figure.clear()
+            plot = _attempt(rep, key, needs, lambda: builder(study))
+            if plot is not None:
+                rep.images[key] = (plot, F.png(plot))
+                plot.figure.clear()
     return rep
 
 
@@ -217,8 +225,8 @@ def _html_figure(key: str, plot: F.Plot, data: bytes) -> str:
             "</figure>")
 
 
-def _html_missing(key: str, needs: list[str]) -> str:
-    return f'<div class="missing" data-missing="{key}">{_E(key)}: not available; needs stage(s) {_E(", ".join(needs))}</div>'
+def _html_missing(key: str, why: str) -> str:
+    return f'<div class="missing" data-missing="{key}">{_E(key)}: not available; {_E(why)}</div>'
 
 
 def _html_rows(rows, head, mono: tuple[int, ...] = ()) -> str:
@@ -317,7 +325,7 @@ def to_markdown(rep: Report) -> str:
             elif k in rep.images:
                 out += ["", f"*Figure: {rep.images[k][0].title}* (in index.html)"]
             elif k in rep.unavailable:
-                out += ["", f"*{k}: not available; needs stage(s) {', '.join(rep.unavailable[k])}*"]
+                out += ["", f"*{k}: not available; {rep.unavailable[k]}*"]
     out += ["", "## Differences from the paper", "", _md_rows(differences(s), ("Aspect", "Paper", "This study"))]
     settings = setting_differences(s)
     if settings:

@@ -166,7 +166,8 @@ def _settings_note(s: Study) -> str:
     return (" This study screens with " + ", ".join(diff) + ".") if diff else ""
 
 
-def _designs_by_role(s: Study) -> dict[str, dict]:
+def designs_by_role(s: Study) -> dict[str, dict]:
+    """The frozen design holding each named role (the first, in freeze's rank order)."""
     d = s.table("freeze.designs").to_pylist()
     out = {}
     for role in NAMED_ROLES:
@@ -177,7 +178,7 @@ def _designs_by_role(s: Study) -> dict[str, dict]:
 
 
 def representatives(s: Study) -> Table:
-    named = _designs_by_role(s)
+    named = designs_by_role(s)
     rows = []
     for role in NAMED_ROLES:
         p = paper.REPRESENTATIVES[role]
@@ -315,7 +316,7 @@ def constraints(s: Study) -> Table:
 
 def named_objectives(s: Study) -> Table:
     obj = {r["candidate_id"]: r for r in s.table("verify.objectives").to_pylist()}
-    named = _designs_by_role(s)
+    named = designs_by_role(s)
     rows = []
     for role in NAMED_ROLES:
         d = named.get(role)

@@ -43,6 +43,11 @@ CONSTRAINTS = ("lift", "signs", "support", "shear", "twist", "all")
 INPUT_RTOL = 1e-9
 
 
+def decoding_factors(q, S, b, mac) -> dict[str, np.ndarray]:
+    """The dimensional factors of ``DECODED``: qS [N], qS 2b [N m] and qS mac [N m]."""
+    return {"qS": q * S, "qSB": q * S * 2 * b, "qSc": q * S * mac}
+
+
 def error_table(y, mu) -> dict[str, np.ndarray]:
     """MAE, RMSE, NRMSE (by the sd of ``y``, ddof 0) and R2 per column of ``y[n, p]``."""
     e = mu - y
@@ -97,8 +102,7 @@ def run(inputs, params, ctx):
                         **err, "coverage": covered_c.mean(axis=0)})
 
     # paper Table 9: decoded dimensional accuracy and certificate coverage
-    x = {c: points.column(c).to_numpy() for c in ("q", "S", "b", "mac")}
-    factor = {"qS": x["q"] * x["S"], "qSB": x["q"] * x["S"] * 2 * x["b"], "qSc": x["q"] * x["S"] * x["mac"]}
+    factor = decoding_factors(*(points.column(c).to_numpy() for c in ("q", "S", "b", "mac")))
     dim = {k: [] for k in ("quantity", "unit", "mae", "rmse", "relative_mae", "coverage")}
     for name, coef, f in DECODED:
         j = TARGET_COLUMNS.index(coef)
