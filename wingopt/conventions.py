@@ -104,6 +104,26 @@ def dynamic_pressure(V, rho: float = RHO_1200M):
     """``q = rho V^2 / 2`` [Pa] for speed ``V`` [m/s]."""
     return 0.5 * rho * np.asarray(V, dtype=float) ** 2
 
+
+#: Decoded quantities of paper Table 9 (Eq. C5): (solver output, coefficient, dimensional factor).
+DECODED = (("L", "CL", "qS"), ("D", "CD", "qS"), ("F_root", "C_shear", "qS"), ("M_bend", "C_bend", "qSB"),
+           ("M_twist", "C_twist", "qSc"))
+
+
+def decoding_factors(q, S, b, mac) -> dict:
+    """The dimensional factors of ``DECODED``: ``qS`` [N], ``qSB = qS 2b`` and ``qSc = qS mac`` [N m]."""
+    return {"qS": q * S, "qSB": q * S * 2 * b, "qSc": q * S * mac}
+
+
+def level_key(level: float) -> str:
+    """``0.95 -> "95"``: the percent text used in metrics keys."""
+    return f"{round(100 * float(level), 6):g}"
+
+
+def method_key(method: str, level: float) -> str:
+    """``("global_joint", 0.95) -> "global_joint_95"``: an interval method's key in metrics."""
+    return f"{method}_{level_key(level)}"
+
 #: The 12 full features (paper Eq. 11) and the 6 similarity features of the aero head (Eq. 12).
 FEATURE_COLUMNS: tuple[str, ...] = INPUT_COLUMNS + DERIVED_COLUMNS
 SIMILARITY_COLUMNS: tuple[str, ...] = ("AR", "taper", "sweep", "twist", "dihedral", "alpha")

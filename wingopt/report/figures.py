@@ -17,13 +17,13 @@ from matplotlib.colors import LogNorm
 from matplotlib.ticker import FuncFormatter, LogLocator
 from matplotlib.figure import Figure
 
-from wingopt.conventions import TARGET_COLUMNS
+from wingopt.conventions import DECODED, TARGET_COLUMNS, decoding_factors
 from wingopt.report import paper
 from wingopt.report.study import Study
 from wingopt.report.tables import (EXTERNAL_METHOD_NAMES, METHOD_NAMES, MODEL_NAMES, NAMED_ROLES, PARTITION_NAMES,
                                    ROLE_NAMES, SCREEN_NAMES, coverage_at_95, designs_by_role, method_order)
 from wingopt.solver.camber import naca4_camber
-from wingopt.stages.verify import DECODED, decoding_factors
+
 
 DPI = 110
 STYLE = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.fontsize": 8, "axes.grid": True,

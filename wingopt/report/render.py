@@ -16,13 +16,13 @@ from importlib import metadata
 from pathlib import Path
 
 from wingopt import __version__
+from wingopt.conventions import method_key
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline.store import write_text_atomic
 from wingopt.report import figures as F
 from wingopt.report import tables as T
 from wingopt.report.differences import differences, setting_differences
 from wingopt.report.study import Study
-from wingopt.stages.freeze import method_key
 
 REPORT_DIR = "report"
 LIBRARIES = ("numpy", "scipy", "torch", "lightgbm", "pyarrow", "matplotlib", "moocore")

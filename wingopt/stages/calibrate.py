@@ -18,9 +18,9 @@ import pyarrow as pa
 
 from wingopt.calibration.conformal import METHODS, OPT_TARGETS, ConformalIntervals
 from wingopt.calibration.support import SupportScore, support_bin
-from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
+from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS, level_key
 from wingopt.pipeline.errors import PipelineError
-from wingopt.stages.partitions import ENSEMBLE, PARTITIONS, StoredPredictions, labels, level_key
+from wingopt.stages.partitions import ENSEMBLE, PARTITIONS, StoredPredictions, labels
 from wingopt.surrogate.bundle import Bundle, features_matrix
 
 N_BETA, N_R = TARGET_COLUMNS.index("N_beta"), TARGET_COLUMNS.index("N_r")

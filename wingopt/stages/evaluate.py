@@ -23,10 +23,10 @@ import pyarrow as pa
 
 from wingopt.calibration.conformal import METHODS, ConformalIntervals
 from wingopt.calibration.evaluation import interval_quality, point_quality
-from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
+from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS, level_key
 from wingopt.pipeline.errors import PipelineError
 from wingopt.stages.calibrate import quantile_metrics, threshold_metrics
-from wingopt.stages.partitions import StoredPredictions, group_rows, labels, level_key
+from wingopt.stages.partitions import StoredPredictions, group_rows, labels
 from wingopt.stages.split import OOD_CATEGORIES
 from wingopt.surrogate.bundle import MODELS, Bundle
 

@@ -22,7 +22,8 @@ from wingopt.pipeline.errors import PipelineError
 from wingopt.search.mission import GEOMETRY_COLUMNS, features
 from wingopt.search.pareto import normalise, representatives
 from wingopt.search.robust import OBJECTIVES, objectives
-from wingopt.stages.partitions import group_rows, level_key
+from wingopt.conventions import level_key, method_key
+from wingopt.stages.partitions import group_rows
 from wingopt.stages.search import CANDIDATE
 
 _OBJ_TOLERANCE = 1e-9
@@ -32,10 +33,6 @@ def interval_methods(ci: ConformalIntervals, level: float) -> list[tuple[str, fl
     """The (method, level) pairs frozen for verification (paper Table 10): the raw spread
     and support-Mondrian at the certificate level, global joint at every level."""
     return [("raw", level), *(("global_joint", v) for v in ci.levels), ("support_mondrian", level)]
-
-
-def method_key(method: str, level: float) -> str:
-    return f"{method}_{level_key(level)}"
 
 
 def _column(table: pa.Table, name: str, what: str) -> np.ndarray:

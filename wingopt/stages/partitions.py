@@ -79,6 +79,3 @@ class StoredPredictions:
             raise PipelineError(f"train.ensemble_sigma holds no rows of partition {part}") from None
 
 
-def level_key(level: float) -> str:
-    """``0.95 -> "95"``: the percent text used in metrics keys."""
-    return f"{round(100 * float(level), 6):g}"

@@ -23,13 +23,12 @@ import pyarrow as pa
 
 from wingopt.calibration.conformal import ConformalIntervals
 from wingopt.calibration.support import SupportScore
-from wingopt.conventions import AERO_TARGETS, TARGET_COLUMNS
+from wingopt.conventions import AERO_TARGETS, TARGET_COLUMNS, level_key
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.mission import GEOMETRY_COLUMNS, Mission, features, sobol_geometries
 from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SCREENS, Limits, lift_error, objectives, screens
 from wingopt.search.trim import bisect_trim
-from wingopt.stages.partitions import level_key
 from wingopt.surrogate.bundle import Bundle, features_matrix, targets_matrix
 
 _CL = AERO_TARGETS.index("CL")

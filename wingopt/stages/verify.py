@@ -25,27 +25,19 @@ import pyarrow as pa
 
 from wingopt.calibration.conformal import OPT_INDEX
 from wingopt.calibration.evaluation import covered
-from wingopt.conventions import DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLUMNS, OUTPUT_UNITS, TARGET_COLUMNS
+from wingopt.conventions import (DECODED, DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLUMNS, OUTPUT_UNITS,
+                                 TARGET_COLUMNS, decoding_factors, method_key)
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SIGN_TARGETS, Limits, lift_error, point_screens, realised_objectives
-from wingopt.stages.freeze import method_key
 from wingopt.stages.generate import solve_inputs
 from wingopt.stages.partitions import group_rows
 from wingopt.stages.search import CANDIDATE
 from wingopt.surrogate.selection import nrmse, r2
 
-#: Decoded quantities of paper Table 9: (solver output, coefficient, dimensional factor).
-DECODED = (("L", "CL", "qS"), ("D", "CD", "qS"), ("F_root", "C_shear", "qS"), ("M_bend", "C_bend", "qSB"),
-           ("M_twist", "C_twist", "qSc"))
 CONSTRAINTS = ("lift", "signs", "support", "shear", "twist", "all")
 #: Largest relative difference allowed between the frozen and the solver's S, AR, mac, q.
 INPUT_RTOL = 1e-9
-
-
-def decoding_factors(q, S, b, mac) -> dict[str, np.ndarray]:
-    """The dimensional factors of ``DECODED``: qS [N], qS 2b [N m] and qS mac [N m]."""
-    return {"qS": q * S, "qSB": q * S * 2 * b, "qSc": q * S * mac}
 
 
 def error_table(y, mu) -> dict[str, np.ndarray]:
