@@ -1,4 +1,4 @@
-"""Slow tier (`make test-slow`): the quick preset's acceptance (issues 5 and 6).
+"""Slow tier (`make test-slow`): the quick preset's acceptance (issues 5, 6 and 7).
 
 Runs the whole default study (about 2–3 minutes on 2 cores) and checks what the closing
 note reports: the global joint 95% interval covers the ID test within 1.5 points of 95%,
@@ -44,3 +44,11 @@ def test_quick_preset_calibration_acceptance(tmp_path):
     mine = json.loads((ws / "wingopt.lock").read_text())
     pick = lambda lk: {o["artifact"]: o["content_hash"] for o in lk["stages"]["generate"]["outs"]}  # noqa: E731
     assert pick(mine)["generate.inputs"] == pick(ref)["generate.inputs"]
+    # issue 7 on the same study: every table and figure, and every F3 row paired with the paper's
+    from wingopt.report import Study, build
+
+    rep = build(Study.load(ws))
+    assert rep.unavailable == {} and len(rep.tables) == 12 and rep.figure_count == 18
+    assert all("—" not in r[3:] for r in rep.tables["sensitivity"].rows)
+    res = invoke("report", "--workspace", ws)
+    assert res.exit_code == 0 and (ws / "report" / "index.html").stat().st_size > 500_000
