@@ -22,9 +22,8 @@ from wingopt.report import paper
 from wingopt.report import tables as T
 from wingopt.report.differences import differences, setting_differences
 from wingopt.report.figures import FIGURE_KEYS, planform_outline
-from wingopt.report.render import _FIG_ALIAS
 
-FIGURES_ON_PAGE = tuple(_FIG_ALIAS.get(k, k) for k in FIGURE_KEYS)
+FIGURES_ON_PAGE = FIGURE_KEYS
 IMG = re.compile(r'data-figure="([a-z0-9_]+)"><img alt="[^"]*" src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
 

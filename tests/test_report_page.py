@@ -15,7 +15,6 @@ from PIL import Image
 
 from conftest import invoke
 from wingopt.report.figures import FIGURE_KEYS
-from wingopt.report.render import _FIG_ALIAS
 from wingopt.report.tables import TABLE_KEYS
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
@@ -69,7 +68,7 @@ def test_report_page_renders_in_chromium(smoke, tmp_path):
 
     assert problems == []
     assert [u for u in requests if not u.startswith(("file:", "data:"))] == []
-    assert sorted(i["key"] for i in images) == sorted(_FIG_ALIAS.get(k, k) for k in FIGURE_KEYS)
+    assert sorted(i["key"] for i in images) == sorted(FIGURE_KEYS)
     assert all(decoded) and len(decoded) == len(images)
     for i in images:
         assert i["complete"] and i["w"] > 0 and i["h"] > 0 and i["shown"] > 0, i

@@ -54,16 +54,13 @@ def setting_differences(s: Study) -> list[tuple[str, str, str]]:
     """(parameter, this study, paper preset) for every hashed parameter that differs."""
     ref = load_preset("paper")
     here: dict[str, object] = {}
+    theirs: dict[str, object] = {}
     for entry in s.lock.stages.values():
         for section, values in entry.params.items():
             here.update(_flatten(values, section + "."))
-    rows = []
-    for key in sorted(here):
-        section, _, name = key.partition(".")
-        theirs = _flatten(ref.section(section), section + ".").get(key)
-        if theirs != here[key] and key != "study.seed":  # a seed is the study's own, not a size
-            rows.append((key, str(here[key]), str(theirs)))
-    return rows
+            theirs.update(_flatten(ref.section(section), section + "."))
+    # a seed is the study's own, not a size
+    return [(k, str(here[k]), str(theirs.get(k))) for k in sorted(here) if theirs.get(k) != here[k] and k != "study.seed"]
 
 
 def differences(s: Study) -> list[tuple[str, str, str]]:

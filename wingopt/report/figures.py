@@ -21,7 +21,8 @@ from wingopt.conventions import DECODED, TARGET_COLUMNS, decoding_factors
 from wingopt.report import paper
 from wingopt.report.study import Study
 from wingopt.report.tables import (EXTERNAL_METHOD_NAMES, METHOD_NAMES, MODEL_NAMES, NAMED_ROLES, PARTITION_NAMES,
-                                   ROLE_NAMES, SCREEN_NAMES, coverage_at_95, designs_by_role, method_order)
+                                   ROLE_NAMES, SCREEN_NAMES, coverage_at_95, designs_by_role, method_order,
+                                   screening_counts)
 from wingopt.solver.camber import naca4_camber
 
 
@@ -104,7 +105,7 @@ def history(s: Study) -> Plot:
                 fig)
 
 
-def benchmark(s: Study) -> Plot:
+def benchmark_bars(s: Study) -> Plot:
     nr = s.m("evaluate")["nrmse"]
     keys = list(MODEL_NAMES)
     y = np.arange(len(keys))
@@ -121,7 +122,7 @@ def benchmark(s: Study) -> Plot:
     _log_labels(ax.xaxis)
     ax.set(xlabel="mean NRMSE over 16 outputs [-] (log scale)", title="Surrogate benchmark, ID (solid) and OOD (pale)")
     ax.legend(loc="upper right", bbox_to_anchor=(1.0, 0.8))
-    return Plot("benchmark", "Model benchmark",
+    return Plot("benchmark_bars", "Model benchmark",
                 "Mean NRMSE on the sealed ID and structured-OOD tests; black ticks: the paper's values.", fig)
 
 
@@ -228,11 +229,9 @@ def ood_category_coverage(s: Study) -> Plot:
 
 # ------------------------------------------------------------------------ search
 
-def screening(s: Study) -> Plot:
+def screening_bars(s: Study) -> Plot:
     m = s.m("search")
-    counts = dict(m["counts"], nondominated=m["nondominated"])
-    if s.has("freeze"):
-        counts["frozen"] = s.m("freeze")["n_designs"]
+    counts = screening_counts(s)
     keys = [k for k in SCREEN_NAMES if k in counts]
     y = np.arange(len(keys))
     fig = _figure(6.4, 3.6)
@@ -246,11 +245,12 @@ def screening(s: Study) -> Plot:
     ax.invert_yaxis()
     ax.set(xlim=(0, 1.1), xlabel=f"fraction of the {m['n_geometries']:,} geometries [-]", title="Screening counts")
     ax.legend(loc="lower right")
-    return Plot("screening", "Screening counts", "Geometries passing each screen at every speed (independent counts).",
+    return Plot("screening_bars", "Screening counts", "Geometries passing each screen at every speed (independent counts).",
                 fig)
 
 
-def _pareto(s: Study, y_key: str, c_key: str):
+def _pareto(s: Study, y_key: str, c_key: str, key: str, name: str, title: str, caption: str) -> Plot:
+    """Conservative drag against ``y_key``, coloured by ``c_key``: feasible, front, frozen."""
     c = s.table("search.candidates").to_pydict()
     J = {k: np.asarray(c[k], dtype=float) for k in ("J_D", "J_B", "J_dir")}
     scale = {"J_D": 1.0, "J_B": 1e-3, "J_dir": 1.0}
@@ -268,25 +268,21 @@ def _pareto(s: Study, y_key: str, c_key: str):
     ax.scatter(J["J_D"][frozen], J[y_key][frozen] * scale[y_key], s=60, facecolors="none", edgecolors="black",
                lw=1.2, label=f"frozen ({frozen.sum()})", zorder=3)
     fig.colorbar(sc, ax=ax, label=label[c_key])
-    ax.set(xlabel=label["J_D"], ylabel=label[y_key])
+    ax.set(xlabel=label["J_D"], ylabel=label[y_key], title=title)
     ax.legend(loc="upper right")
-    return fig, ax
+    return Plot(key, name, caption + _flat_note(s, "J_dir"), fig)
 
 
 def pareto_drag_bending(s: Study) -> Plot:
-    fig, ax = _pareto(s, "J_B", "J_dir")
-    ax.set_title("Conservative drag versus root bending")
-    return Plot("pareto_drag_bending", "Drag–bending Pareto plot",
-                "Conservative (certificate) objectives of every hard-feasible geometry; colour: J_dir."
-                + _flat_note(s, "J_dir"), fig)
+    return _pareto(s, "J_B", "J_dir", "pareto_drag_bending", "Drag–bending Pareto plot",
+                   "Conservative drag versus root bending",
+                   "Conservative (certificate) objectives of every hard-feasible geometry; colour: J_dir.")
 
 
 def pareto_drag_directional(s: Study) -> Plot:
-    fig, ax = _pareto(s, "J_dir", "J_B")
-    ax.set_title("Conservative drag versus directional deficit")
-    return Plot("pareto_drag_directional", "Drag–directional Pareto plot",
-                "Conservative drag against the directional deficit; colour: worst root bending."
-                + _flat_note(s, "J_dir"), fig)
+    return _pareto(s, "J_dir", "J_B", "pareto_drag_directional", "Drag–directional Pareto plot",
+                   "Conservative drag versus directional deficit",
+                   "Conservative drag against the directional deficit; colour: worst root bending.")
 
 
 def _flat_note(s: Study, objective: str) -> str:
@@ -410,7 +406,7 @@ def parity(s: Study) -> Plot:
     return Plot("parity", "External parity plots", "Predicted mean against the new solver outputs.", fig)
 
 
-def external_coverage(s: Study) -> Plot:
+def external_coverage_bars(s: Study) -> Plot:
     t = sorted(s.table("verify.coverage").to_pylist(), key=lambda r: method_order(r["method"]))
     fig = _figure(6.4, 3.4)
     ax = fig.add_subplot()
@@ -424,7 +420,7 @@ def external_coverage(s: Study) -> Plot:
     ax.set(ylim=(0, 1.08), ylabel="joint coverage of the 14 outputs [-]",
            title=f"Joint coverage over the {t[0]['n'] if t else 0} new solver runs")
     ax.legend(loc="lower right")
-    return Plot("external_coverage", "External joint coverage", "Frozen intervals against the new solver runs.", fig)
+    return Plot("external_coverage_bars", "External joint coverage", "Frozen intervals against the new solver runs.", fig)
 
 
 def external_nrmse(s: Study) -> Plot:
@@ -511,20 +507,20 @@ def naca2412(s: Study) -> Plot:
 FIGURES = (
     (naca2412, ()),
     (history, ("train",)),
-    (benchmark, ("evaluate",)),
+    (benchmark_bars, ("evaluate",)),
     (ood_heatmap, ("evaluate",)),
     (joint_coverage, ("evaluate",)),
     (coverage_width, ("evaluate",)),
     (support_ecdf, ("calibrate",)),
     (ood_category_coverage, ("evaluate",)),
-    (screening, ("search",)),
+    (screening_bars, ("search",)),
     (pareto_drag_bending, ("search",)),
     (pareto_drag_directional, ("search",)),
     (planforms, ("freeze",)),
     (trim_angles, ("freeze", "search")),
     (external_nrmse, ("verify",)),
     (parity, ("verify", "freeze")),
-    (external_coverage, ("verify",)),
+    (external_coverage_bars, ("verify",)),
     (lift_error, ("verify", "freeze")),
     (realised_vs_bound, ("verify",)),
 )

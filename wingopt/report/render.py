@@ -30,19 +30,17 @@ LIBRARIES = ("numpy", "scipy", "torch", "lightgbm", "pyarrow", "matplotlib", "mo
 #: Page sections: (anchor, title, table and figure keys in reading order).
 SECTIONS = (
     ("data", "Data and partitions", ("partitions", "naca2412")),
-    ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_fig", "ood_heatmap")),
+    ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_bars", "ood_heatmap")),
     ("calibration", "Calibration and support",
      ("coverage", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage")),
     ("search", "Robust three-speed search",
-     ("screening", "screening_fig", "pareto_drag_bending", "pareto_drag_directional", "representatives",
+     ("screening", "screening_bars", "pareto_drag_bending", "pareto_drag_directional", "representatives",
       "planforms", "trim_angles", "sensitivity")),
     ("verification", "Verification on new solver runs",
      ("external_targets", "external_nrmse", "dimensional", "parity", "external_coverage",
-      "external_coverage_fig", "constraints", "lift_error", "named_objectives", "objective_bounds",
+      "external_coverage_bars", "constraints", "lift_error", "named_objectives", "objective_bounds",
       "realised_vs_bound")),
 )
-#: Figure keys that share a name with a table get a suffix on the page.
-_FIG_ALIAS = {"benchmark": "benchmark_fig", "screening": "screening_fig", "external_coverage": "external_coverage_fig"}
 
 
 @dataclass
@@ -51,6 +49,13 @@ class Report:
     tables: dict[str, T.Table] = field(default_factory=dict)
     images: dict[str, tuple[F.Plot, bytes]] = field(default_factory=dict)
     unavailable: dict[str, str] = field(default_factory=dict)  # item -> why it is not shown
+    # the page's text parts, built once for both formats
+    headline: list[tuple[str, str]] = field(default_factory=list)
+    status_note: str = ""
+    differences: list[tuple[str, str, str]] = field(default_factory=list)
+    settings: list[tuple[str, str, str]] = field(default_factory=list)
+    provenance: list[dict] = field(default_factory=list)
+    versions: list[tuple[str, str]] = field(default_factory=list)
 
     @property
     def figure_count(self) -> int:
@@ -80,11 +85,14 @@ def build(study: Study) -> Report:
             rep.tables[builder.__name__] = table
     with F.style():
         for builder, needs in F.FIGURES:
-            key = _FIG_ALIAS.get(builder.__name__, builder.__name__)
+            key = builder.__name__
             plot = _attempt(rep, key, needs, lambda: builder(study))
             if plot is not None:
                 rep.images[key] = (plot, F.png(plot))
                 plot.figure.clear()
+    rep.headline, rep.status_note, rep.provenance, rep.versions = (_headline(rep), _status_note(rep),
+                                                                   _provenance(rep), _versions())
+    rep.differences, rep.settings = differences(study), setting_differences(study)
     return rep
 
 
@@ -246,8 +254,8 @@ def to_html(rep: Report) -> str:
              + "".join(f'<a href="#{a}">{_E(t)}</a>' for a, t, _ in SECTIONS)
              + '<a href="#differences">Differences</a><a href="#provenance">Provenance</a></nav><main>']
     parts.append('<section id="summary"><h2>Summary</h2><dl class="head">'
-                 + "".join(f"<dt>{_E(k)}</dt><dd>{_E(v)}</dd>" for k, v in _headline(rep)) + "</dl>")
-    note = _status_note(rep)
+                 + "".join(f"<dt>{_E(k)}</dt><dd>{_E(v)}</dd>" for k, v in rep.headline) + "</dl>")
+    note = rep.status_note
     if note:
         parts.append(f'<div class="warn" id="incomplete">{_E(note)}</div>')
     parts.append('<p class="note">Columns shaded beige hold the paper\'s published values. Every number comes '
@@ -264,8 +272,8 @@ def to_html(rep: Report) -> str:
                 parts.append(_html_missing(k, rep.unavailable[k]))
         parts.append("</section>")
     parts.append('<section id="differences"><h2>Differences from the paper</h2>'
-                 + _html_rows(differences(s), ("Aspect", "Paper", "This study")))
-    settings = setting_differences(s)
+                 + _html_rows(rep.differences, ("Aspect", "Paper", "This study")))
+    settings = rep.settings
     if settings:
         parts.append("<h3>Settings that differ from the paper preset</h3>"
                      + _html_rows(settings, ("Parameter", "This study", "Paper preset")))
@@ -275,8 +283,8 @@ def to_html(rep: Report) -> str:
         parent = (s.lineage.get("parent") or {}).get("workspace")
         parts.append(f"<p>Lineage <code>{_E(str(s.lineage.get('id')))}</code>, created "
                      f"{_E(str(s.lineage.get('created')))}" + (f", follows {_E(parent)}" if parent else "") + ".</p>")
-    parts.append("<p>Package versions: " + ", ".join(f"{_E(k)} {_E(v)}" for k, v in _versions()) + ".</p>")
-    prov = _provenance(rep)
+    parts.append("<p>Package versions: " + ", ".join(f"{_E(k)} {_E(v)}" for k, v in rep.versions) + ".</p>")
+    prov = rep.provenance
     rows = [(r["stage"], "missing", "", "", "") if r["state"] == "missing" else
             (r["stage"], r["state"], r["params_hash"], r["package_version"], r["finished"]) for r in prov]
     parts.append('<div id="provenance-stages">' + _html_rows(rows, ("Stage", "State", "Params hash", "wingopt",
@@ -286,7 +294,7 @@ def to_html(rep: Report) -> str:
                  "<code>wingopt lock check --against</code> compares them with another study's lockfile.</p>"
                  '<div id="provenance-artifacts">' + _html_rows(outs, ("Artifact", "Seal", "Content hash"), mono=(2,))
                  + "</div>")
-    for r in _provenance(rep):
+    for r in rep.provenance:
         if r["state"] != "missing":
             parts.append(f"<details><summary>{_E(r['stage'])} parameters</summary><pre>"
                          f"{_E(json.dumps(r['params'], indent=2, sort_keys=True))}</pre></details>")
@@ -310,8 +318,8 @@ def to_markdown(rep: Report) -> str:
     s = rep.study
     out = [f"# wingopt design-study report: {s.workspace}", "",
            f"Preset {s.preset}; wingopt {__version__}. The HTML page (`index.html`) has the figures.", ""]
-    out += [f"- **{k}:** {v}" for k, v in _headline(rep)]
-    note = _status_note(rep)
+    out += [f"- **{k}:** {v}" for k, v in rep.headline]
+    note = rep.status_note
     if note:
         out += ["", f"> {note}"]
     for _, title, keys in SECTIONS:
@@ -326,14 +334,14 @@ def to_markdown(rep: Report) -> str:
                 out += ["", f"*Figure: {rep.images[k][0].title}* (in index.html)"]
             elif k in rep.unavailable:
                 out += ["", f"*{k}: not available; {rep.unavailable[k]}*"]
-    out += ["", "## Differences from the paper", "", _md_rows(differences(s), ("Aspect", "Paper", "This study"))]
-    settings = setting_differences(s)
+    out += ["", "## Differences from the paper", "", _md_rows(rep.differences, ("Aspect", "Paper", "This study"))]
+    settings = rep.settings
     if settings:
         out += ["", "### Settings that differ from the paper preset", "",
                 _md_rows(settings, ("Parameter", "This study", "Paper preset"))]
-    out += ["", "## Provenance", "", "Package versions: " + ", ".join(f"{k} {v}" for k, v in _versions()), ""]
+    out += ["", "## Provenance", "", "Package versions: " + ", ".join(f"{k} {v}" for k, v in rep.versions), ""]
     rows = []
-    for r in _provenance(rep):
+    for r in rep.provenance:
         if r["state"] == "missing":
             rows.append((r["stage"], "missing", "", ""))
         else:

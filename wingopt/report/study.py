@@ -38,7 +38,6 @@ class Study:
     overrides: list[str]
     lineage: dict | None
     states: dict[str, str]
-    reasons: dict[str, str]
     stage_order: list[str]
     metrics: dict[str, dict]
     _cache: dict = field(default_factory=dict, repr=False)
@@ -63,7 +62,7 @@ class Study:
         states = runner.states()
         return cls(workspace=workspace, lock=lf.load(workspace), preset=runner.preset_name,
                    overrides=list(runner.overrides), lineage=runner.lineage,
-                   states={k: v.state for k, v in states.items()}, reasons={k: v.reason for k, v in states.items()},
+                   states={k: v.state for k, v in states.items()},
                    stage_order=[s.name for s in runner.definitions.stages], metrics=runner.metrics())
 
     # ----------------------------------------------------------------- stages

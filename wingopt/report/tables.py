@@ -135,12 +135,19 @@ def coverage(s: Study) -> Table:
 
 # ------------------------------------------------------------------------ search
 
-def screening(s: Study) -> Table:
+def screening_counts(s: Study) -> dict[str, int]:
+    """Geometries passing each screen, nondominated, and frozen (once freeze has run)."""
     m = s.m("search")
-    n = m["n_geometries"]
     counts = dict(m["counts"], nondominated=m["nondominated"])
     if s.has("freeze"):
         counts["frozen"] = s.m("freeze")["n_designs"]
+    return counts
+
+
+def screening(s: Study) -> Table:
+    m = s.m("search")
+    n = m["n_geometries"]
+    counts = screening_counts(s)
     rows = [[SCREEN_NAMES[k], count(counts.get(k)), pct(counts[k] / n) if k in counts else DASH,
              count(paper.SCREENING[k]), pct(paper.SCREENING[k] / paper.N_GEOMETRIES)] for k in SCREEN_NAMES]
     note = (f"Of {n:,} scrambled-Sobol geometries (paper: {paper.N_GEOMETRIES:,}). Counts are independent, not "
