@@ -217,6 +217,16 @@ class StudyParams(_Strict):
 class SolverParams(_Strict):
     n_chord: int = Field(ge=2, le=40)
     n_span: int = Field(ge=4, le=80)
+    #: numpy (compiled CPU kernels, LAPACK) or torch (float64 tensors, CPU or CUDA). The
+    #: backends agree to round-off, not bit for bit, so the choice is a hashed parameter.
+    backend: Literal["numpy", "torch"] = "numpy"
+    device: Literal["cpu", "cuda"] = "cpu"
+
+    @model_validator(mode="after")
+    def _cuda_needs_torch(self):
+        if self.device == "cuda" and self.backend != "torch":
+            raise ValueError("solver.device = 'cuda' needs solver.backend = 'torch'")
+        return self
 
 
 class GenerateParams(_Strict):

@@ -10,6 +10,9 @@ free). Each part is found from the right-half equations only:
 with R the mirrored panels and V the fin panels of the subset. The velocity field of
 the symmetric part is mirror-symmetric, ``v(Mx) = M v(x)``; that of the antisymmetric
 part is ``v(Mx) = -M v(x)``. Left-half quantities are therefore never assembled.
+
+Induced velocities at the bound midpoints (for the forces) are evaluated for the
+solutions directly (:func:`wingopt.solver.influence.induced_velocity`), never as matrices.
 """
 
 from __future__ import annotations
@@ -19,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wingopt.conventions import MIRROR
+from wingopt.solver.influence import induced_velocity
 
 
 @dataclass(frozen=True)
@@ -34,16 +38,14 @@ class HalfSystem:
     V: slice
     An_s: np.ndarray
     An_d: np.ndarray
-    W_s: np.ndarray
-    W_d: np.ndarray
 
     @classmethod
     def of(cls, lattice, matrices, n_R: int, n_V: int = 0):
-        """Half systems of the first ``n_R`` (mirrored) panels and the next ``n_V`` (fin)."""
+        """Half systems of the first ``n_R`` (mirrored) panels and the next ``n_V`` (fin);
+        ``matrices`` starts with the normal-wash matrices ``(An_s, An_d, ...)``."""
         if n_V and n_R != lattice.n_mirrored:
             raise ValueError("fin panels must follow all mirrored panels")
-        An_s, An_d, W_s, W_d = matrices
-        return cls(lattice, slice(0, n_R), slice(n_R, n_R + n_V), An_s, An_d, W_s, W_d)
+        return cls(lattice, slice(0, n_R), slice(n_R, n_R + n_V), matrices[0], matrices[1])
 
     @property
     def RV(self) -> slice:
@@ -97,18 +99,54 @@ class HalfSystem:
         """[g_a; g_v][B, nR + nV, k] for rhs[B, nR + nV, k]."""
         return np.linalg.solve(self.An_d[:, self.RV, self.RV], rhs)
 
-    # --- circulation and induced velocity of all panels -----------------------------
-    def _apply(self, W, rows, cols, g):
-        Wb = W[:, rows, :, cols]  # [B, nT, 3, nS] view; rows of stride P stay BLAS-friendly
-        B, nT, _, nS = Wb.shape
-        return (Wb.reshape(B, nT * 3, nS) @ g).reshape(B, nT, 3, -1).transpose(0, 1, 3, 2)
+    def solve_nested(self, An, n_inner: int, rhs):
+        """Solutions of the leading block ``An[:m, :m] x = rhs[:m]`` (m = ``n_inner``) and of
+        the whole ``An x = rhs``, from one factorisation of the leading block.
 
-    def expand(self, g_s=None, g_av=None):
+        The trailing unknowns (the tail panels) are eliminated by their Schur complement
+        ``S = A_tt - A_tw A_ww^-1 A_wt``: the leading block is solved once for the
+        right-hand sides and the ``A_wt`` columns together, then the small ``S`` system.
+        Returns ``(x_inner[B, m, k], x[B, n, k])``.
+        """
+        m, k = n_inner, rhs.shape[2]
+        A_ww, A_wt, A_tw, A_tt = An[:, :m, :m], An[:, :m, m:], An[:, m:, :m], An[:, m:, m:]
+        Z = np.linalg.solve(A_ww, np.concatenate([rhs[:, :m], A_wt], 2))
+        X, Y = Z[..., :k], Z[..., k:]
+        g_t = np.linalg.solve(A_tt - A_tw @ Y, rhs[:, m:] - A_tw @ X)
+        return X, np.concatenate([X - Y @ g_t, g_t], 1)
+
+    def nested_sym(self, n_inner: int, rhs):
+        """:meth:`solve_nested` on the symmetric system (rhs[B, nR, k])."""
+        return self.solve_nested(self.An_s[:, self.R, self.R], n_inner, rhs)
+
+    def nested_anti(self, n_inner: int, rhs):
+        """:meth:`solve_nested` on the antisymmetric system (rhs[B, nR + nV, k])."""
+        return self.solve_nested(self.An_d[:, self.RV, self.RV], n_inner, rhs)
+
+    # --- circulation and induced velocity of all panels -----------------------------
+    def padded(self, g, rows: slice):
+        """A solution over ``rows`` as circulations of all stored panels [B, P, k] (zeros elsewhere)."""
+        out = np.zeros((g.shape[0], self.lattice.n_panels, g.shape[2]))
+        out[:, rows] = g
+        return out
+
+    def velocities(self, g_s=None, g_av=None):
+        """Induced velocity at every stored bound midpoint, ``(v_s, v_d)`` [B, P, k, 3]."""
+        ref = g_s if g_s is not None else g_av
+        empty = np.zeros((ref.shape[0], self.lattice.n_panels, 0))
+        gs = self.padded(g_s, self.R) if g_s is not None else empty
+        gd = self.padded(g_av, self.RV) if g_av is not None else empty
+        return induced_velocity(self.lattice, gs, gd)
+
+    def expand(self, g_s=None, g_av=None, v_s=None, v_d=None):
         """Circulation and induced velocity of all panels (R, L, V) for a solution.
 
-        g_s[B, nR, k] and/or g_av[B, nR + nV, k]. Returns gamma[B, N, k],
-        v_ind[B, N, k, 3].
+        g_s[B, nR, k] and/or g_av[B, nR + nV, k]; ``v_s``/``v_d`` [B, P, k, 3] are their
+        velocities (:meth:`velocities`) when the caller has evaluated them already.
+        Returns gamma[B, N, k], v_ind[B, N, k, 3].
         """
+        if (g_s is not None and v_s is None) or (g_av is not None and v_d is None):
+            v_s, v_d = self.velocities(g_s, g_av)
         nR, nV = self.n_R, self.n_V
         ref = g_s if g_s is not None else g_av
         B, k = ref.shape[0], ref.shape[2]
@@ -117,14 +155,10 @@ class HalfSystem:
         gs, ga, gv = zR, zR, np.zeros((B, nV, k))
         if g_s is not None:
             gs = g_s
-            vs_R = self._apply(self.W_s, self.R, self.R, g_s)
-            if nV:
-                vs_V = self._apply(self.W_s, self.V, self.R, g_s)
+            vs_R, vs_V = v_s[:, self.R], v_s[:, self.V]
         if g_av is not None:
             ga, gv = g_av[:, :nR], g_av[:, nR:]
-            va_R = self._apply(self.W_d, self.R, self.RV, g_av)
-            if nV:
-                va_V = self._apply(self.W_d, self.V, self.RV, g_av)
+            va_R, va_V = v_d[:, self.R], v_d[:, self.V]
         v_R = np.broadcast_to(vs_R + va_R, (B, nR, k, 3))
         v_L = np.broadcast_to((vs_R - va_R) * MIRROR, (B, nR, k, 3))  # sym mirrors, anti flips
         v_V = np.broadcast_to(vs_V + va_V, (B, nV, k, 3))

@@ -25,7 +25,7 @@ from wingopt.solver import forces as fz
 from wingopt.solver.fuselage import munk_derivatives, munk_moment
 from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft, WingBatch
 from wingopt.solver.halfsystem import HalfSystem
-from wingopt.solver.influence import influence_matrices
+from wingopt.solver.influence import induced_velocity, normal_wash_matrices
 from wingopt.solver.mesh import WING, build_lattice
 from wingopt.solver.onset import ANTI_VARS, SYM_VARS, FlightState, onset_derivative, onset_velocity
 
@@ -37,6 +37,20 @@ class SolverConfig:
     lattice: LatticeSettings = LatticeSettings()
     aircraft: ReferenceAircraft | None = ReferenceAircraft()
     rho: float = RHO_1200M
+    #: "numpy" (numba kernels and LAPACK) or "torch" (float64 tensors on ``device``)
+    backend: str = "numpy"
+    device: str = "cpu"
+
+    def __post_init__(self):
+        if self.backend not in BACKENDS:
+            raise ValueError(f"unknown solver backend '{self.backend}' ({', '.join(BACKENDS)})")
+        if self.device not in ("cpu", "cuda"):
+            raise ValueError(f"unknown solver device '{self.device}' (cpu, cuda)")
+        if self.device == "cuda" and self.backend != "torch":
+            raise ValueError("the cuda device needs the torch backend")
+
+
+BACKENDS = ("numpy", "torch")
 
 
 @dataclass
@@ -62,22 +76,44 @@ def _coefficients(F, M, wing: WingBatch, rho: float, alpha) -> dict[str, np.ndar
     return out
 
 
-def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, anti_vars, with_loads: bool):
-    """Base state, exact derivatives w.r.t. ``sym_vars + anti_vars`` and (optionally) root loads."""
-    mid, bound = system.all_points()
+def _fields(wing: WingBatch, sym_vars, anti_vars):
+    """The onset fields of a linearisation: base and symmetric perturbations, antisymmetric ones."""
     base_field = lambda x: onset_velocity(x, wing, FlightState(alpha=wing.alpha, V=wing.V))  # noqa: E731
-    sym_fields = [base_field] + [lambda x, v=v: onset_derivative(x, wing, v) for v in sym_vars]
-    rhs_s = np.stack([system.rhs_of_sym(f) for f in sym_fields], -1)
-    g_s = system.solve_sym(rhs_s)
-    gamma, v_ind = system.expand(g_s=g_s)
-    U0 = base_field(mid)
+    sym = [base_field] + [lambda x, v=v: onset_derivative(x, wing, v) for v in sym_vars]
+    return sym, [lambda x, v=v: onset_derivative(x, wing, v) for v in anti_vars]
+
+
+def _right_hand_sides(system: HalfSystem, wing: WingBatch, sym_vars, anti_vars):
+    """rhs_s[B, nR, 1 + n_sym] and rhs_a[B, nR + nV, n_anti] (None without anti_vars)."""
+    sym, anti = _fields(wing, sym_vars, anti_vars)
+    rhs_s = np.stack([system.rhs_of_sym(f) for f in sym], -1)
+    rhs_a = np.stack([system.rhs_of_anti(f) for f in anti], -1) if anti else None
+    return rhs_s, rhs_a
+
+
+def _analyse_system(system: HalfSystem, wing: WingBatch, rho: float, sym_vars, anti_vars, with_loads: bool,
+                    g_s=None, g_a=None, velocities=None):
+    """Base state, exact derivatives w.r.t. ``sym_vars + anti_vars`` and (optionally) root loads.
+
+    ``g_s``, ``g_a`` (the half-system solutions) and ``velocities`` (their induced
+    velocities, ``HalfSystem.velocities``) are given when the caller has them already
+    (:func:`analyse` solves and evaluates the wing and the aircraft together); otherwise
+    they are found here.
+    """
+    mid, bound = system.all_points()
+    if g_s is None:
+        rhs_s, rhs_a = _right_hand_sides(system, wing, sym_vars, anti_vars)
+        g_s = system.solve_sym(rhs_s)
+        g_a = system.solve_anti(rhs_a) if anti_vars else None
+    v_s, v_d = velocities if velocities is not None else system.velocities(g_s, g_a)
+    gamma, v_ind = system.expand(g_s=g_s, v_s=v_s)
+    U0 = onset_velocity(mid, wing, FlightState(alpha=wing.alpha, V=wing.V))
     V0 = U0[:, :, None, :] + v_ind[:, :, :1]
     G0 = gamma[:, :, :1]
     F0 = fz.panel_forces(G0, V0, bound, rho)
     dG, dV = [gamma[:, :, 1:]], [np.stack([onset_derivative(mid, wing, v) for v in sym_vars], 2) + v_ind[:, :, 1:]]
     if anti_vars:
-        rhs_a = np.stack([system.rhs_of_anti(lambda x, v=v: onset_derivative(x, wing, v)) for v in anti_vars], -1)
-        ga, va = system.expand(g_av=system.solve_anti(rhs_a))
+        ga, va = system.expand(g_av=g_a, v_d=v_d)
         dG.append(ga)
         dV.append(np.stack([onset_derivative(mid, wing, v) for v in anti_vars], 2) + va)
     dG, dV = np.concatenate(dG, 2), np.concatenate(dV, 2)
@@ -153,15 +189,28 @@ def _add_fuselage(aircraft: Coefficients, wing: WingBatch, config: SolverConfig)
 def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
     """Run the VLM on a batch: wing-alone targets and, with an aircraft, its derivatives."""
     lattice = build_lattice(wing, config.lattice, config.aircraft)
-    mats = influence_matrices(lattice)
+    mats = normal_wash_matrices(lattice)
     n_w = int(np.sum(lattice.surface == WING))
     wing_sys = HalfSystem.of(lattice, mats, n_w)
-    wing_alone = _analyse_system(wing_sys, wing, config.rho, SYM_VARS, ("beta", "p", "r"), with_loads=True)
-    aircraft = None
-    if config.aircraft is not None:
-        ac_sys = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
-        aircraft = _analyse_system(ac_sys, wing, config.rho, SYM_VARS, ANTI_VARS, with_loads=False)
-        _add_fuselage(aircraft, wing, config)
+    if config.aircraft is None:
+        wing_alone = _analyse_system(wing_sys, wing, config.rho, SYM_VARS, ANTI_VARS, with_loads=True)
+        return Analysis(wing=wing, config=config, wing_alone=wing_alone, aircraft=None)
+    # The wing is the leading block of the aircraft's half systems and both see the same
+    # onset, so one factorisation of each wing block serves both analyses (the tail
+    # unknowns are eliminated by their Schur complement).
+    ac_sys = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
+    rhs_s, rhs_a = _right_hand_sides(ac_sys, wing, SYM_VARS, ANTI_VARS)
+    w_s, ac_s = ac_sys.nested_sym(n_w, rhs_s)
+    w_a, ac_a = ac_sys.nested_anti(n_w, rhs_a)
+    # one evaluation of the induced velocities for both analyses' solutions
+    v_s, v_d = induced_velocity(lattice, np.concatenate([wing_sys.padded(w_s, wing_sys.R), ac_sys.padded(ac_s, ac_sys.R)], 2),
+                                np.concatenate([wing_sys.padded(w_a, wing_sys.RV), ac_sys.padded(ac_a, ac_sys.RV)], 2))
+    ks, ka = w_s.shape[2], w_a.shape[2]
+    wing_alone = _analyse_system(wing_sys, wing, config.rho, SYM_VARS, ANTI_VARS, True, g_s=w_s, g_a=w_a,
+                                 velocities=(v_s[:, :, :ks], v_d[:, :, :ka]))
+    aircraft = _analyse_system(ac_sys, wing, config.rho, SYM_VARS, ANTI_VARS, False, g_s=ac_s, g_a=ac_a,
+                               velocities=(v_s[:, :, ks:], v_d[:, :, ka:]))
+    _add_fuselage(aircraft, wing, config)
     return Analysis(wing=wing, config=config, wing_alone=wing_alone, aircraft=aircraft)
 
 
@@ -174,7 +223,7 @@ def state_coefficients(wing: WingBatch, state: FlightState, config: SolverConfig
     that the exact derivatives of :func:`analyse` are checked against.
     """
     lattice = build_lattice(wing, config.lattice, config.aircraft if whole_aircraft else None)
-    mats = influence_matrices(lattice)
+    mats = normal_wash_matrices(lattice)
     system = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
     field = lambda x: onset_velocity(x, wing, state)  # noqa: E731
     rhs_s, rhs_a = system.rhs(field)

@@ -50,16 +50,19 @@ class ChunkTask:
     n_chord: int
     n_span: int
     batch_size: int
+    backend: str = "numpy"
+    device: str = "cpu"
 
 
-def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int) -> dict[str, np.ndarray]:
+def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int, backend: str = "numpy",
+                 device: str = "cpu") -> dict[str, np.ndarray]:
     """Every solver output of the cases ``x[n, 8]`` (``INPUT_COLUMNS`` order), which must
     lie in the design box."""
     from wingopt.solver import LatticeSettings, SolverConfig, solve_batch
     from wingopt.solver.table import validate_cases
 
     wing = validate_cases({c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}, check_bounds=True)
-    config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span))
+    config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span), backend=backend, device=device)
     # Multi-threaded BLAS changes the last bits of the LU solves with the thread count;
     # one thread makes the tables identical whatever the executor or workers.
     with threadpool_limits(limits=1, user_api="blas"):
@@ -68,7 +71,7 @@ def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int) -> d
 
 def solve_chunk(task: ChunkTask) -> pa.Table:
     """Solve one chunk; returns ``case_id`` and every solver output column."""
-    out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size)
+    out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size, task.backend, task.device)
     cols = {ID_COLUMN: task.case_id}
     cols.update({k: out[k] for k in AERO_COLUMNS + DYNAMICS_TARGETS})
     return pa.table(cols)
@@ -80,7 +83,8 @@ def run(inputs, params, ctx):
     n, chunk = study["n_cases"], ex["chunk_size"]
     x = sample_box(n, study["seed"], gen["sampler"])
     ids = np.arange(n, dtype=np.int64)
-    tasks = [ChunkTask(i, ids[s:s + chunk], x[s:s + chunk], solver["n_chord"], solver["n_span"], ex["batch_size"])
+    tasks = [ChunkTask(i, ids[s:s + chunk], x[s:s + chunk], solver["n_chord"], solver["n_span"], ex["batch_size"],
+                       solver["backend"], solver["device"])
              for i, s in enumerate(range(0, n, chunk))]
     key = lambda t: f"chunk-{chunk}-{t.index:05d}"  # noqa: E731
 
@@ -114,6 +118,7 @@ def run(inputs, params, ctx):
         "n_cases": n,
         "sampler": gen["sampler"],
         "lattice": {"n_chord": solver["n_chord"], "n_span": solver["n_span"]},
+        "solver": {"backend": solver["backend"], "device": solver["device"]},
         # how the work was cut and run changes nothing in the tables: volatile, not hashed
         "timing": {"chunks": len(tasks), "chunks_reused": reused, "cases_solved": solved_cases, "solve_seconds": round(seconds, 3),
                    "cases_per_second": round(solved_cases / seconds, 2) if solved_cases and seconds > 0 else None,

@@ -63,7 +63,8 @@ def run(inputs, params, ctx):
 
     ctx.progress("solver runs", 0, n)
     x_in = np.column_stack([points.column(c).to_numpy() for c in INPUT_COLUMNS])
-    out = solve_inputs(x_in, params["solver"]["n_chord"], params["solver"]["n_span"], ex.get("batch_size", 16))
+    sv = params["solver"]
+    out = solve_inputs(x_in, sv["n_chord"], sv["n_span"], ex.get("batch_size", 16), sv["backend"], sv["device"])
     ctx.progress("solver runs", n, n)
     y = np.column_stack([out[t] for t in TARGET_COLUMNS])
     frozen_x = {c: points.column(c).to_numpy() for c in DERIVED_COLUMNS}
