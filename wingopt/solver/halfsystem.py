@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from wingopt.conventions import MIRROR
-from wingopt.solver.influence import induced_velocity
+from wingopt.solver.backends import NUMPY
 
 
 @dataclass(frozen=True)
@@ -36,16 +36,18 @@ class HalfSystem:
     lattice: object
     R: slice
     V: slice
-    An_s: np.ndarray
-    An_d: np.ndarray
+    An_s: object
+    An_d: object
+    backend: object = NUMPY
 
     @classmethod
-    def of(cls, lattice, matrices, n_R: int, n_V: int = 0):
+    def of(cls, lattice, matrices, n_R: int, n_V: int = 0, backend=NUMPY):
         """Half systems of the first ``n_R`` (mirrored) panels and the next ``n_V`` (fin);
-        ``matrices`` starts with the normal-wash matrices ``(An_s, An_d, ...)``."""
+        ``matrices`` starts with the normal-wash matrices ``(An_s, An_d, ...)``, arrays of
+        ``backend`` (:mod:`wingopt.solver.backends`)."""
         if n_V and n_R != lattice.n_mirrored:
             raise ValueError("fin panels must follow all mirrored panels")
-        return cls(lattice, slice(0, n_R), slice(n_R, n_R + n_V), matrices[0], matrices[1])
+        return cls(lattice, slice(0, n_R), slice(n_R, n_R + n_V), matrices[0], matrices[1], backend)
 
     @property
     def RV(self) -> slice:
@@ -92,12 +94,14 @@ class HalfSystem:
 
     # --- solves ---------------------------------------------------------------------
     def solve_sym(self, rhs):
-        """g_s[B, nR, k] for rhs[B, nR, k]."""
-        return np.linalg.solve(self.An_s[:, self.R, self.R], rhs)
+        """g_s[B, nR, k] for rhs[B, nR, k] (numpy in and out, whatever the backend)."""
+        be = self.backend
+        return be.numpy(be.solve(self.An_s[:, self.R, self.R], be.asarray(rhs)))
 
     def solve_anti(self, rhs):
         """[g_a; g_v][B, nR + nV, k] for rhs[B, nR + nV, k]."""
-        return np.linalg.solve(self.An_d[:, self.RV, self.RV], rhs)
+        be = self.backend
+        return be.numpy(be.solve(self.An_d[:, self.RV, self.RV], be.asarray(rhs)))
 
     def solve_nested(self, An, n_inner: int, rhs):
         """Solutions of the leading block ``An[:m, :m] x = rhs[:m]`` (m = ``n_inner``) and of
@@ -108,12 +112,13 @@ class HalfSystem:
         right-hand sides and the ``A_wt`` columns together, then the small ``S`` system.
         Returns ``(x_inner[B, m, k], x[B, n, k])``.
         """
-        m, k = n_inner, rhs.shape[2]
+        be, m, k = self.backend, n_inner, rhs.shape[2]
+        rhs = be.asarray(rhs)
         A_ww, A_wt, A_tw, A_tt = An[:, :m, :m], An[:, :m, m:], An[:, m:, :m], An[:, m:, m:]
-        Z = np.linalg.solve(A_ww, np.concatenate([rhs[:, :m], A_wt], 2))
+        Z = be.solve(A_ww, be.concat([rhs[:, :m], A_wt], 2))
         X, Y = Z[..., :k], Z[..., k:]
-        g_t = np.linalg.solve(A_tt - A_tw @ Y, rhs[:, m:] - A_tw @ X)
-        return X, np.concatenate([X - Y @ g_t, g_t], 1)
+        g_t = be.solve(A_tt - A_tw @ Y, rhs[:, m:] - A_tw @ X)
+        return be.numpy(X), be.numpy(be.concat([X - Y @ g_t, g_t], 1))
 
     def nested_sym(self, n_inner: int, rhs):
         """:meth:`solve_nested` on the symmetric system (rhs[B, nR, k])."""
@@ -136,7 +141,7 @@ class HalfSystem:
         empty = np.zeros((ref.shape[0], self.lattice.n_panels, 0))
         gs = self.padded(g_s, self.R) if g_s is not None else empty
         gd = self.padded(g_av, self.RV) if g_av is not None else empty
-        return induced_velocity(self.lattice, gs, gd)
+        return self.backend.induced(self.lattice, gs, gd)
 
     def expand(self, g_s=None, g_av=None, v_s=None, v_d=None):
         """Circulation and induced velocity of all panels (R, L, V) for a solution.

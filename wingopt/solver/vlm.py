@@ -25,7 +25,7 @@ from wingopt.solver import forces as fz
 from wingopt.solver.fuselage import munk_derivatives, munk_moment
 from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft, WingBatch
 from wingopt.solver.halfsystem import HalfSystem
-from wingopt.solver.influence import induced_velocity, normal_wash_matrices
+from wingopt.solver.backends import backend_of
 from wingopt.solver.mesh import WING, build_lattice
 from wingopt.solver.onset import ANTI_VARS, SYM_VARS, FlightState, onset_derivative, onset_velocity
 
@@ -42,15 +42,12 @@ class SolverConfig:
     device: str = "cpu"
 
     def __post_init__(self):
-        if self.backend not in BACKENDS:
-            raise ValueError(f"unknown solver backend '{self.backend}' ({', '.join(BACKENDS)})")
+        if self.backend not in ("numpy", "torch"):
+            raise ValueError(f"unknown solver backend '{self.backend}' (numpy, torch)")
         if self.device not in ("cpu", "cuda"):
             raise ValueError(f"unknown solver device '{self.device}' (cpu, cuda)")
         if self.device == "cuda" and self.backend != "torch":
             raise ValueError("the cuda device needs the torch backend")
-
-
-BACKENDS = ("numpy", "torch")
 
 
 @dataclass
@@ -189,22 +186,23 @@ def _add_fuselage(aircraft: Coefficients, wing: WingBatch, config: SolverConfig)
 def analyse(wing: WingBatch, config: SolverConfig = SolverConfig()) -> Analysis:
     """Run the VLM on a batch: wing-alone targets and, with an aircraft, its derivatives."""
     lattice = build_lattice(wing, config.lattice, config.aircraft)
-    mats = normal_wash_matrices(lattice)
+    be = backend_of(config.backend, config.device)
+    mats = be.normal_wash(lattice)
     n_w = int(np.sum(lattice.surface == WING))
-    wing_sys = HalfSystem.of(lattice, mats, n_w)
+    wing_sys = HalfSystem.of(lattice, mats, n_w, backend=be)
     if config.aircraft is None:
         wing_alone = _analyse_system(wing_sys, wing, config.rho, SYM_VARS, ANTI_VARS, with_loads=True)
         return Analysis(wing=wing, config=config, wing_alone=wing_alone, aircraft=None)
     # The wing is the leading block of the aircraft's half systems and both see the same
     # onset, so one factorisation of each wing block serves both analyses (the tail
     # unknowns are eliminated by their Schur complement).
-    ac_sys = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
+    ac_sys = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored, backend=be)
     rhs_s, rhs_a = _right_hand_sides(ac_sys, wing, SYM_VARS, ANTI_VARS)
     w_s, ac_s = ac_sys.nested_sym(n_w, rhs_s)
     w_a, ac_a = ac_sys.nested_anti(n_w, rhs_a)
     # one evaluation of the induced velocities for both analyses' solutions
-    v_s, v_d = induced_velocity(lattice, np.concatenate([wing_sys.padded(w_s, wing_sys.R), ac_sys.padded(ac_s, ac_sys.R)], 2),
-                                np.concatenate([wing_sys.padded(w_a, wing_sys.RV), ac_sys.padded(ac_a, ac_sys.RV)], 2))
+    v_s, v_d = be.induced(lattice, np.concatenate([wing_sys.padded(w_s, wing_sys.R), ac_sys.padded(ac_s, ac_sys.R)], 2),
+                          np.concatenate([wing_sys.padded(w_a, wing_sys.RV), ac_sys.padded(ac_a, ac_sys.RV)], 2))
     ks, ka = w_s.shape[2], w_a.shape[2]
     wing_alone = _analyse_system(wing_sys, wing, config.rho, SYM_VARS, ANTI_VARS, True, g_s=w_s, g_a=w_a,
                                  velocities=(v_s[:, :, :ks], v_d[:, :, :ka]))
@@ -223,8 +221,9 @@ def state_coefficients(wing: WingBatch, state: FlightState, config: SolverConfig
     that the exact derivatives of :func:`analyse` are checked against.
     """
     lattice = build_lattice(wing, config.lattice, config.aircraft if whole_aircraft else None)
-    mats = normal_wash_matrices(lattice)
-    system = HalfSystem.of(lattice, mats, lattice.n_mirrored, lattice.n_panels - lattice.n_mirrored)
+    be = backend_of(config.backend, config.device)
+    system = HalfSystem.of(lattice, be.normal_wash(lattice), lattice.n_mirrored,
+                           lattice.n_panels - lattice.n_mirrored, backend=be)
     field = lambda x: onset_velocity(x, wing, state)  # noqa: E731
     rhs_s, rhs_a = system.rhs(field)
     gamma, v_ind = system.expand(g_s=system.solve_sym(rhs_s), g_av=system.solve_anti(rhs_a))

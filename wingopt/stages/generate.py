@@ -21,6 +21,7 @@ from threadpoolctl import threadpool_limits
 from wingopt.conventions import AERO_TARGETS, BOUNDS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
 
 AERO_COLUMNS = AERO_TARGETS + DIMENSIONAL_COLUMNS
+SOLVED_COLUMNS = AERO_COLUMNS + DYNAMICS_TARGETS
 
 
 def sample_box(n: int, seed: int, sampler: str = "sobol") -> np.ndarray:
@@ -52,6 +53,7 @@ class ChunkTask:
     batch_size: int
     backend: str = "numpy"
     device: str = "cpu"
+    columns: tuple[str, ...] = SOLVED_COLUMNS
 
 
 def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int, backend: str = "numpy",
@@ -70,11 +72,24 @@ def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int, back
 
 
 def solve_chunk(task: ChunkTask) -> pa.Table:
-    """Solve one chunk; returns ``case_id`` and every solver output column."""
+    """Solve one chunk; returns ``case_id`` and the task's solver output columns."""
     out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size, task.backend, task.device)
     cols = {ID_COLUMN: task.case_id}
-    cols.update({k: out[k] for k in AERO_COLUMNS + DYNAMICS_TARGETS})
+    cols.update({k: out[k] for k in task.columns})
     return pa.table(cols)
+
+
+def solve_on_executor(executor, x: np.ndarray, solver: dict, execution: dict, columns: tuple[str, ...]) -> dict:
+    """The solver ``columns`` of the cases ``x[n, 8]``, in case order, solved in one chunk
+    per worker on ``executor`` (each case's result does not depend on the chunking)."""
+    n = len(x)
+    size = -(-n // max(1, execution.get("workers", 1)))
+    tasks = [ChunkTask(i, np.arange(s, min(n, s + size)), x[s:s + size], solver["n_chord"], solver["n_span"],
+                       execution.get("batch_size", 16), solver["backend"], solver["device"], tuple(columns))
+             for i, s in enumerate(range(0, n, size))]
+    parts = dict(executor.map(solve_chunk, tasks))
+    table = pa.concat_tables([parts[i] for i in range(len(tasks))])
+    return {c: table.column(c).to_numpy() for c in columns}
 
 
 def run(inputs, params, ctx):

@@ -20,6 +20,8 @@ again in this study (rules ``external-results-are-not-inputs`` and
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pyarrow as pa
 
@@ -30,7 +32,7 @@ from wingopt.conventions import (DECODED, DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, 
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SIGN_TARGETS, Limits, lift_error, point_screens, realised_objectives
-from wingopt.stages.generate import solve_inputs
+from wingopt.stages.generate import solve_on_executor
 from wingopt.stages.partitions import group_rows
 from wingopt.stages.search import CANDIDATE
 from wingopt.surrogate.selection import nrmse, r2
@@ -63,8 +65,9 @@ def run(inputs, params, ctx):
 
     ctx.progress("solver runs", 0, n)
     x_in = np.column_stack([points.column(c).to_numpy() for c in INPUT_COLUMNS])
-    sv = params["solver"]
-    out = solve_inputs(x_in, sv["n_chord"], sv["n_span"], ex.get("batch_size", 16), sv["backend"], sv["device"])
+    t0 = time.perf_counter()
+    out = solve_on_executor(ctx.executor, x_in, params["solver"], ex, DERIVED_COLUMNS + TARGET_COLUMNS + DIMENSIONAL_COLUMNS)
+    solve_seconds = time.perf_counter() - t0
     ctx.progress("solver runs", n, n)
     y = np.column_stack([out[t] for t in TARGET_COLUMNS])
     frozen_x = {c: points.column(c).to_numpy() for c in DERIVED_COLUMNS}
@@ -169,6 +172,8 @@ def run(inputs, params, ctx):
         "frozen_roles": {r: who(r) for r in ("min_drag", "min_bending", "min_directional", "knee")},
         "input_mismatch_max": mismatch,
         "sign_targets": list(SIGN_TARGETS),
+        # how the runs were executed changes nothing in the results: volatile, not hashed
+        "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solve_seconds": round(solve_seconds, 3)},
     }
     return {"truth": truth, "targets": targets, "dimensional": dimensional, "coverage": coverage,
             "constraints": constraints, "objectives": objectives_table, "metrics": metrics}
