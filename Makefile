@@ -3,7 +3,7 @@ PYTHON ?= python3
 PIP := $(PYTHON) -m pip
 WORKSPACE ?= workspace
 
-.PHONY: install run test test-slow bench browser clean
+.PHONY: install run test test-slow bench profile browser clean
 
 install:
 	$(PIP) install -q -e ".[dev]"
@@ -22,11 +22,18 @@ test-slow: install
 
 bench: install
 	$(PYTHON) bench/solver_bench.py
+	$(PYTHON) bench/solver_speedup.py
 	$(PYTHON) bench/pipeline_bench.py
 	$(PYTHON) bench/train_bench.py
 	$(PYTHON) bench/calibrate_bench.py
 	$(PYTHON) bench/calibrate_bench.py --uniform
 	$(PYTHON) bench/search_bench.py
+
+# Stage-by-stage wall time, CPU time and peak memory of a whole study in a new, empty
+# workspace (PRESET=paper: about two hours on 2 cores). Writes bench/results/profile-$(PRESET).json.
+PRESET ?= quick
+profile: install
+	$(PYTHON) bench/study_profile.py --preset $(PRESET) --workspace $(WORKSPACE)-profile-$(PRESET)
 
 # Debian's Chromium for the report's page test (tests/test_report_page.py); needs root
 # or sudo. Without it that test is skipped and says why.
@@ -36,4 +43,4 @@ browser:
 	  $$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends chromium; }
 
 clean:
-	rm -rf $(WORKSPACE) .pytest_cache build *.egg-info
+	rm -rf $(WORKSPACE) $(WORKSPACE)-profile-* .pytest_cache build *.egg-info

@@ -28,7 +28,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from conftest import random_wings  # noqa: E402
 
 from wingopt.solver import LatticeSettings, SolverConfig, analyse  # noqa: E402
-from wingopt.solver.influence import influence_matrices  # noqa: E402
+from wingopt.solver.influence import normal_wash_matrices  # noqa: E402
 from wingopt.solver.mesh import WING, build_lattice  # noqa: E402
 
 
@@ -52,17 +52,17 @@ def time_wingopt(wings, config, batch):
 
 
 def time_floor(wings, aircraft, batch):
-    """Dense LU of the systems wingopt solves, matrices assembled beforehand."""
+    """The LAPACK calls wingopt makes, matrices assembled beforehand: one solve per wing
+    block (wing alone: base, alpha, q | beta, p, r), with the aircraft's tail columns
+    appended when there is an aircraft (its tail then costs only the small Schur solve)."""
     cfg = SolverConfig()
     lat = build_lattice(wings.take(np.arange(batch)), cfg.lattice, cfg.aircraft)
-    An_s, An_d, _, _ = influence_matrices(lat)
-    nw = int(np.sum(lat.surface == WING))
+    An_s, An_d = normal_wash_matrices(lat)
+    nw, nm, P = int(np.sum(lat.surface == WING)), lat.n_mirrored, lat.n_panels
     rng = np.random.default_rng(0)
-    systems = [(An_s[:, :nw, :nw], 3), (An_d[:, :nw, :nw], 3)]  # wing alone: base, alpha, q | beta, p, r
-    if aircraft:
-        nm = lat.n_mirrored
-        systems += [(An_s[:, :nm, :nm], 3), (An_d, 3)]  # aircraft: base, alpha, q | beta, p, r
-    systems = [(np.ascontiguousarray(A), rng.standard_normal((batch, A.shape[1], k))) for A, k in systems]
+    extra = (nm - nw, P - nw) if aircraft else (0, 0)
+    systems = [(np.ascontiguousarray(A[:, :nw, :nw]), rng.standard_normal((batch, nw, 3 + e)))
+               for A, e in zip((An_s, An_d), extra)]
     return best_of(lambda: [np.linalg.solve(A, r) for A, r in systems], 3) / batch
 
 
@@ -80,16 +80,16 @@ def time_aerosandbox(wings, n, derivatives):
 
 
 def stage_split(wings, batch):
-    """Where the time goes in one aircraft batch: lattice, influence, solve+forces."""
+    """Where the time goes in one aircraft batch: lattice, normal-wash assembly, the rest."""
     cfg = SolverConfig()
     w = wings.take(np.arange(batch))
     t0 = time.perf_counter()
     lat = build_lattice(w, cfg.lattice, cfg.aircraft)
     t1 = time.perf_counter()
-    influence_matrices(lat)
+    normal_wash_matrices(lat)
     t2 = time.perf_counter()
     total = best_of(lambda: analyse(w, cfg), 1)
-    return {"lattice": (t1 - t0) / batch, "influence": (t2 - t1) / batch, "total": total / batch}
+    return {"lattice": (t1 - t0) / batch, "normal_wash": (t2 - t1) / batch, "total": total / batch}
 
 
 def main(argv=None):

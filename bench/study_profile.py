@@ -1,7 +1,7 @@
 """Stage-by-stage profile of a whole study: wall time, CPU time and peak memory per stage.
 
 Runs ``wingopt run <stage>`` for every stage in order, each in its own process under
-``/usr/bin/time -v`` (when present), in a fresh or resumed workspace, and samples the
+``/usr/bin/time -v`` (when present), in a new, empty workspace, and samples the
 resident memory of the stage's whole process tree (the main process and its solver
 workers) every 0.2 s. Writes ``bench/results/profile-<preset>.json`` and prints a table.
 
@@ -119,6 +119,12 @@ def main(argv=None) -> int:
     ap.add_argument("--set", dest="sets", action="append", default=[])
     ap.add_argument("--out", type=Path, default=None)
     a = ap.parse_args(argv)
+    a.workspace = a.workspace.resolve()
+    unknown = [s for s in a.stages if s not in STAGES]
+    if not a.stages or unknown:
+        sys.exit(f"--stages: give stages from {', '.join(STAGES)} (got {' '.join(a.stages) or 'none'})")
+    if a.workspace.exists() and any(a.workspace.iterdir()):
+        sys.exit(f"workspace {a.workspace} is not empty: a profile starts from nothing (remove it or name another)")
     rows = []
     t0 = time.perf_counter()
     for stage in a.stages:

@@ -99,11 +99,11 @@ def test_same_seed_same_hashes_with_another_executor(smoke, tmp_path):
     assert res.exit_code == 0, res.output
     lock = json.loads((ws / "wingopt.lock").read_text())
     assert lock["stages"]["generate"]["resources"]["execution"]["executor"] == "dask"
-    # generate and verify really ran on the two-worker cluster (their volatile timing says so)
-    for stage in ("generate", "verify"):
+    # generate and verify really ran on the cluster: two worker processes, neither the stage's own
+    for stage, n_workers in (("generate", 2), ("verify", None)):  # verify's two chunks may share a worker
         timing = json.loads((ws / f"artifacts/{stage}/metrics.json").read_text())["timing"]
-        assert (timing["executor"], timing["workers"]) == ("dask", 2), (stage, timing)
-    assert json.loads((smoke / "artifacts/verify/metrics.json").read_text())["timing"]["executor"] == "local"
+        assert timing["executor"] == "dask" and timing["stage_pid"] not in timing["solver_pids"], (stage, timing)
+        assert n_workers is None or len(timing["solver_pids"]) == n_workers, (stage, timing)
 
 
 def test_tampered_artifact_named_by_check_and_downstream_runs_refuse(trained):

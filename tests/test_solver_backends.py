@@ -6,6 +6,7 @@ import json
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+import torch
 from conftest import invoke, random_wings
 
 from wingopt.solver import LatticeSettings, ReferenceAircraft, SolverConfig, analyse
@@ -15,8 +16,6 @@ from wingopt.solver.influence import induced_velocity, influence_matrices, norma
 from wingopt.solver.mesh import WING, build_lattice
 from wingopt.solver.onset import FlightState
 from wingopt.solver.vlm import state_coefficients
-
-torch = pytest.importorskip("torch")
 
 QUICK = LatticeSettings(n_chord=8, n_span=16)
 
@@ -111,8 +110,11 @@ def test_induced_velocity_is_the_velocity_matrices_applied():
 
 # --- the pipeline option ------------------------------------------------------------
 
-def test_generate_with_the_torch_backend_matches_numpy_and_is_hashed(tmp_path):
+def test_generate_with_the_torch_backend_matches_numpy_and_is_hashed(tmp_path, monkeypatch):
     small = ["--preset", "smoke", "--set", "study.n_cases=300", "--set", "execution.executor=inline"]
+    calls = []
+    real = TorchBackend.normal_wash
+    monkeypatch.setattr(TorchBackend, "normal_wash", lambda self, lat: calls.append(len(lat.cp)) or real(self, lat))
     tables = {}
     for backend in ("numpy", "torch"):
         ws = tmp_path / backend
@@ -122,6 +124,7 @@ def test_generate_with_the_torch_backend_matches_numpy_and_is_hashed(tmp_path):
         lock = json.loads((ws / "wingopt.lock").read_text())
         tables[backend]["params"] = lock["stages"]["generate"]["params_hash"]
         assert json.loads((ws / "artifacts/generate/metrics.json").read_text())["solver"]["backend"] == backend
+    assert sum(calls) == 300  # every case went through the torch backend (inline: in this process)
     assert tables["numpy"]["params"] != tables["torch"]["params"]
     for k in ("aero", "dynamics"):
         ref, got = tables["numpy"][k], tables["torch"][k]
@@ -136,3 +139,13 @@ def test_cuda_device_without_torch_backend_is_refused_before_anything_runs(tmp_p
     assert res.exit_code == 2, res.output
     assert "solver.device = 'cuda' needs solver.backend = 'torch'" in res.output
     assert not (ws / "artifacts").exists()
+
+
+def test_cuda_device_on_a_machine_without_cuda_is_a_one_line_error(tmp_path, monkeypatch):
+    monkeypatch.setattr(torch.cuda, "is_available", lambda: False)
+    ws = tmp_path / "ws"
+    res = invoke("run", "generate", "--workspace", ws, "--preset", "smoke", "--set", "solver.backend=torch",
+                 "--set", "solver.device=cuda")
+    assert res.exit_code == 2, res.output
+    assert "generate: solver.device = 'cuda' but torch finds no CUDA device" in res.output
+    assert "Traceback" not in res.output and not (ws / "artifacts/generate").exists()

@@ -26,8 +26,6 @@ from wingopt.solver.kernels import CORE2_FLOOR, FOUR_PI
 
 
 class NumpyBackend:
-    name = "numpy"
-
     def normal_wash(self, lattice):
         return influence.normal_wash_matrices(lattice)
 
@@ -49,15 +47,14 @@ class NumpyBackend:
 
 NUMPY = NumpyBackend()
 
-#: Elements of one [B, T, S] block of target-source pairs in the torch assembly; each of
-#: the ~20 float64 temporaries of a block holds 3 of them (about 50 MB each at this size).
-_PAIRS_PER_BLOCK = 2_000_000
+#: Target-source pairs per case in one block of the torch assembly (T targets x S
+#: sources); a block's ~20 float64 temporaries hold 3 B x 250,000 values each (48 MB at
+#: B = 8). The block does not depend on B, so neither do the products' shapes.
+_PAIRS_PER_CASE = 250_000
 
 
 class TorchBackend:
     """float64 torch on ``device``; a missing CUDA device is a one-line error."""
-
-    name = "torch"
 
     def __init__(self, device: str = "cpu"):
         import torch
@@ -96,7 +93,7 @@ class TorchBackend:
         """Yield ``(t0, t1, s, d)``: the symmetric and antisymmetric velocities [B, T, S, 3]
         at ``points[:, t0:t1]`` per unit circulation of every source and its image."""
         torch = self.torch
-        B, P = points.shape[:2]
+        P = points.shape[1]
         pts = self.asarray(points)
         A, E = self.asarray(lattice.nodes[:, lattice.ia]), self.asarray(lattice.nodes[:, lattice.ib])
         M = self.asarray(np.array([1.0, -1.0, 1.0]))
@@ -104,18 +101,20 @@ class TorchBackend:
         surf = torch.as_tensor(lattice.surface.astype(np.int64), device=self.device)
         core2 = self.asarray(lattice.core2).clamp_min(CORE2_FLOOR)
         c2_all = core2[:, surf][:, :, surf]  # [B, P(target), S] by (target, source) surface
-        image = (torch.arange(A.shape[1], device=self.device) < lattice.n_mirrored).to(torch.float64)[:, None]
-        A, E, Am, Em = (x[:, None] for x in (A, E, Am, Em))
-        step = max(1, _PAIRS_PER_BLOCK // (B * A.shape[2]))
+        nm, S = lattice.n_mirrored, A.shape[1]
+        A, E, Am, Em = (x[:, None] for x in (A, E, Am[:, :nm], Em[:, :nm]))  # only mirrored sources have an image
+        step = max(1, _PAIRS_PER_CASE // S)
         for t0 in range(0, P, step):
             t1 = min(P, t0 + step)
             p, c2 = pts[:, t0:t1, None], c2_all[:, t0:t1]
             seg = self._segment(p, A, E, c2)
             if skip_self:  # a straight segment induces nothing at its own midpoint
-                own = torch.arange(t0, t1, device=self.device)[:, None] == torch.arange(A.shape[2], device=self.device)
+                own = torch.arange(t0, t1, device=self.device)[:, None] == torch.arange(S, device=self.device)
                 seg = seg.masked_fill(own[None, :, :, None], 0.0)
             v = seg + self._leg(p, E, c2) - self._leg(p, A, c2)
-            w = (self._segment(p, Em, Am, c2) + self._leg(p, Am, c2) - self._leg(p, Em, c2)) * image
+            cm = c2[:, :, :nm]
+            w = self._segment(p, Em, Am, cm) + self._leg(p, Am, cm) - self._leg(p, Em, cm)
+            w = torch.nn.functional.pad(w, (0, 0, 0, S - nm))  # the fin has no image
             yield t0, t1, v + w, v - w
 
     def normal_wash(self, lattice):

@@ -12,7 +12,8 @@ the symmetric part is mirror-symmetric, ``v(Mx) = M v(x)``; that of the antisymm
 part is ``v(Mx) = -M v(x)``. Left-half quantities are therefore never assembled.
 
 Induced velocities at the bound midpoints (for the forces) are evaluated for the
-solutions directly (:func:`wingopt.solver.influence.induced_velocity`), never as matrices.
+solutions directly (the backend's ``induced``; numpy:
+:func:`wingopt.solver.influence.induced_velocity`), never as matrices.
 """
 
 from __future__ import annotations

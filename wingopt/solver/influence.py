@@ -1,4 +1,5 @@
-"""Compiled assembly of the half-system influence matrices (numba).
+"""Compiled Biot-Savart kernels of the half systems (numba): the normal-wash matrices,
+and the induced velocities of given circulations without forming their matrices.
 
 For the mirrored surfaces only the right half is stored; for source horseshoe ``j`` the
 kernel evaluates both the right horseshoe and its mirror image (nodes ``(x, -y, z)``,
@@ -11,7 +12,9 @@ traversed ``M b -> M a`` so that positive circulation still lifts) and returns
 Fin horseshoes have no image; both outputs hold their plain influence. Legs are computed
 once per node and shared by the two horseshoes that meet there. The formulas are
 those of :mod:`wingopt.solver.kernels` (same operation order), without ``fastmath``
-so that the result does not depend on the SIMD width of the machine.
+so that the result does not depend on the SIMD width of the machine. Targets run in
+parallel blocks; within a target, sources run in contiguous runs by surface, and so do
+the nodes of the legs.
 """
 
 from __future__ import annotations

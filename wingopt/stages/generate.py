@@ -9,8 +9,10 @@ tables do not depend on the executor, the worker count or the interruption.
 
 from __future__ import annotations
 
+import os
 import time
 import warnings
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -19,6 +21,7 @@ from scipy.stats import qmc
 from threadpoolctl import threadpool_limits
 
 from wingopt.conventions import AERO_TARGETS, BOUNDS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
+from wingopt.pipeline.errors import ConfigError
 
 AERO_COLUMNS = AERO_TARGETS + DIMENSIONAL_COLUMNS
 SOLVED_COLUMNS = AERO_COLUMNS + DYNAMICS_TARGETS
@@ -67,33 +70,63 @@ def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int, back
     config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span), backend=backend, device=device)
     # Multi-threaded BLAS changes the last bits of the LU solves with the thread count;
     # one thread makes the tables identical whatever the executor or workers.
-    with threadpool_limits(limits=1, user_api="blas"):
+    with threadpool_limits(limits=1, user_api="blas"), _torch_threads(1 if backend == "torch" else None):
         return solve_batch(wing, config, batch_size=batch_size)
 
 
-def solve_chunk(task: ChunkTask) -> pa.Table:
-    """Solve one chunk; returns ``case_id`` and the task's solver output columns."""
+@contextmanager
+def _torch_threads(n: int | None):
+    """torch's own intra-op thread count (threadpoolctl does not reach it), restored after."""
+    if n is None:
+        yield
+        return
+    import torch
+
+    old = torch.get_num_threads()
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
+def check_backend(stage: str, solver: dict) -> None:
+    """A backend this machine cannot run (torch without CUDA) as a one-line error, before any work."""
+    from wingopt.solver.backends import backend_of
+
+    try:
+        backend_of(solver["backend"], solver["device"])
+    except ValueError as exc:
+        raise ConfigError(f"{stage}: {exc}") from None
+
+
+def solve_chunk(task: ChunkTask) -> tuple[int, pa.Table]:
+    """Solve one chunk; returns the solving process's id and a table of ``case_id`` and
+    the task's solver output columns."""
     out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size, task.backend, task.device)
     cols = {ID_COLUMN: task.case_id}
     cols.update({k: out[k] for k in task.columns})
-    return pa.table(cols)
+    return os.getpid(), pa.table(cols)
 
 
-def solve_on_executor(executor, x: np.ndarray, solver: dict, execution: dict, columns: tuple[str, ...]) -> dict:
+def solve_on_executor(executor, x: np.ndarray, solver: dict, execution: dict,
+                      columns: tuple[str, ...]) -> tuple[dict, list[int]]:
     """The solver ``columns`` of the cases ``x[n, 8]``, in case order, solved in one chunk
-    per worker on ``executor`` (each case's result does not depend on the chunking)."""
+    per worker on ``executor`` (each case's result does not depend on the chunking), and
+    the ids of the processes that solved them."""
     n = len(x)
     size = -(-n // max(1, execution.get("workers", 1)))
     tasks = [ChunkTask(i, np.arange(s, min(n, s + size)), x[s:s + size], solver["n_chord"], solver["n_span"],
                        execution.get("batch_size", 16), solver["backend"], solver["device"], tuple(columns))
              for i, s in enumerate(range(0, n, size))]
     parts = dict(executor.map(solve_chunk, tasks))
-    table = pa.concat_tables([parts[i] for i in range(len(tasks))])
-    return {c: table.column(c).to_numpy() for c in columns}
+    table = pa.concat_tables([parts[i][1] for i in range(len(tasks))])
+    return {c: table.column(c).to_numpy() for c in columns}, sorted({parts[i][0] for i in parts})
 
 
 def run(inputs, params, ctx):
     study, solver, gen = params["study"], params["solver"], params["generate"]
+    check_backend("generate", solver)
     ex = ctx.resources["execution"]
     n, chunk = study["n_cases"], ex["chunk_size"]
     x = sample_box(n, study["seed"], gen["sampler"])
@@ -117,7 +150,9 @@ def run(inputs, params, ctx):
     finished = sum(done[i].num_rows for i in done)
     ctx.progress("solving cases", finished, n)
     t0 = time.perf_counter()
-    for pos, table in ctx.executor.map(solve_chunk, todo):
+    pids = set()
+    for pos, (pid, table) in ctx.executor.map(solve_chunk, todo):
+        pids.add(pid)
         t = todo[pos]
         ctx.cache.put(key(t), table)
         done[t.index] = table
@@ -137,6 +172,7 @@ def run(inputs, params, ctx):
         # how the work was cut and run changes nothing in the tables: volatile, not hashed
         "timing": {"chunks": len(tasks), "chunks_reused": reused, "cases_solved": solved_cases, "solve_seconds": round(seconds, 3),
                    "cases_per_second": round(solved_cases / seconds, 2) if solved_cases and seconds > 0 else None,
-                   "executor": ex["executor"], "workers": ex["workers"]},
+                   "executor": ex["executor"], "workers": ex["workers"], "solver_pids": sorted(pids),
+                   "stage_pid": os.getpid()},
     }
     return {"inputs": inputs_table, "aero": aero, "dynamics": dynamics, "metrics": metrics}

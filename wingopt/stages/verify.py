@@ -20,6 +20,7 @@ again in this study (rules ``external-results-are-not-inputs`` and
 
 from __future__ import annotations
 
+import os
 import time
 
 import numpy as np
@@ -32,7 +33,7 @@ from wingopt.conventions import (DECODED, DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, 
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SIGN_TARGETS, Limits, lift_error, point_screens, realised_objectives
-from wingopt.stages.generate import solve_on_executor
+from wingopt.stages.generate import check_backend, solve_on_executor
 from wingopt.stages.partitions import group_rows
 from wingopt.stages.search import CANDIDATE
 from wingopt.surrogate.selection import nrmse, r2
@@ -53,6 +54,7 @@ def error_table(y, mu) -> dict[str, np.ndarray]:
 def run(inputs, params, ctx):
     designs, points, bounds, cert = inputs["designs"], inputs["operating_points"], inputs["bounds"], inputs["certificate"]
     ex = ctx.resources.get("execution", {})
+    check_backend("verify", params["solver"])
     ids = points.column(CANDIDATE).to_numpy()
     pt = points.column("point").to_numpy()
     n = len(ids)
@@ -66,7 +68,8 @@ def run(inputs, params, ctx):
     ctx.progress("solver runs", 0, n)
     x_in = np.column_stack([points.column(c).to_numpy() for c in INPUT_COLUMNS])
     t0 = time.perf_counter()
-    out = solve_on_executor(ctx.executor, x_in, params["solver"], ex, DERIVED_COLUMNS + TARGET_COLUMNS + DIMENSIONAL_COLUMNS)
+    out, pids = solve_on_executor(ctx.executor, x_in, params["solver"], ex,
+                                  DERIVED_COLUMNS + TARGET_COLUMNS + DIMENSIONAL_COLUMNS)
     solve_seconds = time.perf_counter() - t0
     ctx.progress("solver runs", n, n)
     y = np.column_stack([out[t] for t in TARGET_COLUMNS])
@@ -173,7 +176,8 @@ def run(inputs, params, ctx):
         "input_mismatch_max": mismatch,
         "sign_targets": list(SIGN_TARGETS),
         # how the runs were executed changes nothing in the results: volatile, not hashed
-        "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solve_seconds": round(solve_seconds, 3)},
+        "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solver_pids": pids,
+                   "stage_pid": os.getpid(), "solve_seconds": round(solve_seconds, 3)},
     }
     return {"truth": truth, "targets": targets, "dimensional": dimensional, "coverage": coverage,
             "constraints": constraints, "objectives": objectives_table, "metrics": metrics}
