@@ -125,6 +125,9 @@ def _assemble(targets, normals, use_normals, skip_self, tsurf, nodes, node_group
                     out_d[b, i, 0, j], out_d[b, i, 1, j], out_d[b, i, 2, j] = vx[j] - wx[j], vy[j] - wy[j], vz[j] - wz[j]
 
 
+# _induced repeats _assemble's per-block scaffolding on purpose: one kernel with a mode
+# switch made the induced velocities 1.5x slower, and numba's parfor pass refuses the
+# scratch arrays as a tuple argument of a shared helper (both measured).
 @njit(parallel=True, cache=True)
 def _induced(targets, tsurf, nodes, node_groups, ia, ib, groups, n_mirrored, core2, A, E, g_s, g_d, v_s, v_d):
     """Velocity at the bound midpoints ``targets[B, P, 3]`` of the circulations
