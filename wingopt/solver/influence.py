@@ -218,8 +218,9 @@ def influence_matrices(lattice):
         without forming them (:func:`induced_velocity`); they are kept for the tests.
     """
     B, P = lattice.cp.shape[:2]
-    An_s, An_d = normal_wash_matrices(lattice)
+    args, normals = _common_args(lattice), np.ascontiguousarray(lattice.normal)
+    An_s, An_d = np.empty((B, P, 1, P)), np.empty((B, P, 1, P))
+    _assemble(np.ascontiguousarray(lattice.cp), normals, True, False, *args, An_s, An_d)
     W_s, W_d = np.empty((B, P, 3, P)), np.empty((B, P, 3, P))
-    _assemble(np.ascontiguousarray(lattice.mid), np.ascontiguousarray(lattice.normal), False, True,
-              *_common_args(lattice), W_s, W_d)
-    return An_s, An_d, W_s, W_d
+    _assemble(np.ascontiguousarray(lattice.mid), normals, False, True, *args, W_s, W_d)
+    return An_s[:, :, 0], An_d[:, :, 0], W_s, W_d
