@@ -30,7 +30,7 @@ bench: install
 	$(PYTHON) bench/search_bench.py
 
 # Stage-by-stage wall time, CPU time and peak memory of a whole study in a new, empty
-# workspace (PRESET=paper: about two hours on 2 cores). Writes bench/results/profile-$(PRESET).json.
+# workspace (PRESET=paper: 1 h 50 min on 2 cores). Writes bench/results/profile-$(PRESET).json.
 PRESET ?= quick
 profile: install
 	$(PYTHON) bench/study_profile.py --preset $(PRESET) --workspace $(WORKSPACE)-profile-$(PRESET)
