@@ -24,6 +24,7 @@ import numpy as np
 import pyarrow.parquet as pq
 
 from wingopt.conventions import DYNAMICS_TARGETS, INPUT_COLUMNS
+from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline.executor import Executor
 from wingopt.stages.generate import AERO_COLUMNS, ChunkTask, sample_box, solve_chunk
 
@@ -35,13 +36,12 @@ def main(argv=None) -> int:
     ap.add_argument("--pick-seed", type=int, default=2026)
     ap.add_argument("--workers", type=int, default=2)
     a = ap.parse_args(argv)
-    lock_path = a.workspace / "wingopt.lock"
-    if not lock_path.exists():
-        sys.exit(f"{a.workspace}: no wingopt.lock (not a study workspace)")
-    entry = json.loads(lock_path.read_text())["stages"].get("generate")
+    if not (a.workspace / lf.LOCK_NAME).exists():
+        sys.exit(f"{a.workspace}: no {lf.LOCK_NAME} (not a study workspace)")
+    entry = lf.load(a.workspace).stages.get("generate")
     if entry is None:
         sys.exit(f"{a.workspace}: generate has not run")
-    p, ex = entry["params"], entry["resources"]["execution"]
+    p, ex = entry.params, entry.resources["execution"]
     n, chunk, solver = p["study"]["n_cases"], ex["chunk_size"], p["solver"]
     x = sample_box(n, p["study"]["seed"], p["generate"]["sampler"])
     art = a.workspace / "artifacts/generate"

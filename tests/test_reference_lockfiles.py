@@ -14,11 +14,12 @@ from pathlib import Path
 import pytest
 
 from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline.definitions import load_definitions, load_preset
 from wingopt.pipeline.hashing import json_content_hash
-from wingopt.pipeline.store import JSON_META_KEY, VOLATILE_KEYS, VOLATILE_SUFFIX
+from wingopt.pipeline.store import VOLATILE_KEYS, VOLATILE_SUFFIX, read_json
 
 LOCKS = Path(__file__).resolve().parents[1] / "lockfiles"
-STAGES = {"generate", "ingest", "split", "train", "calibrate", "evaluate", "search", "freeze", "verify"}
+STAGES = {st.name for st in load_definitions().stages}
 
 
 @pytest.mark.parametrize("name", ["quick-full-study.lock", "paper-full-study.lock"])
@@ -33,15 +34,12 @@ def test_committed_paper_metrics_hash_to_the_lock():
     files = sorted((LOCKS / "paper-metrics").glob("*.json"))
     assert {p.stem for p in files} == STAGES
     for p in files:
-        obj = json.loads(p.read_text())
-        obj.pop(JSON_META_KEY)
-        assert json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX) == outs[f"{p.stem}.metrics"][1].content_hash, p.name
+        assert read_json(p)[2] == outs[f"{p.stem}.metrics"][1].content_hash, p.name
 
 
 def test_a_changed_metric_no_longer_matches():
     outs = lf.load_file(LOCKS / "paper-full-study.lock").outputs()
-    obj = json.loads((LOCKS / "paper-metrics" / "generate.json").read_text())
-    obj.pop(JSON_META_KEY)
+    obj = read_json(LOCKS / "paper-metrics" / "generate.json")[0]
     obj["n_cases"] += 1
     assert json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX) != outs["generate.metrics"][1].content_hash
 
@@ -53,4 +51,5 @@ def test_paper_profiles_cover_every_stage_under_the_memory_target(name):
     assert prof["total_wall_s"] == pytest.approx(sum(s["wall_s"] for s in prof["stages"]), abs=1.0)
     assert max(s["tree_rss_mib"] for s in prof["stages"]) < 8 * 1024  # issue 8: under 8 GiB
     gen = next(s for s in prof["stages"] if s["stage"] == "generate")
-    assert prof["generate_cases_per_second"] == pytest.approx(150_000 / gen["stage_s"], rel=0.01)
+    assert prof["generate_cases_per_second"] == pytest.approx(load_preset("paper").study.n_cases / gen["stage_s"],
+                                                                 rel=0.01)

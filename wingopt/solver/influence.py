@@ -180,13 +180,14 @@ def _common_args(lattice):
             _source_groups(surf), lattice.n_mirrored, np.ascontiguousarray(lattice.core2), A, E)
 
 
-def normal_wash_matrices(lattice):
+def normal_wash_matrices(lattice, args=None):
     """An_s[B, P, P], An_d[B, P, P]: normal velocity at control point i per unit
-    circulation of horseshoe j (with image: symmetric / antisymmetric) [1/m]."""
+    circulation of horseshoe j (with image: symmetric / antisymmetric) [1/m].
+    ``args``: the lattice's :func:`_common_args`, where the caller has them already."""
     B, P = lattice.cp.shape[:2]
     An_s, An_d = np.empty((B, P, 1, P)), np.empty((B, P, 1, P))
     _assemble(np.ascontiguousarray(lattice.cp), np.ascontiguousarray(lattice.normal), True, False,
-              *_common_args(lattice), An_s, An_d)
+              *(args if args is not None else _common_args(lattice)), An_s, An_d)
     return An_s[:, :, 0], An_d[:, :, 0]
 
 
@@ -218,9 +219,8 @@ def influence_matrices(lattice):
         without forming them (:func:`induced_velocity`); they are kept for the tests.
     """
     B, P = lattice.cp.shape[:2]
-    args, normals = _common_args(lattice), np.ascontiguousarray(lattice.normal)
-    An_s, An_d = np.empty((B, P, 1, P)), np.empty((B, P, 1, P))
-    _assemble(np.ascontiguousarray(lattice.cp), normals, True, False, *args, An_s, An_d)
+    args = _common_args(lattice)
+    An_s, An_d = normal_wash_matrices(lattice, args)
     W_s, W_d = np.empty((B, P, 3, P)), np.empty((B, P, 3, P))
-    _assemble(np.ascontiguousarray(lattice.mid), normals, False, True, *args, W_s, W_d)
-    return An_s[:, :, 0], An_d[:, :, 0], W_s, W_d
+    _assemble(np.ascontiguousarray(lattice.mid), np.ascontiguousarray(lattice.normal), False, True, *args, W_s, W_d)
+    return An_s, An_d, W_s, W_d
