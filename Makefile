@@ -23,6 +23,7 @@ test-slow: install
 bench: install
 	$(PYTHON) bench/solver_bench.py
 	$(PYTHON) bench/solver_speedup.py
+	$(PYTHON) bench/dense_floor.py
 	$(PYTHON) bench/pipeline_bench.py
 	$(PYTHON) bench/train_bench.py
 	$(PYTHON) bench/calibrate_bench.py

@@ -69,3 +69,24 @@ def test_compiled_assembly_equals_the_reference_kernels():
         scale = np.abs(W_s[b]).max()
         np.testing.assert_allclose(W_s[b].transpose(0, 2, 1), vR + vL, rtol=0, atol=1e-12 * scale)
         np.testing.assert_allclose(W_d[b].transpose(0, 2, 1), vR - vL, rtol=0, atol=1e-12 * scale)
+
+
+
+def test_compiled_assembly_keeps_the_bits_of_the_reference_study():
+    """The compiled kernels' exact bits, on two small lattices (with and without the
+    tails): the paper study in lockfiles/ was generated with these bits, so a kernel
+    change that moves any of them needs a new reference run. The lattices' coordinates
+    are rounded to multiples of 2^-20 so that the inputs do not depend on the machine's
+    trigonometric functions; the kernels themselves use only correctly rounded IEEE
+    operations (no fastmath contraction), so the hash holds on any machine."""
+    import dataclasses
+    import hashlib
+
+    grid = lambda x: np.round(np.asarray(x) * 2.0**20) / 2.0**20  # noqa: E731
+    h = hashlib.sha256()
+    for aircraft in (ReferenceAircraft(), None):
+        lat = build_lattice(random_wings(3, seed=21), LatticeSettings(6, 10), aircraft)
+        lat = dataclasses.replace(lat, **{k: grid(getattr(lat, k)) for k in ("cp", "normal", "mid", "nodes", "core2")})
+        for m in influence_matrices(lat):
+            h.update(np.ascontiguousarray(m).tobytes())
+    assert h.hexdigest() == "d6cb6be8cfc05f5eb846e988b263e3117d96d8341083b032013489cf27d3e9d2"
