@@ -21,11 +21,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from pathlib import Path
 
 import numpy as np
 from scipy.linalg import blas, lapack
+from solver_speedup import best_of  # bench/ is on the path when this script runs
 from threadpoolctl import threadpool_limits
 
 RESULTS = Path(__file__).resolve().parent / "results"
@@ -53,16 +53,6 @@ def blocked_lu(a: np.ndarray, nb: int) -> tuple[np.ndarray, np.ndarray]:
             a[k:e, e:] = blas.dtrsm(1.0, a[k:e, k:e], a[k:e, e:], side=0, lower=1, diag=1)
             a[e:, e:] = blas.dgemm(-1.0, a[e:, k:e], a[k:e, e:], 1.0, a[e:, e:], overwrite_c=1)
     return a, piv
-
-
-def best_of(fn, repeats: int) -> float:
-    fn()
-    times = []
-    for _ in range(repeats):
-        t = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t)
-    return min(times)
 
 
 def main() -> None:

@@ -13,8 +13,8 @@ Fin horseshoes have no image; both outputs hold their plain influence. Legs are 
 once per node and shared by the two horseshoes that meet there. The formulas are
 those of :mod:`wingopt.solver.kernels` (same operation order), without ``fastmath``
 so that the result does not depend on the SIMD width of the machine. Targets run in
-parallel blocks; within a target, sources run in contiguous runs by surface, and so do
-the nodes of the legs.
+parallel blocks; within a target, sources run in runs along their chordwise rows (whose
+bound legs join consecutive nodes), and the nodes of the legs in runs by surface.
 """
 
 from __future__ import annotations
@@ -127,7 +127,7 @@ def _velocity_row(b, i, px, py, pz, ts, runs, n_mirrored, core2, A, E, ly, lz, m
     source: ``v`` of the right horseshoe and ``w`` of its image (zero for the fin), each [S]
     by component. The bound leg of ``i`` contributes nothing at its own midpoint. Not
     fused like :func:`_normal_row`: with six outputs per source numba's fused loop did not
-    vectorise and was 10-15% slower (measured); the other arrays are per-thread scratch of
+    vectorise and was 13-20% slower (measured); the other arrays are per-thread scratch of
     length S."""
     S = runs[-1, 1]
     for r in range(runs.shape[0]):
