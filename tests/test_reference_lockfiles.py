@@ -44,7 +44,8 @@ def test_a_changed_metric_no_longer_matches():
     assert json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX) != outs["generate.metrics"][1].content_hash
 
 
-@pytest.mark.parametrize("name", ["paper-profile.json", "paper-reproduction-profile.json"])
+@pytest.mark.parametrize("name", ["paper-profile.json", "paper-reproduction-profile.json",
+                                  "paper-reproduction-2-profile.json"])
 def test_paper_profiles_cover_every_stage_under_the_memory_target(name):
     prof = json.loads((LOCKS / name).read_text())
     assert prof["preset"] == "paper" and {s["stage"] for s in prof["stages"]} == STAGES
