@@ -90,7 +90,7 @@ def _normal_row(b, px, py, pz, ts, nx, ny, nz, runs, n_mirrored, core2, A, E, ly
                 vl = tx * nx + (ty + (my[a] - my[a + 1])) * ny + (tz + (mz[a] - mz[a + 1])) * nz
                 out_s[j], out_d[j] = vr + vl, vr - vl
         else:
-            z = 0.0
+            z = 0.0  # the fin's absent image, projected as the unfused form did (same signed zeros)
             for j in range(j0, j1):
                 a = j + d
                 sx, sy, sz = _segment(px, py, pz, A[b, 0, j], A[b, 1, j], A[b, 2, j],
