@@ -1,5 +1,8 @@
 """Biot-Savart kernels against closed forms, and the compiled assembly against them."""
 
+import dataclasses
+import hashlib
+
 import numpy as np
 import pytest
 from conftest import random_wings
@@ -79,9 +82,6 @@ def test_compiled_assembly_keeps_the_bits_of_the_reference_study():
     are rounded to multiples of 2^-20 so that the inputs do not depend on the machine's
     trigonometric functions; the kernels themselves use only correctly rounded IEEE
     operations (no fastmath contraction), so the hash holds on any machine."""
-    import dataclasses
-    import hashlib
-
     grid = lambda x: np.round(np.asarray(x) * 2.0**20) / 2.0**20  # noqa: E731
     h = hashlib.sha256()
     for aircraft in (ReferenceAircraft(), None):
