@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from wingopt.pipeline.definitions import SearchParams
+from wingopt.pipeline.definitions import SearchSettings
 from wingopt.search.trim import bisect_trim
 from wingopt.stages import search
 from wingopt.surrogate.bundle import Bundle
@@ -77,7 +77,7 @@ def main():
     inputs = {"train_features": art("split", "train_features"), "train_labels": art("split", "train_labels"),
               "model": art("train", "model"),
               "intervals": json.loads((ws / "artifacts" / "calibrate" / "intervals.json").read_text())}
-    p = SearchParams(log2_geometries=a.log2).model_dump()
+    p = SearchSettings(log2_geometries=a.log2).model_dump()
 
     t0 = time.perf_counter()
     out = search.run(inputs, {"search": p, "study": {"seed": 20260612}}, Ctx(a.workers))

@@ -69,7 +69,7 @@ def register(app: typer.Typer) -> None:
 @study_app.command("new")
 def study_new_cmd(
     workspace: Path = typer.Argument(..., help="An empty or new folder for the study."),
-    preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper (default: the parent's, else quick)."),
+    preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper, or a .toml file (default: the parent's, else quick)."),
     set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
     parent: Path = typer.Option(None, "--from", help="The study this one follows (its settings are the defaults)."),
 ):
@@ -91,7 +91,7 @@ def study_new_cmd(
 def run_cmd(
     stage: str = typer.Argument(..., help="Stage name, or 'all' for every stage in order."),
     workspace: Path = WORKSPACE,
-    preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper (default: the study's, else quick)."),
+    preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper, or a .toml file (default: the study's, else quick)."),
     set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
     input_: list[str] = typer.Option(None, "--input", help="Hand a stage input by path: name=PATH (seals still apply)."),
     force: bool = typer.Option(False, "--force", help="Run the stage even if it is up to date."),

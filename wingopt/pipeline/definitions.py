@@ -1,14 +1,20 @@
-"""Stage definitions and presets (the TOML files in ``stages/``), validated with pydantic.
+"""Stage definitions and presets (the TOML files in ``wingopt/stagedefs/``), validated with pydantic.
 
-``stages/stages.toml`` declares, per stage, its function, the parameter sections it
+``stagedefs/stages.toml`` declares, per stage, its function, the parameter sections it
 depends on, its inputs and outputs with their seals, and the label partitions it may
-read. ``stages/presets/<name>.toml`` holds every parameter of a study; ``--set
-section.key=value`` overrides one of them. Both are data: the runner enforces them.
+read. ``stagedefs/presets/<name>.toml`` overrides the defaults of the settings models
+below (every default is defined once, here); ``--set section.key=value`` overrides one
+of them. Both are data: the runner enforces them.
+
+The TOML files ship inside the package (package data, read with importlib.resources), so
+a wheel or a non-editable install has them; the repository's top-level ``stages/`` is a
+symbolic link to ``wingopt/stagedefs/`` so a reader finds them where they always were.
 """
 
 from __future__ import annotations
 
 import importlib
+from importlib import resources
 import json
 import os
 import tomllib
@@ -27,9 +33,9 @@ NEVER_READ = ("hidden",)
 
 
 def stages_dir() -> Path:
-    """``$WINGOPT_STAGES`` or the repository's ``stages/`` folder."""
+    """``$WINGOPT_STAGES`` or the definitions shipped in the package (``wingopt/stagedefs``)."""
     env = os.environ.get("WINGOPT_STAGES")
-    path = Path(env) if env else Path(__file__).resolve().parents[2] / "stages"
+    path = Path(env) if env else Path(str(resources.files("wingopt") / "stagedefs"))
     if not (path / "stages.toml").is_file():
         raise ConfigError(f"stage definitions not found: {path / 'stages.toml'} (set WINGOPT_STAGES)")
     return path
@@ -209,14 +215,18 @@ def load_definitions(path: Path | None = None) -> Definitions:
 
 # ---------------------------------------------------------------------------- presets
 
-class StudyParams(_Strict):
-    seed: int = Field(ge=0)
-    n_cases: int = Field(ge=300, description="database size; partitions scale with it (paper Table 3)")
+class StudySettings(_Strict):
+    """The study's seed and size; the defaults are the paper's (150,000 cases)."""
+
+    seed: int = Field(20260612, ge=0)
+    n_cases: int = Field(150_000, ge=300, description="database size; partitions scale with it (paper Table 3)")
 
 
-class SolverParams(_Strict):
-    n_chord: int = Field(ge=2, le=40)
-    n_span: int = Field(ge=4, le=80)
+class SolverSettings(_Strict):
+    """The vortex lattice; the defaults are the paper's 20 x 40 (Table 2)."""
+
+    n_chord: int = Field(20, ge=2, le=40)
+    n_span: int = Field(40, ge=4, le=80)
     #: numpy (compiled CPU kernels, LAPACK) or torch (float64 tensors, CPU or CUDA). The
     #: backends agree to round-off, not bit for bit, so the choice is a hashed parameter.
     backend: Literal["numpy", "torch"] = "numpy"
@@ -229,11 +239,11 @@ class SolverParams(_Strict):
         return self
 
 
-class GenerateParams(_Strict):
+class GenerateSettings(_Strict):
     sampler: Literal["sobol", "lhs"] = "sobol"
 
 
-class ExecutionParams(_Strict):
+class ExecutionSettings(_Strict):
     executor: Literal["local", "inline", "dask"] = "local"
     workers: int = Field(2, ge=1, le=256)
     batch_size: int = Field(16, ge=1, le=4096)
@@ -241,17 +251,17 @@ class ExecutionParams(_Strict):
     dask_scheduler: str = ""
 
 
-class IngestParams(_Strict):
+class IngestSettings(_Strict):
     source: str = ""
     format: Literal["wingopt", "tornado"] = "wingopt"
     rtol: float = Field(1e-9, gt=0, le=1e-3)
 
 
-class SplitParams(_Strict):
+class SplitSettings(_Strict):
     strata_bins: int = Field(4, ge=1, le=10)
 
 
-class TrainParams(_Strict):
+class TrainSettings(_Strict):
     """Networks and ridge (SPEC §6, paper App. B); defaults are the paper's values."""
 
     members: int = Field(5, ge=2, le=64, description="ensemble members")
@@ -267,7 +277,7 @@ class TrainParams(_Strict):
     device: Literal["cpu", "cuda", "auto"] = "cpu"
 
 
-class LightGBMParams(_Strict):
+class LightGBMSettings(_Strict):
     """The 16 LightGBM baseline regressors (paper App. B)."""
 
     n_trees: int = Field(150, ge=1, le=100_000)
@@ -278,7 +288,7 @@ class LightGBMParams(_Strict):
     lambda_l2: float = Field(1e-4, ge=0)
 
 
-class CalibrateParams(_Strict):
+class CalibrateSettings(_Strict):
     """Support score and conformal calibration (SPEC §7, paper App. D); paper values."""
 
     levels: list[float] = Field([0.90, 0.95], min_length=1, description="nominal coverages calibrated")
@@ -301,7 +311,7 @@ class CalibrateParams(_Strict):
         return self
 
 
-class SearchParams(_Strict):
+class SearchSettings(_Strict):
     """Robust three-speed search (SPEC §8, paper App. E); defaults are the paper's values."""
 
     log2_geometries: int = Field(14, ge=4, le=20, description="2**k scrambled-Sobol geometries")
@@ -336,7 +346,7 @@ class SearchParams(_Strict):
         return self
 
 
-class FreezeParams(_Strict):
+class FreezeSettings(_Strict):
     """The frozen representatives (paper App. E, Eq. E8-E10)."""
 
     designs: int = Field(20, ge=4, le=1000, description="representatives frozen (minima, knee, farthest points)")
@@ -345,23 +355,22 @@ class FreezeParams(_Strict):
 class Preset(_Strict):
     name: str
     description: str = ""
-    study: StudyParams
-    solver: SolverParams
-    generate: GenerateParams = GenerateParams()
-    execution: ExecutionParams = ExecutionParams()
-    ingest: IngestParams = IngestParams()
-    split: SplitParams = SplitParams()
-    train: TrainParams = TrainParams()
-    lightgbm: LightGBMParams = LightGBMParams()
-    calibrate: CalibrateParams = CalibrateParams()
-    search: SearchParams = SearchParams()
-    freeze: FreezeParams = FreezeParams()
+    study: StudySettings = StudySettings()
+    solver: SolverSettings = SolverSettings()
+    generate: GenerateSettings = GenerateSettings()
+    execution: ExecutionSettings = ExecutionSettings()
+    ingest: IngestSettings = IngestSettings()
+    split: SplitSettings = SplitSettings()
+    train: TrainSettings = TrainSettings()
+    lightgbm: LightGBMSettings = LightGBMSettings()
+    calibrate: CalibrateSettings = CalibrateSettings()
+    search: SearchSettings = SearchSettings()
+    freeze: FreezeSettings = FreezeSettings()
 
     def section(self, name: str) -> dict:
         return getattr(self, name).model_dump(mode="json")
 
 
-PRESETS = ("smoke", "quick", "paper")
 DEFAULT_PRESET = "quick"
 
 
@@ -388,15 +397,35 @@ def merge_overrides(base: Iterable[str], new: Iterable[str]) -> list[str]:
     return list(merged.values())
 
 
-def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
+def is_preset_file(name: str) -> bool:
+    """A preset given as a path (``--preset path/to/my.toml``) rather than a shipped name."""
+    return name.endswith(".toml") or "/" in name or os.sep in name
+
+
+def preset_path(name: str) -> Path:
+    """The TOML file of a shipped preset (``smoke``, ``quick``, ``paper``) or of a
+    user-supplied preset file."""
+    if is_preset_file(name):
+        path = Path(name).expanduser()
+        if not path.is_file():
+            raise ConfigError(f"preset file {path} not found")
+        return path
     path = stages_dir() / "presets" / f"{name}.toml"
     if not path.is_file():
         known = sorted(p.stem for p in (stages_dir() / "presets").glob("*.toml"))
-        raise ConfigError(f"unknown preset '{name}' (presets: {', '.join(known)})")
+        raise ConfigError(f"unknown preset '{name}' (presets: {', '.join(known)}; or a path to a .toml file)")
+    return path
+
+
+def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
+    """The settings of preset ``name`` (a shipped name or a .toml path) with ``overrides``."""
+    path = preset_path(name)
     try:
         raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise ConfigError(f"preset {path}: {exc}") from None
+    if "name" in raw:
+        raise ConfigError(f"preset {path}: 'name' is not a setting (the preset's name is its file)")
     raw["name"] = name
     for item in overrides:
         section, key, value = parse_override(item)

@@ -26,11 +26,12 @@ from wingopt import __version__
 from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
-from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, StageDef, load_definitions,
+from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, StageDef, is_preset_file, load_definitions,
                                           load_preset, merge_overrides)
 from wingopt.pipeline.errors import ConfigError, LockfileError, PipelineError, SealError, TamperError
 from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
+from wingopt.pipeline.contract import ChunkCache, Context, call_stage
 from wingopt.pipeline.inputs import Sources, load_inputs
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline.seals import (EXTERNAL_RESULTS, FROZEN, RULE_AFTER_FREEZE, RULE_AFTER_TEST, RULE_AFTER_VERIFY,
@@ -47,38 +48,6 @@ UNSEAL_LEDGER = unseal_ledger.FILENAME
 
 def _utc(t: float) -> str:
     return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(t)) + f".{int(t * 1000) % 1000:03d}Z"
-
-
-class ChunkCache:
-    """Resumable scratch space of one stage run: finished chunks survive an interruption."""
-
-    def __init__(self, folder: Path):
-        self.folder = folder
-
-    def get(self, key: str) -> pa.Table | None:
-        path = self.folder / f"{key}.parquet"
-        if not path.is_file():
-            return None
-        try:
-            return pq.read_table(path)
-        except (pa.ArrowInvalid, OSError):
-            return None  # unreadable scratch is recomputed, never trusted
-
-    def put(self, key: str, table: pa.Table) -> None:
-        store.atomic_write(self.folder / f"{key}.parquet", lambda tmp: pq.write_table(table, tmp, **store.PARQUET_OPTIONS))
-
-
-@dataclass
-class Context:
-    """What a stage function may use besides its inputs and parameters."""
-
-    stage: str
-    params: dict
-    resources: dict
-    cache: ChunkCache
-    executor: Executor
-    progress: Progress = lambda task, done, total: None
-    log: Callable[[str], None] = lambda message: None
 
 
 @dataclass
@@ -139,7 +108,7 @@ def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[
         parent_record = {"workspace": str(Path(parent).resolve()), "lineage": (old.lineage or {}).get("id"),
                          "lock_sha256": sha256_file(Path(parent) / lf.LOCK_NAME),
                          "seed": old.preset.study.seed, "spent_by": spent}
-    preset = preset or DEFAULT_PRESET
+    preset = absolute_preset(preset) or DEFAULT_PRESET
     merged = merge_overrides(base, overrides or [])
     settings = load_preset(preset, merged)  # refuses bad settings before anything is written
     if parent_record and parent_record["spent_by"] and settings.study.seed == parent_record["seed"]:
@@ -151,6 +120,14 @@ def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[
     ws.mkdir(parents=True, exist_ok=True)
     store.write_text_atomic(ws / STUDY_NAME, canonical_json(record))
     return record
+
+
+def absolute_preset(preset: str | None) -> str | None:
+    """A preset file given by path is recorded by its absolute path (the study does not
+    depend on the directory it is run from); shipped presets by name."""
+    if preset and is_preset_file(preset):
+        return str(Path(preset).expanduser().resolve())
+    return preset
 
 
 def new_lineage(preset: str, overrides: list[str], parent: dict | None, now: float) -> dict:
@@ -174,7 +151,7 @@ class Runner:
         self.definitions = definitions or load_definitions()
         recorded = self._recorded_study()
         self.explicit = preset is not None or overrides is not None
-        self.preset_name = preset or recorded.get("preset", DEFAULT_PRESET)
+        self.preset_name = absolute_preset(preset) or recorded.get("preset", DEFAULT_PRESET)
         base = [] if preset is not None else list(recorded.get("overrides", []))
         self.overrides = merge_overrides(base, [self._absolute_source(o) for o in overrides or []])
         self.preset: Preset = load_preset(self.preset_name, self.overrides)
@@ -383,13 +360,11 @@ class Runner:
         self._record_unseal(s, seals, deps)
         # chunks of another wingopt version are not reused: the code that made them differs
         cache = ChunkCache(self.workspace / "cache" / s.name / params_hash({"p": phash, "v": __version__})[:16])
-        ex = resources.get("execution", {})
-        ctx = Context(stage=s.name, params=params, resources=resources, cache=cache,
-                      executor=Executor(ex.get("executor", "inline"), ex.get("workers", 1), ex.get("dask_scheduler", "")),
-                      progress=self.progress, log=self.log)
-        outputs = s.load_function()(inputs, params, ctx)
+        ex = self.preset.execution
+        ctx = Context(stage=s.name, execution=ex, cache=cache,
+                      executor=Executor(ex.executor, ex.workers, ex.dask_scheduler), progress=self.progress, log=self.log)
+        outputs = call_stage(s, inputs, self.preset, ctx)
         seconds = self.clock() - started
-        self._check_outputs(s, outputs)
         # The old entry goes first: a kill while outputs are replaced leaves the stage
         # missing, never an entry that points at half-replaced files.
         if s.name in lock.stages:
@@ -472,18 +447,6 @@ class Runner:
         unseal_ledger.append(self.workspace, unseal_ledger.Entry(
             stage=s.name, at=_utc(self.clock()), unsealed={a: hashes[a] for a in read},
             after={a: hashes[a] for a in self.definitions.unsealed_after(s)}, inputs=dict(sorted(hashes.items()))))
-
-    def _check_outputs(self, s: StageDef, outputs) -> None:
-        if not isinstance(outputs, Mapping):
-            raise PipelineError(f"stage '{s.name}' returned {type(outputs).__name__}, not a mapping of outputs")
-        want = {o.name for o in s.outputs}
-        if set(outputs) != want:
-            raise PipelineError(f"stage '{s.name}' returned outputs {sorted(outputs)}, declared {sorted(want)}")
-        for o in s.outputs:
-            expected = pa.Table if o.kind == "table" else dict
-            if not isinstance(outputs[o.name], expected):
-                raise PipelineError(f"stage '{s.name}' output '{o.name}' is {type(outputs[o.name]).__name__}, "
-                                    f"declared {o.kind}")
 
     def _write_outputs(self, s: StageDef, outputs, in_seals: list[Seal], started: float, seconds: float):
         labels = sorted({t for x in in_seals for t in x.labels})
