@@ -58,6 +58,21 @@ BOUNDS: dict[str, tuple[float, float]] = {
 
 DERIVED_COLUMNS: tuple[str, ...] = ("S", "AR", "mac", "q")
 
+#: The six design variables of the search, in the order of paper App. E (the inputs less
+#: the operating point alpha, V).
+GEOMETRY_COLUMNS: tuple[str, ...] = ("c_r", "sweep", "b", "twist", "taper", "dihedral")
+
+#: The six partitions of the database (paper Table 3), in the order every table lists them.
+PARTITIONS: tuple[str, ...] = ("train", "validation", "calibration", "id_test", "ood", "hidden")
+
+#: Paper Table 3: rows per partition of the paper's 150,000-case database.
+PAPER_PARTITIONS = {"train": 73_000, "validation": 15_000, "calibration": 15_000, "id_test": 15_000,
+                    "hidden": 20_000, "ood": 12_000}
+PAPER_CASES = 150_000
+
+#: The structured-OOD categories (paper App. A), equal in size.
+N_OOD_CATEGORIES = 6
+
 #: The 16 learned targets (paper Eq. 8), aero head first.
 AERO_TARGETS: tuple[str, ...] = ("CL", "CD", "Cm", "Cm_alpha", "Cl_p", "Cm_q", "C_shear", "C_bend", "C_twist")
 DYNAMICS_TARGETS: tuple[str, ...] = ("F_YV", "F_ZW", "M_alpha", "L_beta", "N_beta", "L_p", "N_r")
@@ -103,6 +118,13 @@ def reference_geometry(c_r, b, taper):
 def dynamic_pressure(V, rho: float = RHO_1200M):
     """``q = rho V^2 / 2`` [Pa] for speed ``V`` [m/s]."""
     return 0.5 * rho * np.asarray(V, dtype=float) ** 2
+
+
+def derived_features(c_r, b, taper, V) -> dict:
+    """The four derived features ``S, AR, mac, q`` (``DERIVED_COLUMNS``) of wings and speeds:
+    the one definition that ``ingest`` writes and the search's operating points use."""
+    S, AR, mac = reference_geometry(c_r, b, taper)
+    return {"S": S, "AR": AR, "mac": mac, "q": dynamic_pressure(V)}
 
 
 #: Decoded quantities of paper Table 9 (Eq. C5): (solver output, coefficient, dimensional factor).

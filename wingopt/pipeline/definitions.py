@@ -24,6 +24,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from wingopt.conventions import N_OOD_CATEGORIES, PAPER_CASES, PAPER_PARTITIONS
 from wingopt.pipeline.errors import ConfigError, first_error
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, OPEN, SEALED_LABELS
@@ -444,13 +445,6 @@ def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
 
 
 # ---------------------------------------------------------------------- partitions
-
-#: Paper Table 3 (150,000 rows).
-PAPER_PARTITIONS = {"train": 73_000, "validation": 15_000, "calibration": 15_000, "id_test": 15_000,
-                    "hidden": 20_000, "ood": 12_000}
-PAPER_CASES = 150_000
-N_OOD_CATEGORIES = 6
-
 
 def partition_sizes(n_cases: int) -> dict[str, int]:
     """Partition sizes in the proportions of paper Table 3; training takes the remainder.

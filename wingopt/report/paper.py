@@ -7,15 +7,13 @@ The paper's study: 150,000 Tornado cases on a 20 x 40 lattice, 16,384 Sobol geom
 
 from __future__ import annotations
 
-N_CASES = 150_000
+from wingopt.conventions import PAPER_CASES as N_CASES
+from wingopt.conventions import PAPER_PARTITIONS as PARTITIONS  # Table 3 (tab:frozen_splits): rows per partition
+
 LATTICE = (20, 40)
 N_GEOMETRIES = 16_384
 N_DESIGNS = 20
 N_RUNS = 60
-
-#: Table 3 (tab:frozen_splits): rows per partition.
-PARTITIONS = {"train": 73_000, "validation": 15_000, "calibration": 15_000, "id_test": 15_000,
-              "hidden": 20_000, "ood": 12_000}
 
 #: Table 5 (tab:model_benchmark): validation NRMSE, boundary sign accuracy, rank statistic,
 #: selection score, ID-test and structured-OOD NRMSE.

@@ -13,10 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.stats import qmc
 
-from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, INPUT_COLUMNS, WEIGHT, dynamic_pressure, reference_geometry
-
-#: The six design variables, in the order of paper App. E.
-GEOMETRY_COLUMNS: tuple[str, ...] = ("c_r", "sweep", "b", "twist", "taper", "dihedral")
+from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, GEOMETRY_COLUMNS, INPUT_COLUMNS, WEIGHT, derived_features
 
 #: Stream added to the study seed so the search's Sobol draw is independent of generate's.
 SOBOL_STREAM = 6
@@ -71,6 +68,5 @@ def features(geometry: np.ndarray, alpha: np.ndarray, V: np.ndarray) -> np.ndarr
     ``S, AR, mac, q`` computed as ``ingest`` computes them."""
     x = solver_inputs(geometry, alpha, V)
     col = {c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}
-    col["S"], col["AR"], col["mac"] = reference_geometry(col["c_r"], col["b"], col["taper"])
-    col["q"] = dynamic_pressure(col["V"])
+    col.update(derived_features(col["c_r"], col["b"], col["taper"], col["V"]))
     return np.column_stack([col[c] for c in FEATURE_COLUMNS])

@@ -5,11 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from wingopt.conventions import ID_COLUMN
+from wingopt.conventions import ID_COLUMN, PARTITIONS
 from wingopt.pipeline.errors import PipelineError
 from wingopt.surrogate.bundle import targets_matrix
 
-PARTITIONS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
 ENSEMBLE = "physics_ensemble"
 
 

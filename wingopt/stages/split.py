@@ -24,14 +24,13 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
+from wingopt.conventions import FEATURE_COLUMNS, GEOMETRY_COLUMNS, ID_COLUMN, PARTITIONS, TARGET_COLUMNS
 from wingopt.pipeline.definitions import partition_sizes
 
 OOD_CATEGORIES = ("high_aspect_ratio", "slender_low_taper_high_span", "geometry_corners", "extreme_alpha_speed",
                   "dynamics_sign_boundaries", "extreme_root_loads")
-GEOMETRY = ("c_r", "sweep", "b", "twist", "taper", "dihedral")
+
 DRAW_ORDER = ("hidden", "id_test", "calibration", "validation")
-PARTITIONS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
 STRATA = ("AR", "alpha", "V")
 _SPLIT_STREAM = 0x5B117  # separates the split's random stream from generate's
 
@@ -49,12 +48,12 @@ def robust_z(x: np.ndarray) -> np.ndarray:
 
 
 def ood_scores(col: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
-    z = {c: robust_z(col[c]) for c in (*GEOMETRY, "AR", "alpha", "V", "C_shear", "C_bend", "C_twist")}
+    z = {c: robust_z(col[c]) for c in (*GEOMETRY_COLUMNS, "AR", "alpha", "V", "C_shear", "C_bend", "C_twist")}
     near = [np.abs(col[c]) / robust_scale(np.abs(col[c]))[1] for c in ("F_YV", "N_beta", "N_r")]
     return {
         "high_aspect_ratio": z["AR"],
         "slender_low_taper_high_span": (z["b"] - z["c_r"] - z["taper"]) / 3.0,
-        "geometry_corners": np.min(np.abs(np.stack([z[c] for c in GEOMETRY])), axis=0),
+        "geometry_corners": np.min(np.abs(np.stack([z[c] for c in GEOMETRY_COLUMNS])), axis=0),
         "extreme_alpha_speed": np.hypot(z["alpha"], z["V"]),
         "dynamics_sign_boundaries": -np.min(np.stack(near), axis=0),
         "extreme_root_loads": np.max(np.abs(np.stack([z[c] for c in ("C_shear", "C_bend", "C_twist")])), axis=0),

@@ -13,7 +13,7 @@ import time
 
 import pyarrow as pa
 
-from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
+from wingopt.conventions import ID_COLUMN, PARTITIONS, TARGET_COLUMNS
 from wingopt.pipeline.errors import ConfigError, PipelineError
 from wingopt.stages.partitions import labels
 from wingopt.surrogate import selection
@@ -23,7 +23,6 @@ from wingopt.surrogate.fit import DivergedError, FitConfig, fit_networks, resolv
 from wingopt.surrogate.scaling import Standardizer
 
 #: Partitions whose features are predicted, in this order.
-PREDICTED = ("train", "validation", "calibration", "id_test", "ood", "hidden")
 
 
 def _prediction_tables(predicted: dict) -> tuple[pa.Table, pa.Table]:
@@ -51,7 +50,7 @@ def _validation_table(evals: dict) -> pa.Table:
 def run(inputs, params, ctx):
     p, seed = params["train"], params["study"]["seed"]
     workers = ctx.resources.get("execution", {}).get("workers", 1)
-    xs = {part: features_matrix(inputs[f"{part}_features"]) for part in PREDICTED}
+    xs = {part: features_matrix(inputs[f"{part}_features"]) for part in PARTITIONS}
     x, y = xs["train"], labels(inputs, "train")
     xv, yv = xs["validation"], labels(inputs, "validation")
     sx, sy = Standardizer.fit(x), Standardizer.fit(y)
@@ -79,10 +78,10 @@ def run(inputs, params, ctx):
                     lightgbm=boosters, threads=workers)
 
     predicted = {}
-    for k, part in enumerate(PREDICTED):
-        ctx.progress("predicting partitions", k, len(PREDICTED))
+    for k, part in enumerate(PARTITIONS):
+        ctx.progress("predicting partitions", k, len(PARTITIONS))
         predicted[part] = (inputs[f"{part}_features"].column(ID_COLUMN), *bundle.predict_all(xs[part]))
-    ctx.progress("predicting partitions", len(PREDICTED), len(PREDICTED))
+    ctx.progress("predicting partitions", len(PARTITIONS), len(PARTITIONS))
     predictions, sigma = _prediction_tables(predicted)
 
     _, pv, members_v = predicted["validation"]
