@@ -1,6 +1,8 @@
 """Model-selection metrics on the validation partition (paper Eq. 14, Eq. B8–B11).
 
-* ``NRMSE_j = RMSE_j / s_j,train``; the score uses its mean over the 16 targets;
+* ``NRMSE_j = RMSE_j / s_j,train`` (``nrmse_train_sd``); the score uses its mean over the
+  16 targets. Verification normalises by the sd of the external truth instead (paper
+  Eq. E11, ``nrmse_truth_sd``): two quantities, two names;
 * boundary sign accuracy: for each of the nine sign-sensitive targets, the share of rows
   with ``|y| <= Q_0.10^train(|y|)`` whose predicted sign is right (``np.sign``: an exact
   zero is its own sign), averaged over the targets that have such rows;
@@ -24,12 +26,69 @@ RETENTION = 0.05
 PREFERRED = "physics_ensemble"
 
 
-def nrmse(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray) -> np.ndarray:
-    """Per-target ``RMSE / s_train``: y, pred [n, 16], s_train [16] -> [16]."""
-    return np.sqrt(np.mean((y - pred) ** 2, axis=0)) / s_train
+def rmse(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """Per-column root-mean-square error ``sqrt(mean_i (y_ij - pred_ij)^2)``.
+
+    Parameters
+    ----------
+    y, pred : ndarray, shape [n, p]
+        Truth and prediction, in the same (physical) units.
+
+    Returns
+    -------
+    rmse[p] : ndarray
+        In the units of ``y``.
+    """
+    return np.sqrt(np.mean((y - pred) ** 2, axis=0))
+
+
+def nrmse_train_sd(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray) -> np.ndarray:
+    """NRMSE normalised by the *training* sd: ``RMSE_j / s_j,train`` (paper Eq. 14, Tables 5).
+
+    Used by model selection (validation) and by ``evaluate`` (ID test, OOD).
+
+    Parameters
+    ----------
+    y, pred : ndarray, shape [n, 16]
+        Labels and predictions, physical units, ``TARGET_COLUMNS`` order.
+    s_train : ndarray, shape [16]
+        Population sd of each target on the training partition (physical units).
+
+    Returns
+    -------
+    nrmse[16] : ndarray
+        Dimensionless.
+    """
+    return rmse(y, pred) / s_train
+
+
+def nrmse_truth_sd(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """NRMSE normalised by the sd of the *truth itself* (paper Eq. E11, verification):
+    ``RMSE_j / sd_j(y)``, the sd with ``ddof = 0`` over the rows given; NaN for a column
+    whose truth is constant (no spread to normalise by).
+
+    Parameters
+    ----------
+    y, pred : ndarray, shape [n, p]
+        External truth (e.g. the solver at the frozen operating points) and prediction,
+        same units, any number ``p`` of columns.
+
+    Returns
+    -------
+    nrmse[p] : ndarray
+        Dimensionless; NaN where ``sd_j(y) = 0``.
+    """
+    sd = y.std(axis=0)
+    return rmse(y, pred) / np.where(sd > 0, sd, np.nan)
+
+
+#: TRANSITION: the old, ambiguous name of ``nrmse_train_sd`` (verify imports it until it is converted).
+nrmse = nrmse_train_sd
 
 
 def r2(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
+    """Per-column coefficient of determination ``1 - SS_res / SS_tot`` (NaN for a constant
+    column of ``y``): y, pred [n, p] -> [p], dimensionless."""
     ss_res = np.sum((y - pred) ** 2, axis=0)
     ss_tot = np.sum((y - y.mean(axis=0)) ** 2, axis=0)
     return 1.0 - ss_res / np.where(ss_tot > 0, ss_tot, np.nan)
@@ -64,7 +123,7 @@ def composite_score(mean_nrmse: float, boundary: float, rank: float) -> float:
 
 def evaluate(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray, thresholds: dict[str, float]) -> dict:
     """Every selection metric of one model's predictions ``pred[n, 16]``."""
-    per_target = nrmse(y, pred, s_train)
+    per_target = nrmse_train_sd(y, pred, s_train)
     boundary, per_boundary = boundary_accuracy(y, pred, thresholds)
     rank = rank_quality(y, pred)
     return {"val_nrmse": float(per_target.mean()), "boundary": boundary, "rank": rank,
