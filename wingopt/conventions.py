@@ -152,3 +152,9 @@ SIMILARITY_COLUMNS: tuple[str, ...] = ("AR", "taper", "sweep", "twist", "dihedra
 
 #: Identifier column of every table keyed by case.
 ID_COLUMN = "case_id"
+
+#: The five surrogate models (paper Table 5), in the order every table lists them.
+SURROGATE_MODELS: tuple[str, ...] = ("physics_ensemble", "physics_single", "lightgbm", "compact_mlp", "ridge")
+#: The physics ensemble: the preferred model of the selection rule and the only one with a
+#: member spread, so the one the conformal intervals calibrate.
+ENSEMBLE = "physics_ensemble"
