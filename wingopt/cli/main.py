@@ -1,21 +1,21 @@
-"""wingopt command line (Typer). Parses arguments and shows progress; no numerics here."""
+"""wingopt command line (Typer). Parses arguments and shows progress; no numerics here.
+
+Start-up is kept light (``wingopt --help`` and ``--version`` load typer and rich only):
+pyarrow, numpy, the solver and the runner are imported inside the commands that use
+them. ``tests/test_startup_imports.py`` checks it; ``bench/cli_startup.py`` times it.
+"""
 
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import pyarrow as pa
-import pyarrow.csv as pacsv
-import pyarrow.parquet as pq
 import typer
 from rich.console import Console
 from rich.markup import escape
-from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-from rich.table import Table
 
-from wingopt.pipeline.store import atomic_write
-from wingopt.conventions import INPUT_COLUMNS, INPUT_UNITS, OUTPUT_COLUMNS, OUTPUT_UNITS
-from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, solve
+if TYPE_CHECKING:
+    import pyarrow as pa
 
 app = typer.Typer(add_completion=False, no_args_is_help=True,
                   help="wingopt: surrogate-driven, conformally certified glider-wing design study.")
@@ -45,6 +45,10 @@ def _fail(message: str, code: int = 2):
 
 
 def _read_table(path: Path) -> pa.Table:
+    import pyarrow as pa
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
     if not path.is_file():
         _fail(f"input file not found: {path}")
     suffix = path.suffix.lower()
@@ -58,6 +62,11 @@ def _read_table(path: Path) -> pa.Table:
 
 def write_table_atomic(table: pa.Table, path: Path) -> None:
     """Write CSV or Parquet through a temporary file in the same folder, then rename."""
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    from wingopt.pipeline.store import atomic_write
+
     if path.suffix.lower() == ".csv":
         atomic_write(path, lambda tmp: pacsv.write_csv(table, tmp))
     else:
@@ -82,6 +91,12 @@ def solve_cmd(
     allow_outside_bounds: bool = typer.Option(False, help="Accept cases outside the design box of paper Table 1."),
 ):
     """Run the vortex-lattice solver on one wing (flags) or a table of wings (--input)."""
+    import pyarrow as pa
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from wingopt.conventions import INPUT_COLUMNS
+    from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, solve
+
     flags = dict(c_r=c_r, alpha=alpha, sweep=sweep, b=b, twist=twist, taper=taper, dihedral=dihedral, V=V)
     given = {k: v for k, v in flags.items() if v is not None}
     if input is not None and given:
@@ -122,6 +137,10 @@ def solve_cmd(
 
 
 def _print_cases(result: pa.Table, max_rows: int = 5) -> None:
+    from rich.table import Table
+
+    from wingopt.conventions import INPUT_COLUMNS, INPUT_UNITS, OUTPUT_COLUMNS, OUTPUT_UNITS
+
     show = min(result.num_rows, max_rows)
     t = Table(title="wingopt solve", show_lines=False)
     t.add_column("quantity")

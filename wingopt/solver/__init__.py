@@ -2,13 +2,41 @@
 
 ``solve(cases)`` takes a table with the eight input columns and returns every output
 column; ``analyse(WingBatch)`` exposes all coefficients and derivatives.
+
+The names below are imported on first use (PEP 562 ``__getattr__``), so importing
+``wingopt.solver`` (or the CLI) does not load numba, scipy or the kernels until a
+solver name is actually used.
 """
 
-from wingopt.solver.geometry import GeometryError, LatticeSettings, ReferenceAircraft, TailSurface, WingBatch
-from wingopt.solver.table import CaseError, solve, solve_batch, validate_cases
-from wingopt.solver.vlm import Analysis, SolverConfig, analyse
+from __future__ import annotations
 
-__all__ = [
-    "Analysis", "CaseError", "GeometryError", "LatticeSettings", "ReferenceAircraft", "SolverConfig",
-    "TailSurface", "WingBatch", "analyse", "solve", "solve_batch", "validate_cases",
-]
+import importlib
+from typing import TYPE_CHECKING
+
+#: public name -> the submodule that defines it
+_EXPORTS = {
+    "GeometryError": "geometry", "LatticeSettings": "geometry", "ReferenceAircraft": "geometry",
+    "TailSurface": "geometry", "WingBatch": "geometry",
+    "CaseError": "table", "solve": "table", "solve_batch": "table", "validate_cases": "table",
+    "Analysis": "vlm", "SolverConfig": "vlm", "analyse": "vlm",
+}
+
+__all__ = sorted(_EXPORTS)
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazily
+    from wingopt.solver.geometry import GeometryError, LatticeSettings, ReferenceAircraft, TailSurface, WingBatch
+    from wingopt.solver.table import CaseError, solve, solve_batch, validate_cases
+    from wingopt.solver.vlm import Analysis, SolverConfig, analyse
+
+
+def __getattr__(name: str):
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
+    globals()[name] = value  # later look-ups skip __getattr__
+    return value
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))
