@@ -1,12 +1,16 @@
 """The search's building blocks: trim bisection, decoded screens and objectives, the
 Pareto mask and the choice of representatives (paper App. E)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 from scipy.optimize import brentq
 
 from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, TARGET_COLUMNS, dynamic_pressure, reference_geometry
-from wingopt.search.mission import GEOMETRY_COLUMNS, Mission, features, sobol_geometries
+from wingopt.conventions import GEOMETRY_COLUMNS
+from wingopt.pipeline.definitions import SearchSettings
+from wingopt.search.mission import Mission, features, sobol_geometries
 from wingopt.search.pareto import nondominated, normalise, representatives
 from wingopt.search.robust import Limits, lift_error, magnitude_bound, objectives, screens
 from wingopt.search.trim import bisect_trim
@@ -198,8 +202,25 @@ def test_features_match_ingest_definitions():
                                      ({"speeds": (30.0, 45.0, 52.0)}, "trained range of V"),
                                      ({"alpha_range": (5.0, -1.0)}, "alpha range")])
 def test_bad_missions_are_refused(kw, msg):
+    good = Mission.from_settings(SearchSettings())
     with pytest.raises(ValueError, match=msg):
-        Mission(**kw)
+        dataclasses.replace(good, **kw)
+
+
+def test_the_mission_is_the_settings_and_has_no_defaults_of_its_own():
+    s = SearchSettings(weight=6000.0, speeds=[40.0, 50.0], speed_weights=[0.4, 0.6], alpha_range=[-1.0, 6.0])
+    assert Mission.from_settings(s) == Mission(6000.0, (40.0, 50.0), (0.4, 0.6), (-1.0, 6.0))
+    with pytest.raises(TypeError):
+        Mission()  # every default lives in SearchSettings
+
+
+def test_importing_the_mission_does_not_import_scipy_stats():
+    import subprocess
+    import sys
+
+    code = "import sys, wingopt.search.mission; print('scipy.stats' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
 
 
 # ------------------------------------------------- screens and objectives

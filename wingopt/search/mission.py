@@ -3,17 +3,20 @@
 Paper App. E: a geometry ``g = (c_r, sweep, b, twist, taper, dihedral)`` is flown at
 three speeds ``V_k`` with mission weights ``w_k`` and must carry ``W`` at each. The
 geometries are a scrambled Sobol sample of the frozen design box of paper Table 1.
+
+The mission's values are ``SearchSettings``' (``wingopt.pipeline.definitions``), where
+every default is defined once: build it with ``Mission.from_settings``. ``scipy.stats``
+is imported by ``sobol_geometries`` alone, so validating the settings (at CLI start-up)
+does not pay for it.
 """
 
 from __future__ import annotations
 
-import warnings
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.stats import qmc
 
-from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, GEOMETRY_COLUMNS, INPUT_COLUMNS, WEIGHT, derived_features
+from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, GEOMETRY_COLUMNS, INPUT_COLUMNS, derived_features
 
 #: Stream added to the study seed so the search's Sobol draw is independent of generate's.
 SOBOL_STREAM = 6
@@ -21,12 +24,19 @@ SOBOL_STREAM = 6
 
 @dataclass(frozen=True)
 class Mission:
-    """``W`` [N], speeds ``V_k`` [m/s], their weights ``w_k``, and the trim search range."""
+    """``W`` [N], speeds ``V_k`` [m/s], their weights ``w_k`` [-], and the trim search
+    range ``alpha_range`` [deg]; validated on construction. No defaults: the values come
+    from ``SearchSettings`` (``from_settings``)."""
 
-    weight: float = WEIGHT
-    speeds: tuple[float, ...] = (38.0, 45.0, 52.0)
-    speed_weights: tuple[float, ...] = (0.25, 0.50, 0.25)
-    alpha_range: tuple[float, float] = (-2.5, 7.5)
+    weight: float
+    speeds: tuple[float, ...]
+    speed_weights: tuple[float, ...]
+    alpha_range: tuple[float, float]
+
+    @classmethod
+    def from_settings(cls, search) -> "Mission":
+        """The mission of a ``SearchSettings`` (or any object with its four fields)."""
+        return cls(float(search.weight), tuple(search.speeds), tuple(search.speed_weights), tuple(search.alpha_range))
 
     def __post_init__(self):
         if len(self.speeds) != len(self.speed_weights) or not self.speeds:
@@ -46,14 +56,11 @@ class Mission:
 
 
 def sobol_geometries(log2_n: int, seed: int) -> np.ndarray:
-    """``2**log2_n`` scrambled-Sobol geometries ``[n, 6]`` in ``GEOMETRY_COLUMNS`` order."""
-    engine = qmc.Sobol(d=len(GEOMETRY_COLUMNS), scramble=True, seed=np.random.default_rng([seed, SOBOL_STREAM]))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        u = engine.random_base2(log2_n)
-    lo = np.array([BOUNDS[c][0] for c in GEOMETRY_COLUMNS])
-    hi = np.array([BOUNDS[c][1] for c in GEOMETRY_COLUMNS])
-    return lo + u * (hi - lo)
+    """``2**log2_n`` scrambled-Sobol geometries ``G[n, 6]`` in ``GEOMETRY_COLUMNS`` order
+    (lengths [m], angles [deg]), seeded by ``(seed, SOBOL_STREAM)``."""
+    from wingopt.sampling import design_box_sample  # imports scipy.stats when called: 1 s of CLI start-up
+
+    return design_box_sample(2**log2_n, GEOMETRY_COLUMNS, [seed, SOBOL_STREAM])
 
 
 def solver_inputs(geometry: np.ndarray, alpha: np.ndarray, V: np.ndarray) -> np.ndarray:
