@@ -154,7 +154,7 @@ def test_trim_bisection_on_the_trained_surrogate_matches_brentq(smoke):
     """Against brentq on the same ensemble-mean lift of the smoke study's model."""
     import pyarrow.parquet as pq
 
-    from wingopt.stages.search import Surrogate
+    from wingopt.search.screening import Surrogate
     from wingopt.surrogate.bundle import Bundle
 
     bundle = Bundle.from_table(pq.read_table(smoke / "artifacts" / "train" / "model.parquet"))

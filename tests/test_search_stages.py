@@ -16,11 +16,12 @@ from wingopt.calibration.conformal import OPT_INDEX, ConformalIntervals
 from wingopt.conventions import INPUT_COLUMNS, TARGET_COLUMNS, level_key, method_key
 from wingopt.pipeline import Definitions, load_definitions, load_preset
 from wingopt.pipeline import seals
-from wingopt.search.mission import GEOMETRY_COLUMNS, sobol_geometries
+from wingopt.conventions import GEOMETRY_COLUMNS
+from wingopt.search.mission import sobol_geometries
 from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SCREENS
-from wingopt.stages.freeze import interval_methods
-from wingopt.stages.verify import error_table
+from wingopt.search.frozen import interval_methods
+from wingopt.search.verification import error_table
 
 T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
 

@@ -1,0 +1,82 @@
+"""``search.certificate``: what the search decided with, handed to ``freeze`` (paper App. E).
+
+The search's ``metrics`` are for people and the report; the decisions that ``freeze``
+(and, through ``freeze.certificate``, ``verify``) builds on pass through this artifact,
+whose schema is the model below and which is validated when it is read. It holds the
+certificate's interval method and level, the hard-constraint thresholds it was screened
+with, the directional scales of ``J_dir`` and the mission.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from wingopt.search.mission import Mission
+from wingopt.search.robust import Limits
+
+
+class _Record(BaseModel):
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+
+class CertificateLimits(_Record):
+    """Thresholds of the hard screens (``wingopt.search.robust.Limits``)."""
+
+    weight: float = Field(gt=0, description="W [N]")
+    lift_tolerance: float = Field(gt=0, lt=1, description="tau_L [-]")
+    shear: float = Field(ge=0, description="limit of |C_shear| [-]")
+    twist: float = Field(ge=0, description="limit of |C_twist| [-]")
+    support: float | None = Field(description="limit of d20 [-]; None: no limit")
+
+    def limits(self) -> Limits:
+        return Limits(self.weight, self.lift_tolerance, self.shear, self.twist, self.support)
+
+
+class DirectionalScales(_Record):
+    """Training medians of ``|N_beta|`` [N m/rad] and ``|N_r|`` [N m s/rad] (paper Eq. E7)."""
+
+    s_n_beta: float = Field(gt=0)
+    s_n_r: float = Field(gt=0)
+
+
+class MissionRecord(_Record):
+    """The mission flown (``wingopt.search.mission.Mission``) and the trim's bisection steps."""
+
+    weight: float
+    speeds: list[float]
+    speed_weights: list[float]
+    alpha_range: list[float]
+    bisection_steps: int = Field(ge=1)
+
+    def mission(self) -> Mission:
+        return Mission(self.weight, tuple(self.speeds), tuple(self.speed_weights), tuple(self.alpha_range))
+
+
+class SearchCertificate(_Record):
+    """The schema of ``search.certificate``."""
+
+    method: Literal["global_joint", "support_mondrian"]
+    level: float = Field(gt=0, lt=1)
+    limits: CertificateLimits
+    scales: DirectionalScales
+    mission: MissionRecord
+
+    @classmethod
+    def read(cls, record: dict) -> "SearchCertificate":
+        """Validate a stored certificate; ``ValueError`` (one line) naming the first problem."""
+        try:
+            out = cls.model_validate(record)
+        except ValidationError as exc:
+            err = exc.errors()[0]
+            raise ValueError(f"search.certificate: {'.'.join(map(str, err['loc']))}: {err['msg']}") from None
+        try:
+            out.mission.mission()
+        except ValueError as exc:
+            raise ValueError(f"search.certificate: mission: {exc}") from None
+        return out
+
+    @property
+    def n_speeds(self) -> int:
+        return len(self.mission.speeds)

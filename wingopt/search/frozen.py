@@ -1,0 +1,125 @@
+"""The frozen representatives' tables (paper §4.4, App. E Eq. E8-E10; stage ``freeze``).
+
+Given the search's candidates and front, the representatives chosen by
+``wingopt.search.pareto.representatives`` are frozen as: their operating points (the 12
+features of each design's ``K`` trimmed points), the bounds of every interval method of
+paper Table 10 at those points, their conservative objectives recomputed from the frozen
+bounds (they must equal the search's), and the certificate record ``verify`` reads.
+Arrays are per frozen point ``[m = n K]`` in design order, speeds in order within a design.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyarrow as pa
+
+from wingopt.calibration.conformal import ConformalIntervals
+from wingopt.calibration.support import support_bin
+from wingopt.conventions import FEATURE_COLUMNS, GEOMETRY_COLUMNS, TARGET_COLUMNS, level_key, method_key
+from wingopt.search.certificate import SearchCertificate
+from wingopt.search.pareto import normalise
+from wingopt.search.robust import OBJECTIVES, objectives
+from wingopt.search.screening import CANDIDATE, point_factors
+
+_N_TARGETS = len(TARGET_COLUMNS)
+_BOUND_COLUMNS = (CANDIDATE, "point", "method", "level", "target", "mu", "sigma", "lo", "hi")
+
+
+def interval_methods(ci: ConformalIntervals, level: float) -> list[tuple[str, float]]:
+    """The (method, level) pairs frozen for verification (paper Table 10): the raw spread
+    and support-Mondrian at the certificate level, global joint at every level."""
+    return [("raw", level), *(("global_joint", v) for v in ci.levels), ("support_mondrian", level)]
+
+
+def design_point_rows(point_ids: np.ndarray, point_index: np.ndarray, order, K: int) -> np.ndarray:
+    """Rows of a per-point table holding the ``K`` points of each design of ``order``, in
+    design order and, within a design, by point index (``ValueError`` if some are missing).
+
+    ``point_ids[m]`` is each row's candidate id and ``point_index[m]`` its speed index."""
+    rows_of: dict[int, list[int]] = {}
+    for r, i in enumerate(np.asarray(point_ids).tolist()):
+        rows_of.setdefault(int(i), []).append(r)
+    out = []
+    for i in order:
+        r = np.array(rows_of.get(int(i), []), dtype=np.int64)
+        if len(r) != K:
+            raise ValueError(f"search.front lacks the {K} operating points of candidate {i}")
+        out.append(r[np.argsort(point_index[r], kind="stable")])
+    return np.concatenate(out)
+
+
+def frozen_bounds(ci: ConformalIntervals, mu, sigma, d20, level: float) -> dict[tuple[str, float], tuple]:
+    """``lo, hi[m, 16]`` of every method of ``interval_methods`` at the points ``mu, sigma[m, 16]``."""
+    return {(method, lv): ci.predict_interval(mu, sigma, method, lv, support=d20)
+            for method, lv in interval_methods(ci, level)}
+
+
+def bounds_table(ids, point, mu, sigma, frozen: dict) -> pa.Table:
+    """One row per point, method and target: ``mu, sigma, lo, hi`` (long format)."""
+    cols = {c: [] for c in _BOUND_COLUMNS}
+    m = len(mu)
+    for (method, level), (lo, hi) in frozen.items():
+        for c, v in ((CANDIDATE, np.repeat(ids, _N_TARGETS)), ("point", np.repeat(point, _N_TARGETS)),
+                     ("method", [method] * m * _N_TARGETS), ("level", [level] * m * _N_TARGETS),
+                     ("target", list(TARGET_COLUMNS) * m), ("mu", mu.ravel()), ("sigma", sigma.ravel()),
+                     ("lo", lo.ravel()), ("hi", hi.ravel())):
+            cols[c].extend(np.asarray(v).tolist())
+    return pa.table({c: pa.array(v) for c, v in cols.items()})
+
+
+def frozen_objectives(lo, hi, x, span, K: int, cert: SearchCertificate) -> np.ndarray:
+    """``J[n, 3]`` of the certificate bounds ``lo, hi[n K, 16]`` at the features ``x[n K, 12]``;
+    ``span[n]`` is the full span ``2b`` [m]."""
+    n = len(span)
+    qS = point_factors(x)["qS"].reshape(n, K)
+    shape = (n, K, _N_TARGETS)
+    return objectives(lo.reshape(shape), hi.reshape(shape), qS, span, cert.mission.speed_weights,
+                      cert.scales.s_n_beta, cert.scales.s_n_r)
+
+
+def designs_table(order, roles: dict, G, J, J_front, ids_front) -> pa.Table:
+    """The designs: rank, id, roles, geometry ``G[n, 6]``, span, objectives ``J[n, 3]`` and
+    their values normalised over the front (``J_front[f, 3]`` of the ids ``ids_front[f]``)."""
+    z_of = {int(i): z for i, z in zip(ids_front, normalise(J_front))}
+    return pa.table({
+        "rank": np.arange(len(order), dtype=np.int64), CANDIDATE: np.array(order, dtype=np.int64),
+        "roles": ["+".join(roles[i]) for i in order],
+        **{c: G[:, j] for j, c in enumerate(GEOMETRY_COLUMNS)}, "span": 2.0 * G[:, GEOMETRY_COLUMNS.index("b")],
+        **{o: J[:, j] for j, o in enumerate(OBJECTIVES)},
+        **{f"{o}_normalised": np.array([z_of[i][j] for i in order]) for j, o in enumerate(OBJECTIVES)},
+    })
+
+
+def operating_points_table(order, point, x, d20, thresholds, K: int) -> pa.Table:
+    """The frozen points: id, point index, the 12 features ``x[m, 12]``, d20 and support bin."""
+    return pa.table({
+        CANDIDATE: np.repeat(np.array(order, dtype=np.int64), K), "point": point.astype(np.int64),
+        **{c: x[:, j] for j, c in enumerate(FEATURE_COLUMNS)},
+        "d20": d20, "support_bin": support_bin(d20, thresholds).astype(np.int64),
+    })
+
+
+def certificate_record(cert: SearchCertificate, ci: ConformalIntervals) -> dict:
+    """``freeze.certificate``: the search's certificate with the calibrated quantiles,
+    support thresholds and floors of every frozen method."""
+    return {
+        "certificate": {"method": cert.method, "level": cert.level},
+        **cert.model_dump(mode="json", include={"limits", "scales", "mission"}),
+        "methods": [method_key(m, v) for m, v in interval_methods(ci, cert.level)],
+        "quantiles": {**{f"global_joint_{level_key(v)}": ci.quantile("global_joint", v) for v in ci.levels},
+                      **{f"support_mondrian_{level_key(v)}": ci.quantile("support_mondrian", v).tolist()
+                         for v in ci.levels}},
+        "support_thresholds": ci.support_thresholds_.tolist(), "support_percentiles": list(ci.support_percentiles),
+        "floors": ci.floors_.tolist(), "targets": list(TARGET_COLUMNS),
+    }
+
+
+def freeze_metrics(order, roles: dict, n_front: int, n_points: int) -> dict:
+    """Ids, roles and counts of the frozen designs (for people and the report)."""
+    return {
+        "ids": [int(i) for i in order],
+        "roles": {str(i): roles[i] for i in order},
+        "n_front": n_front, "n_designs": len(order), "n_points": n_points,
+        **{f"{r}_id": next(int(i) for i in order if r in roles[i])
+           for r in ("min_drag", "min_bending", "min_directional", "knee")},
+    }

@@ -1,0 +1,284 @@
+"""The search's numerics between the trim and the tables (paper §3.9, App. E, App. F Table F3).
+
+* ``Surrogate`` -- the ensemble at the operating points ``(geometry, alpha, V)`` of the
+  search, flattened geometry-major (point ``i * K + k`` is geometry ``i`` at speed ``k``);
+* ``training_scales`` -- load limits and directional scales from the training labels;
+* ``OperatingPoints`` -- the trimmed points with the ensemble mean, spread and support
+  score: the bounds of any interval method, and ``screen``, the screens, objectives and
+  nondominated front of one certificate;
+* ``scenarios`` -- the sensitivity scenarios of paper Table F3;
+* ``candidates_table``, ``points_table``, ``front_table``, ``search_metrics`` -- the
+  search's artifacts.
+
+Arrays are ``[n, K, 16]`` per geometry, speed and target (``TARGET_COLUMNS``) or flat
+``[n * K]`` per operating point; ``qS`` [N] is dynamic pressure times wing area.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyarrow as pa
+
+from wingopt.calibration.conformal import ConformalIntervals
+from wingopt.conventions import AERO_TARGETS, FEATURE_COLUMNS, GEOMETRY_COLUMNS, TARGET_COLUMNS, decoding_factors, \
+    level_key
+from wingopt.search.mission import Mission, features
+from wingopt.search.pareto import nondominated
+from wingopt.search.robust import OBJECTIVES, SCREENS, Limits, lift_error, objectives, screens
+
+#: Identifier column of every search and freeze table keyed by geometry.
+CANDIDATE = "candidate_id"
+
+_CL = AERO_TARGETS.index("CL")
+_ALPHA = FEATURE_COLUMNS.index("alpha")
+_N_TARGETS = len(TARGET_COLUMNS)
+
+
+def point_factors(x: np.ndarray) -> dict[str, np.ndarray]:
+    """``decoding_factors`` (``qS`` [N], ``qSB``, ``qSc`` [N m]) of feature rows ``x[m, 12]``."""
+    col = {c: x[:, FEATURE_COLUMNS.index(c)] for c in ("q", "S", "b", "mac")}
+    return decoding_factors(col["q"], col["S"], col["b"], col["mac"])
+
+
+class Surrogate:
+    """The ensemble at operating points ``(geometry, alpha, V)``, flattened geometry-major.
+
+    Parameters
+    ----------
+    bundle : Bundle
+        The trained ensemble (``train.model``).
+    geometry : ndarray [n, 6]
+        Geometries in ``GEOMETRY_COLUMNS`` order.
+    speeds : sequence of float [K]
+        Flight speeds [m/s].
+    """
+
+    def __init__(self, bundle, geometry: np.ndarray, speeds):
+        self.bundle = bundle
+        self.K = len(speeds)
+        self.g = np.repeat(geometry, self.K, axis=0)
+        self.V = np.tile(np.asarray(speeds, float), len(geometry))
+        self.x0 = features(self.g, np.zeros(len(self.g)), self.V)
+        self.qS = point_factors(self.x0)["qS"]  # S, AR, mac, q do not depend on alpha
+        self.calls = 0
+
+    def x(self, alpha: np.ndarray, rows=slice(None)) -> np.ndarray:
+        """Features ``[m, 12]`` of the points ``rows`` at the angles ``alpha[m]`` [deg]."""
+        x = self.x0[rows].copy()
+        x[:, _ALPHA] = alpha
+        return x
+
+    def mean_lift(self, alpha: np.ndarray, rows: np.ndarray) -> np.ndarray:
+        """Ensemble-mean lift ``C_L qS`` [N] of the points ``rows`` (the aero head only)."""
+        self.calls += 1
+        return self.bundle.aero_members(self.x(alpha, rows))[:, :, _CL].mean(axis=0) * self.qS[rows]
+
+
+def training_scales(y_train: np.ndarray, percentiles) -> dict:
+    """Load limits and directional scales of the training labels ``y_train[n, 16]``.
+
+    Returns ``{"load_limits": {"q<p>": {"shear", "twist"}}, "s_n_beta", "s_n_r"}``: the
+    percentiles ``p`` of ``|C_shear|`` and ``|C_twist|`` [-], and the medians of
+    ``|N_beta|`` [N m/rad] and ``|N_r|`` [N m s/rad].
+    """
+    col = {t: np.abs(y_train[:, j]) for j, t in enumerate(TARGET_COLUMNS)}
+    return {
+        "load_limits": {f"q{q:g}": {"shear": float(np.percentile(col["C_shear"], q)),
+                                    "twist": float(np.percentile(col["C_twist"], q))} for q in percentiles},
+        "s_n_beta": float(np.median(col["N_beta"])), "s_n_r": float(np.median(col["N_r"])),
+    }
+
+
+def load_percentiles(search) -> list[float]:
+    """Every training load percentile a search needs (its own and the sensitivity ones)."""
+    return sorted({search.load_percentile, *search.sensitivity_load_percentiles})
+
+
+def base_limits(search, ci: ConformalIntervals, scales: dict) -> Limits:
+    """The certificate's hard-constraint thresholds: ``search``'s weight and lift tolerance,
+    the training load limits at ``search.load_percentile`` and the calibrated support
+    limit at ``search.support_percentile`` (``ValueError`` if that one was not calibrated)."""
+    if search.support_percentile not in ci.support_percentiles:
+        raise ValueError(f"search.support_percentile {search.support_percentile} is not one of the calibrated "
+                         f"support percentiles {list(ci.support_percentiles)}")
+    lim = scales["load_limits"][f"q{search.load_percentile:g}"]
+    support = float(ci.support_thresholds_[list(ci.support_percentiles).index(search.support_percentile)])
+    return Limits(float(search.weight), search.lift_tolerance, lim["shear"], lim["twist"], support)
+
+
+@dataclass(frozen=True)
+class Screening:
+    """One certificate's decisions: bounds ``lo, hi[n, K, 16]``, pass masks ``passed[s][n]``
+    (``SCREENS`` and ``all``), objectives ``J[n, 3]`` (NaN where untrimmed) and the
+    nondominated front of the feasible geometries ``front[n]``."""
+
+    lo: np.ndarray
+    hi: np.ndarray
+    passed: dict
+    J: np.ndarray
+    front: np.ndarray
+
+
+@dataclass(frozen=True)
+class OperatingPoints:
+    """The search's points after trim: geometries ``G[n, 6]``, speeds ``V[n K]`` [m/s],
+    trim angles ``alpha[n K]`` [deg] (NaN where unreachable), ``reach[n K]``, ensemble
+    mean and spread ``mu, sigma[n K, 16]``, support score ``d20[n K]`` and ``qS[n K]`` [N]."""
+
+    G: np.ndarray
+    V: np.ndarray
+    alpha: np.ndarray
+    reach: np.ndarray
+    mu: np.ndarray
+    sigma: np.ndarray
+    d20: np.ndarray
+    qS: np.ndarray
+
+    @classmethod
+    def evaluate(cls, sur: Surrogate, alpha, reach, alpha_floor: float, support, workers: int = 1) -> "OperatingPoints":
+        """Mean, spread and support score (a fitted ``SupportScore``) at the trim angles; an
+        untrimmed point is evaluated at ``alpha_floor`` [deg] only to keep the arrays whole."""
+        x = sur.x(np.where(reach, alpha, alpha_floor))
+        mu, sigma = sur.bundle.ensemble_mean_sigma(x)
+        return cls(sur.g[::sur.K], sur.V, alpha, reach, mu, sigma, support.score(x, workers=workers), sur.qS)
+
+    @property
+    def n(self) -> int:
+        return len(self.G)
+
+    @property
+    def K(self) -> int:
+        return len(self.V) // len(self.G)
+
+    @property
+    def trimmed(self) -> np.ndarray:
+        """Geometries trimmed at every speed ``[n]``."""
+        return self.reach.reshape(self.n, self.K).all(axis=1)
+
+    @property
+    def span(self) -> np.ndarray:
+        """Full span ``2b`` [m] per geometry ``[n]``."""
+        return 2.0 * self.G[:, GEOMETRY_COLUMNS.index("b")]
+
+    def bounds(self, ci: ConformalIntervals, method: str, level: float | None) -> tuple[np.ndarray, np.ndarray]:
+        """``lo, hi[n, K, 16]`` of an interval method (``mean``: the mean itself)."""
+        shape = (self.n, self.K, _N_TARGETS)
+        if method == "mean":
+            return self.mu.reshape(shape), self.mu.reshape(shape)
+        lo, hi = ci.predict_interval(self.mu, self.sigma, method, level, support=self.d20)
+        return lo.reshape(shape), hi.reshape(shape)
+
+    def screen(self, ci: ConformalIntervals, method: str, level, limits: Limits, mission: Mission,
+               scales: dict) -> Screening:
+        """Screens, objectives and front of one certificate (paper Eq. E2-E7)."""
+        lo, hi = self.bounds(ci, method, level)
+        qS, trimmed = self.qS.reshape(self.n, self.K), self.trimmed
+        passed = screens(lo, hi, self.d20.reshape(self.n, self.K), qS, limits, trimmed)
+        J = objectives(lo, hi, qS, self.span, mission.speed_weights, scales["s_n_beta"], scales["s_n_r"])
+        J[~trimmed] = np.nan
+        front = np.zeros(self.n, bool)
+        front[passed["all"]] = nondominated(J[passed["all"]])
+        return Screening(lo, hi, passed, J, front)
+
+    def lift_error(self, scr: Screening, weight: float) -> np.ndarray:
+        """Worst relative lift mismatch ``[n, K]`` of the certificate; NaN where untrimmed."""
+        err = lift_error(scr.lo, scr.hi, self.qS.reshape(self.n, self.K), weight)
+        err[~self.reach.reshape(self.n, self.K)] = np.nan
+        return err
+
+
+Scenario = tuple[str, str, float | None, Limits]
+
+
+def scenarios(ci: ConformalIntervals, search, base: Limits, scales: dict) -> list[Scenario]:
+    """``(name, method, level, limits)`` of every sensitivity scenario of paper Table F3:
+    mean-only bounds, global joint at every calibrated level, no support limit, each
+    sensitivity lift tolerance and each sensitivity load percentile."""
+    m, v = search.method, search.level
+    out = [("mean_only", "mean", None, base)]
+    out += [(f"global_joint_{level_key(lv)}", "global_joint", lv, base) for lv in ci.levels]
+    out.append(("no_support_limit", m, v, Limits(base.weight, base.lift_tolerance, base.shear, base.twist, None)))
+    out += [(f"lift_tolerance_{level_key(t)}", m, v, Limits(base.weight, t, base.shear, base.twist, base.support))
+            for t in search.sensitivity_lift_tolerances]
+    for q in search.sensitivity_load_percentiles:
+        lim = scales["load_limits"][f"q{q:g}"]
+        out.append((f"load_q{q:g}", m, v, Limits(base.weight, base.lift_tolerance, lim["shear"], lim["twist"],
+                                                 base.support)))
+    return out
+
+
+def sensitivity(ops: OperatingPoints, ci: ConformalIntervals, cases, mission: Mission, scales: dict) -> dict:
+    """Feasible and nondominated counts of every scenario of ``scenarios``."""
+    out = {}
+    for name, method, level, limits in cases:
+        scr = ops.screen(ci, method, level, limits, mission, scales)
+        out[name] = {"method": method, "level": level, "limits": limits.as_dict(),
+                     "feasible": int(scr.passed["all"].sum()), "nondominated": int(scr.front.sum())}
+    return out
+
+
+def candidates_table(ops: OperatingPoints, scr: Screening, err: np.ndarray) -> pa.Table:
+    """One row per geometry: variables, span, trim, screens, objectives, front, worst
+    lift error ``err[n, K]`` and worst d20 (NaN where untrimmed)."""
+    trimmed, d = ops.trimmed, ops.d20.reshape(ops.n, ops.K)
+    return pa.table({
+        CANDIDATE: np.arange(ops.n, dtype=np.int64),
+        **{c: ops.G[:, j] for j, c in enumerate(GEOMETRY_COLUMNS)},
+        "span": ops.span, "trimmed": trimmed,
+        **{f"pass_{s}": scr.passed[s] for s in SCREENS}, "feasible": scr.passed["all"],
+        **{o: scr.J[:, j] for j, o in enumerate(OBJECTIVES)},
+        "nondominated": scr.front,
+        "lift_error_max": np.where(trimmed, np.nan_to_num(err).max(axis=1), np.nan),  # NaN only where untrimmed
+        "d20_max": np.where(trimmed, d.max(axis=1), np.nan),
+    })
+
+
+def points_table(ops: OperatingPoints, err: np.ndarray) -> pa.Table:
+    """One row per geometry and speed: V, alpha, trim, d20 (NaN where untrimmed), qS, lift error."""
+    return pa.table({
+        CANDIDATE: np.repeat(np.arange(ops.n, dtype=np.int64), ops.K),
+        "point": np.tile(np.arange(ops.K, dtype=np.int64), ops.n),
+        "V": ops.V, "alpha": ops.alpha, "trimmed": ops.reach, "d20": np.where(ops.reach, ops.d20, np.nan),
+        "qS": ops.qS, "lift_error": err.ravel(),
+    })
+
+
+def front_table(ops: OperatingPoints, front: np.ndarray) -> pa.Table:
+    """The front's operating points with the mean and spread of every target."""
+    rows = np.flatnonzero(np.repeat(front, ops.K))
+    return pa.table({
+        CANDIDATE: rows // ops.K, "point": rows % ops.K, "V": ops.V[rows], "alpha": ops.alpha[rows],
+        "d20": ops.d20[rows],
+        **{f"mu_{t}": ops.mu[rows, j] for j, t in enumerate(TARGET_COLUMNS)},
+        **{f"sigma_{t}": ops.sigma[rows, j] for j, t in enumerate(TARGET_COLUMNS)},
+    })
+
+
+def mission_record(mission: Mission, bisection_steps: int) -> dict:
+    """The mission as the metrics and the certificate record it."""
+    return {"weight": mission.weight, "speeds": list(mission.speeds), "speed_weights": list(mission.speed_weights),
+            "alpha_range": list(mission.alpha_range), "bisection_steps": bisection_steps}
+
+
+def search_metrics(ops: OperatingPoints, scr: Screening, search, scales: dict, base: Limits, mission: Mission) -> dict:
+    """The search's metrics (for people and the report), less ``sensitivity``,
+    ``surrogate_calls`` and ``timing``."""
+    unreached = ~ops.reach.reshape(ops.n, ops.K)
+    Jf = scr.J[scr.front]
+    return {
+        "n_geometries": ops.n,
+        "untrimmable": int((~ops.trimmed).sum()),
+        "untrimmable_by_speed": {f"{v:g}": int(unreached[:, k].sum()) for k, v in enumerate(mission.speeds)},
+        "counts": {**{s: int(scr.passed[s].sum()) for s in SCREENS}, "all": int(scr.passed["all"].sum())},
+        "feasible": int(scr.passed["all"].sum()),
+        "nondominated": int(scr.front.sum()),
+        "front_ranges": {o: [float(Jf[:, j].min()), float(Jf[:, j].max())] if len(Jf) else None
+                         for j, o in enumerate(OBJECTIVES)},
+        "certificate": {"method": search.method, "level": search.level},
+        "limits": base.as_dict(),
+        "load_limits": scales["load_limits"],
+        "scales": {"s_n_beta": scales["s_n_beta"], "s_n_r": scales["s_n_r"]},
+        "mission": mission_record(mission, search.bisection_steps),
+    }

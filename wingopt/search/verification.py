@@ -1,0 +1,179 @@
+"""External verification of the frozen designs (paper §4.5, Tables 9-12, Eq. E11; stage ``verify``).
+
+Plain functions on arrays; the solver's outputs at the ``m = n K`` frozen operating points
+(``n`` designs, ``K`` speeds, design-major) are the truth ``y[m, 16]`` (``TARGET_COLUMNS``):
+
+* ``error_table`` -- per target MAE, RMSE, NRMSE by the truth's own sd (``nrmse_truth_sd``,
+  paper Eq. E11, ``ddof = 0`` so that ``R2 = 1 - NRMSE**2``) and R2;
+* ``dimensional_accuracy`` -- decoded lift, drag, root shear, bending and twist (paper
+  Table 9): MAE, RMSE, MAE relative to the mean absolute truth, decoded coverage;
+* ``coverage_by_method`` -- joint coverage over the 14 optimisation outputs and marginal
+  coverage over all 16 of every frozen interval method (paper Table 10);
+* ``hard_constraints`` -- each hard screen on the truth, support on the frozen inputs
+  (paper Table 11);
+* ``objective_check`` -- realised objectives against the frozen upper bounds and
+  realised nondominance among the frozen designs (paper Table 12, §4.5.4).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from wingopt.calibration.evaluation import covered, joint_coverage, marginal_coverage
+from wingopt.conventions import DECODED, OUTPUT_UNITS, TARGET_COLUMNS, method_key
+from wingopt.search.pareto import KNEE, MINIMUM_ROLES, nondominated
+from wingopt.search.robust import OBJECTIVES, SCREENS, SIGN_TARGETS, Limits, point_screens, realised_objectives
+from wingopt.surrogate.selection import nrmse_truth_sd, r2, rmse
+
+#: The hard constraints checked on the new outputs, and all of them together.
+CONSTRAINTS: tuple[str, ...] = (*SCREENS, "all")
+#: The frozen roles whose designs the metrics list.
+ROLES: tuple[str, ...] = (*MINIMUM_ROLES, KNEE)
+
+
+def input_mismatch(solved: dict, frozen: dict) -> float:
+    """Largest relative difference ``max |solved - frozen| / |frozen|`` over the columns of
+    ``frozen`` (e.g. ``S, AR, mac, q`` of the solver against the frozen features)."""
+    return max(float(np.max(np.abs(solved[c] - frozen[c]) / np.abs(frozen[c]))) for c in frozen)
+
+
+def frozen_bound_arrays(cols: dict, ids, point) -> dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]]:
+    """The frozen bounds per method key (``method_key``) as ``(lo, hi, mu)``, each
+    ``[m, 16]`` in the order of the points ``(ids[m], point[m])``.
+
+    ``cols`` holds the long-format columns of ``freeze.bounds``: ``candidate_id, point,
+    method, level, target, mu, lo, hi``. ``ValueError`` if a method lacks a bound."""
+    rows_of: dict[tuple, dict] = {}
+    for r, key in enumerate(zip(cols["method"], cols["level"])):
+        at = rows_of.setdefault((key[0], float(key[1])), {})
+        at[(int(cols["candidate_id"][r]), int(cols["point"][r]), cols["target"][r])] = r
+    out = {}
+    for (method, level), at in rows_of.items():
+        idx = np.array([[at.get((int(i), int(p), t), -1) for t in TARGET_COLUMNS] for i, p in zip(ids, point)])
+        if (idx < 0).any():
+            raise ValueError(f"freeze.bounds lacks some bounds of {method} at {level}")
+        out[method_key(method, level)] = (cols["lo"][idx], cols["hi"][idx], cols["mu"][idx])
+    return out
+
+
+def error_table(y, mu) -> dict[str, np.ndarray]:
+    """MAE, RMSE, NRMSE (``nrmse_truth_sd``: by the sd of ``y``, ddof 0) and R2 per column
+    of the truth ``y[m, p]`` and the prediction ``mu[m, p]``; each ``[p]``."""
+    return {"mae": np.abs(mu - y).mean(axis=0), "rmse": rmse(y, mu), "nrmse": nrmse_truth_sd(y, mu), "r2": r2(y, mu)}
+
+
+def dimensional_accuracy(solved: dict, mu, lo, hi, factor: dict) -> dict[str, list]:
+    """Paper Table 9 as columns: per decoded quantity of ``DECODED`` (``L, D`` [N],
+    ``F_root`` [N], ``M_bend, M_twist`` [N m]) the MAE, RMSE, MAE / mean |truth| and the
+    coverage of the decoded certificate interval. ``solved`` holds the truth ``[m]`` per
+    quantity, ``mu, lo, hi[m, 16]`` the frozen coefficients, ``factor`` the
+    ``decoding_factors`` ``[m]``."""
+    dim = {k: [] for k in ("quantity", "unit", "mae", "rmse", "relative_mae", "coverage")}
+    for name, coef, f in DECODED:
+        j = TARGET_COLUMNS.index(coef)
+        truth, pred = solved[name], mu[:, j] * factor[f]
+        e = pred - truth
+        dim["quantity"].append(name)
+        dim["unit"].append(OUTPUT_UNITS[name])
+        dim["mae"].append(float(np.abs(e).mean()))
+        dim["rmse"].append(float(np.sqrt((e**2).mean())))
+        dim["relative_mae"].append(float(np.abs(e).mean() / np.abs(truth).mean()))
+        dim["coverage"].append(float(np.mean(covered(truth, lo[:, j] * factor[f], hi[:, j] * factor[f]))))
+    return dim
+
+
+def coverage_by_method(y, frozen: dict) -> dict[str, list]:
+    """Paper Table 10 as columns, one row per method key of ``frozen`` (sorted): runs whose
+    14 optimisation outputs are all covered, joint coverage over those 14 and marginal
+    coverage over all 16 targets."""
+    cov = {k: [] for k in ("method", "covered", "n", "joint_coverage", "marginal_coverage")}
+    for key in sorted(frozen):
+        lo, hi, _ = frozen[key]
+        inside = covered(y, lo, hi)
+        joint = joint_coverage(inside)
+        cov["method"].append(key)
+        cov["covered"].append(int(round(joint * len(y))))
+        cov["n"].append(len(y))
+        cov["joint_coverage"].append(joint)
+        cov["marginal_coverage"].append(marginal_coverage(inside, TARGET_COLUMNS))
+    return cov
+
+
+def hard_constraints(y3, d20, qS, limits: Limits) -> dict[str, np.ndarray]:
+    """Each screen of ``CONSTRAINTS`` on the truth ``y3[n, K, 16]`` as a zero-width interval,
+    support on the frozen ``d20[n, K]``; ``qS[n, K]`` [N]. Pass masks ``[n, K]``."""
+    run_pass = point_screens(y3, y3, d20, qS, limits)
+    run_pass["all"] = np.logical_and.reduce([run_pass[s] for s in SCREENS])
+    return run_pass
+
+
+@dataclass(frozen=True)
+class ObjectiveCheck:
+    """Realised objectives ``J_real[n, 3]``, ``ok[n, 3]`` where they are within their frozen
+    bounds, and the realised nondominated mask ``front[n]`` among the frozen designs."""
+
+    J_real: np.ndarray
+    ok: np.ndarray
+    front: np.ndarray
+
+
+def objective_check(y3, qS, span, J_bound, speed_weights, s_n_beta: float, s_n_r: float) -> ObjectiveCheck:
+    """Realised objectives of the truth ``y3[n, K, 16]`` (``qS[n, K]`` [N], full span
+    ``span[n]`` [m]) against the frozen bounds ``J_bound[n, 3]``."""
+    J_real = realised_objectives(y3, qS, span, speed_weights, s_n_beta, s_n_r)
+    return ObjectiveCheck(J_real, J_real <= J_bound, nondominated(J_real))
+
+
+def realised_minima(ids, J_real) -> list[int]:
+    """Per objective, the id of the design with the smallest realised value (ties: smallest id)."""
+    ids = np.asarray(ids)
+    return [int(ids[int(np.lexsort((ids, J_real[:, j]))[0])]) for j in range(J_real.shape[1])]
+
+
+def target_coverage(y, lo, hi) -> np.ndarray:
+    """Per-target share ``[p]`` of the rows of ``y[m, p]`` inside ``[lo, hi]``."""
+    return covered(y, lo, hi).mean(axis=0)
+
+
+def objectives_columns(designs: dict, J_bound, check: ObjectiveCheck, feasible, lift_error_max) -> dict:
+    """Paper Table 12 as columns: ``designs`` holds ``rank, candidate_id, roles`` of the
+    frozen designs; bounds, realised values and success per objective, feasibility at every
+    speed ``feasible[n]``, realised nondominance and the worst lift error ``[n]`` [-]."""
+    return {
+        **designs,
+        **{f"{o}_bound": J_bound[:, j] for j, o in enumerate(OBJECTIVES)},
+        **{f"{o}_realised": check.J_real[:, j] for j, o in enumerate(OBJECTIVES)},
+        **{f"{o}_ok": check.ok[:, j] for j, o in enumerate(OBJECTIVES)},
+        "hard_feasible": feasible, "nondominated": check.front, "lift_error_max": lift_error_max,
+    }
+
+
+def verify_metrics(err: dict, cov: dict, run_pass: dict, check: ObjectiveCheck, order, roles, lift_error_max) -> dict:
+    """The verification's summary (for people and the report): NRMSE and R2 statistics,
+    coverage per method, constraints, objective bounds, realised front and minima, and the
+    designs of each frozen role (``roles[n]`` as ``"min_drag+knee"`` text)."""
+    feasible = run_pass["all"].all(axis=1)
+    return {
+        "n_designs": len(order), "n_runs": int(run_pass["all"].size),
+        "nrmse_mean": float(np.nanmean(err["nrmse"])), "nrmse_median": float(np.nanmedian(err["nrmse"])),
+        "r2_min": float(np.nanmin(err["r2"])), "r2_mean": float(np.nanmean(err["r2"])),
+        "joint_coverage": dict(zip(cov["method"], cov["joint_coverage"])),
+        "marginal_coverage": dict(zip(cov["method"], cov["marginal_coverage"])),
+        "constraints": {c: int(run_pass[c].sum()) for c in CONSTRAINTS},
+        "hard_feasible": int(feasible.sum()), "hard_feasible_runs": int(run_pass["all"].sum()),
+        "bounds_ok": dict(zip(("drag", "bending", "directional"), (int(v) for v in check.ok.sum(axis=0)))),
+        "nondominated": int(check.front.sum()),
+        "lift_error_max": float(np.max(lift_error_max)),
+        "realised_minima": dict(zip(OBJECTIVES, realised_minima(order, check.J_real))),
+        "frozen_roles": {r: [int(i) for i, rs in zip(order, roles) if r in rs.split("+")] for r in ROLES},
+        "sign_targets": list(SIGN_TARGETS),
+    }
+
+
+def constraints_columns(run_pass: dict) -> dict:
+    """Paper Table 11 as columns: passing runs, runs and success share per constraint."""
+    return {"constraint": list(CONSTRAINTS), "passing": [int(run_pass[c].sum()) for c in CONSTRAINTS],
+            "n": [int(run_pass[c].size) for c in CONSTRAINTS],
+            "success": [float(run_pass[c].mean()) for c in CONSTRAINTS]}
