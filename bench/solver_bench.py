@@ -67,7 +67,7 @@ def time_floor(wings, aircraft, batch):
 
 
 def time_aerosandbox(wings, n, derivatives):
-    from wingopt.solver.crosscheck import asb_vlm
+    from asb_crosscheck import asb_vlm
 
     t = time.perf_counter()
     for i in range(n):

@@ -99,10 +99,11 @@ def components(n_batch: int, repeats: int) -> dict:
 
     sys.path.insert(0, str(ROOT / "tests"))
     from conftest import random_wings
+    from reference_influence import influence_matrices
 
     from wingopt.solver import SolverConfig, analyse
     from wingopt.solver.halfsystem import HalfSystem
-    from wingopt.solver.influence import induced_velocity, influence_matrices, normal_wash_matrices
+    from wingopt.solver.influence import induced_velocity, normal_wash_matrices
     from wingopt.solver.mesh import WING, build_lattice
 
     cfg = SolverConfig()

@@ -38,7 +38,7 @@ def main():
         co = wing_alone(planar_wing(AR, 1.0, camber=True, alpha_deg=0.0))
         print(f"  AR {AR}: {np.rad2deg(-co.base['CL'][0] / co.d['alpha']['CL'][0]):.4f}")
 
-    from wingopt.solver.crosscheck import asb_vlm
+    from asb_crosscheck import asb_vlm
 
     wings = random_wings(20, seed=2024)
     ours = analyse(wings, SolverConfig(aircraft=None)).wing_alone

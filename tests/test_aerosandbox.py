@@ -8,10 +8,10 @@ derivatives are one-sided finite differences (step 0.001 deg / 0.001 in p_hat).
 
 import numpy as np
 import pytest
+from asb_crosscheck import asb_vlm
 from conftest import random_wings
 
 from wingopt.solver import SolverConfig, analyse
-from wingopt.solver.crosscheck import asb_vlm
 
 N_WINGS = 20
 pytest.importorskip("aerosandbox")

@@ -6,10 +6,10 @@ import hashlib
 import numpy as np
 import pytest
 from conftest import random_wings
+from reference_influence import influence_matrices
 
 from wingopt.conventions import MIRROR
 from wingopt.solver import LatticeSettings, ReferenceAircraft
-from wingopt.solver.influence import influence_matrices
 from wingopt.solver.kernels import horseshoe_velocity, leg_velocity, segment_velocity
 from wingopt.solver.mesh import build_lattice
 

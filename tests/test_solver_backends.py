@@ -8,11 +8,13 @@ import pyarrow.parquet as pq
 import pytest
 import torch
 from conftest import invoke, random_wings
+from reference_influence import influence_matrices
 
 from wingopt.solver import LatticeSettings, ReferenceAircraft, SolverConfig, analyse
 from wingopt.solver.backends import NUMPY, TorchBackend, backend_of
+from wingopt.solver.devices import resolve_device
 from wingopt.solver.halfsystem import HalfSystem
-from wingopt.solver.influence import induced_velocity, influence_matrices, normal_wash_matrices
+from wingopt.solver.influence import induced_velocity, normal_wash_matrices
 from wingopt.solver.mesh import WING, build_lattice
 from wingopt.solver.onset import FlightState
 from wingopt.solver.vlm import state_coefficients
@@ -71,14 +73,34 @@ def test_torch_backend_on_cuda_gives_numpy_results_to_1e_10():
 def test_bad_backend_options_are_one_line_errors():
     with pytest.raises(ValueError, match="unknown solver backend 'jax'"):
         SolverConfig(backend="jax")
-    with pytest.raises(ValueError, match="cuda device needs the torch backend"):
-        SolverConfig(device="cuda")
-    with pytest.raises(ValueError, match="numpy solver backend runs on the CPU only"):
-        backend_of("numpy", "cuda")
+    with pytest.raises(ValueError, match="unknown solver device 'tpu'"):
+        SolverConfig(backend="torch", device="tpu")
+    for make in (lambda: SolverConfig(device="cuda"), lambda: backend_of("numpy", "cuda")):
+        with pytest.raises(ValueError, match=r"solver.device = 'cuda' needs solver.backend = 'torch'"):
+            make()
     assert backend_of() is NUMPY
-    if not torch.cuda.is_available():
+    if torch.cuda.is_available():
+        assert TorchBackend("cuda").device.type == "cuda"
+    else:
         with pytest.raises(ValueError, match="torch finds no CUDA device"):
             TorchBackend("cuda")
+
+
+def test_one_device_rule_for_the_solver_and_the_surrogate(monkeypatch):
+    """``resolve_device`` is the rule every setting uses: auto follows the machine, the
+    preset check never asks it, and each error names its setting."""
+    from wingopt.surrogate.fit import resolve_device as train_device
+
+    for present in (True, False):
+        monkeypatch.setattr(torch.cuda, "is_available", lambda: present)
+        assert resolve_device("torch", "auto") == ("cuda" if present else "cpu")
+        assert train_device("auto") == ("cuda" if present else "cpu")
+        assert resolve_device("numpy", "auto") == "cpu" and resolve_device("torch", "cpu") == "cpu"
+    assert resolve_device("torch", "cuda", probe=False) == "cuda"  # no CUDA here, but not asked
+    with pytest.raises(ValueError, match=r"^train.device = 'cuda' but torch finds no CUDA device"):
+        train_device("cuda")
+    with pytest.raises(ValueError, match=r"^unknown train backend 'jax'"):
+        resolve_device("jax", "cpu", setting="train")
 
 
 # --- the fast paths against their plain forms --------------------------------------

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from conftest import random_wings
 from full_lattice import full_coefficients
+from reference_influence import influence_matrices
 
 from wingopt.solver import analyse
 from wingopt.solver.onset import FlightState
@@ -101,7 +102,6 @@ def test_every_derivative_matches_a_resolve_central_difference(small_config, who
 def test_circulation_is_linear_in_the_onset(small_config):
     """Gamma(alpha) = cos(alpha) Gamma_x + sin(alpha) Gamma_z exactly (linear system)."""
     from wingopt.solver.halfsystem import HalfSystem
-    from wingopt.solver.influence import influence_matrices
     from wingopt.solver.mesh import build_lattice
 
     w = random_wings(1, seed=9)

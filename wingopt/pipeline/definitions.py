@@ -235,8 +235,9 @@ class SolverSettings(_Strict):
 
     @model_validator(mode="after")
     def _cuda_needs_torch(self):
-        if self.device == "cuda" and self.backend != "torch":
-            raise ValueError("solver.device = 'cuda' needs solver.backend = 'torch'")
+        from wingopt.solver.devices import resolve_device
+
+        resolve_device(self.backend, self.device, probe=False)  # the machine is asked before a stage runs
         return self
 
 

@@ -157,11 +157,6 @@ def screening(s: Study) -> Table:
                   ["Screen", "Geometries", "Fraction", "paper geometries", "paper fraction"], rows, note)
 
 
-def _search_settings(s: Study) -> tuple:
-    p = s.params("search", "search") or {}
-    return (p.get("method"), p.get("level"), p.get("lift_tolerance"), p.get("load_percentile"), True)
-
-
 def _settings_note(s: Study) -> str:
     """Where the study's screening settings differ from the paper's baseline."""
     p = s.params("search", "search") or {}

@@ -22,6 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from wingopt.solver import influence
+from wingopt.solver.devices import resolve_device
 from wingopt.solver.kernels import CORE2_FLOOR, FOUR_PI
 
 
@@ -59,9 +60,7 @@ class TorchBackend:
     def __init__(self, device: str = "cpu"):
         import torch
 
-        if device == "cuda" and not torch.cuda.is_available():
-            raise ValueError("solver.device = 'cuda' but torch finds no CUDA device (use device = 'cpu')")
-        self.torch, self.device = torch, torch.device(device)
+        self.torch, self.device = torch, torch.device(resolve_device("torch", device))
 
     # --- conversions ---------------------------------------------------------------
     def asarray(self, x):
@@ -140,12 +139,8 @@ class TorchBackend:
 
 
 def backend_of(name: str = "numpy", device: str = "cpu"):
-    """The backend of a :class:`~wingopt.solver.vlm.SolverConfig`'s ``backend``/``device``."""
-    if name == "numpy":
-        if device != "cpu":
-            raise ValueError(f"the numpy solver backend runs on the CPU only, not '{device}'")
-        return NUMPY
-    if name == "torch":
-        return TorchBackend(device)
-    raise ValueError(f"unknown solver backend '{name}' (numpy, torch)")
+    """The backend of a :class:`~wingopt.solver.vlm.SolverConfig`'s ``backend``/``device``
+    (the rules, and their errors, are :func:`~wingopt.solver.devices.resolve_device`'s)."""
+    resolved = resolve_device(name, device)
+    return NUMPY if name == "numpy" else TorchBackend(resolved)
 

@@ -153,31 +153,10 @@ def _velocity_row(b, i, px, py, pz, ts, runs, n_mirrored, core2, A, E, ly, lz, m
     vx[i], vy[i], vz[i] = 0.0, ry_[i], rz_[i]
 
 
-@njit(parallel=True, cache=True)
-def _assemble_velocity(targets, tsurf, nodes, node_groups, runs, n_mirrored, core2, A, E, out_s, out_d):
-    """Velocity matrices at the bound midpoints ``targets[B, P, 3]``: out_s, out_d
-    [B, P, 3, S], component-major (arguments as :func:`_assemble_normal`)."""
-    B, P = targets.shape[0], targets.shape[1]
-    K, S = nodes.shape[2], runs[-1, 1]
-    size = (P + _BLOCKS - 1) // _BLOCKS
-    for t in prange(B * _BLOCKS):
-        b, blk = t // _BLOCKS, t % _BLOCKS
-        ly, lz, my, mz = np.empty(K), np.empty(K), np.empty(K), np.empty(K)
-        ry_, rz_, qy_, qz_ = np.empty(S), np.empty(S), np.empty(S), np.empty(S)
-        vx, vy, vz, wx, wy, wz = np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S), np.empty(S)
-        for i in range(min(P, blk * size), min(P, (blk + 1) * size)):
-            px, py, pz = targets[b, i, 0], targets[b, i, 1], targets[b, i, 2]
-            _legs(b, px, py, pz, tsurf[i], nodes, node_groups, core2, ly, lz, my, mz)
-            _velocity_row(b, i, px, py, pz, tsurf[i], runs, n_mirrored, core2, A, E, ly, lz, my, mz,
-                          ry_, rz_, qy_, qz_, vx, vy, vz, wx, wy, wz)
-            for j in range(S):
-                out_s[b, i, 0, j], out_s[b, i, 1, j], out_s[b, i, 2, j] = vx[j] + wx[j], vy[j] + wy[j], vz[j] + wz[j]
-                out_d[b, i, 0, j], out_d[b, i, 1, j], out_d[b, i, 2, j] = vx[j] - wx[j], vy[j] - wy[j], vz[j] - wz[j]
-
-
-# _induced repeats the per-block scaffolding of _assemble_velocity on purpose: numba's
-# parfor pass refuses the scratch arrays as a tuple argument of a shared helper, and a
-# mode switch in one kernel made the induced velocities 1.5x slower (both measured).
+# _induced repeats the per-block scaffolding of _assemble_normal on purpose (the tests'
+# velocity-matrix assembly, tests/reference_influence.py, repeats it too): numba's parfor
+# pass refuses the scratch arrays as a tuple argument of a shared helper, and a mode switch
+# in one kernel made the induced velocities 1.5x slower (both measured).
 @njit(parallel=True, cache=True)
 def _induced(targets, tsurf, nodes, node_groups, runs, n_mirrored, core2, A, E, g_s, g_d, v_s, v_d):
     """Velocity at the bound midpoints ``targets[B, P, 3]`` of the circulations
@@ -263,7 +242,9 @@ def induced_velocity(lattice, g_s, g_d):
     g_s[B, P, ks], g_d[B, P, kd]: circulations of the stored (right and fin) panels, zero
     where a solution has no unknown (the fin in a symmetric one). Returns
     v_s[B, P, ks, 3], v_d[B, P, kd, 3] [1/m times circulation]: ``W @ g`` with the
-    matrices of :func:`influence_matrices`, without forming them.
+    velocity matrices ``W`` (velocity at bound midpoint i per unit circulation of
+    horseshoe j and its image), without forming them; tests/reference_influence.py
+    assembles them for the tests.
     """
     B, P = lattice.mid.shape[:2]
     g_s, g_d = np.ascontiguousarray(g_s, dtype=float), np.ascontiguousarray(g_d, dtype=float)
@@ -271,22 +252,3 @@ def induced_velocity(lattice, g_s, g_d):
     _induced(np.ascontiguousarray(lattice.mid), *_common_args(lattice), g_s, g_d, v_s, v_d)
     return v_s.transpose(0, 1, 3, 2), v_d.transpose(0, 1, 3, 2)
 
-
-def influence_matrices(lattice):
-    """Normal-wash at control points and velocity at bound midpoints, sym and anti.
-
-    Returns
-    -------
-    An_s[B, P, P], An_d[B, P, P] : normal velocity at control point i per unit
-        circulation of horseshoe j (with image: symmetric / antisymmetric) [1/m]
-    W_s[B, P, 3, P], W_d[B, P, 3, P] : velocity at bound midpoint i, same meaning [1/m]
-        (component-major, so that ``W[:, :, c, :] @ gamma`` is a plain matrix product).
-        A bound leg contributes nothing at its own midpoint. The solver applies these
-        without forming them (:func:`induced_velocity`); they are kept for the tests.
-    """
-    B, P = lattice.cp.shape[:2]
-    args = _common_args(lattice)
-    An_s, An_d = normal_wash_matrices(lattice, args)
-    W_s, W_d = np.empty((B, P, 3, P)), np.empty((B, P, 3, P))
-    _assemble_velocity(np.ascontiguousarray(lattice.mid), *args, W_s, W_d)
-    return An_s, An_d, W_s, W_d

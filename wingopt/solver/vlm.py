@@ -26,6 +26,7 @@ from wingopt.solver.fuselage import munk_derivatives, munk_moment
 from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft, WingBatch
 from wingopt.solver.halfsystem import HalfSystem
 from wingopt.solver.backends import backend_of
+from wingopt.solver.devices import resolve_device
 from wingopt.solver.mesh import WING, build_lattice
 from wingopt.solver.onset import ANTI_VARS, SYM_VARS, FlightState, onset_derivative, onset_velocity
 
@@ -42,12 +43,7 @@ class SolverConfig:
     device: str = "cpu"
 
     def __post_init__(self):
-        if self.backend not in ("numpy", "torch"):
-            raise ValueError(f"unknown solver backend '{self.backend}' (numpy, torch)")
-        if self.device not in ("cpu", "cuda"):
-            raise ValueError(f"unknown solver device '{self.device}' (cpu, cuda)")
-        if self.device == "cuda" and self.backend != "torch":
-            raise ValueError("the cuda device needs the torch backend")
+        resolve_device(self.backend, self.device, probe=False)  # the machine is asked when a backend is built
 
 
 @dataclass

@@ -1,141 +1,82 @@
 """Stage ``generate`` (SPEC §4): sample the design box and run the solver on every case.
 
 Cases are a seeded scrambled-Sobol (or Latin-hypercube) sample of the 8-D box of paper
-Table 1, solved in chunks by the runner's executor. Each finished chunk goes to the
-runner's chunk cache at once, so an interrupted run resumes from the chunks it finished;
-chunks are keyed by index and size, and results are assembled in case order, so the
-tables do not depend on the executor, the worker count or the interruption.
+Table 1 (:func:`wingopt.sampling.design_box_sample`), solved in chunks by the runner's
+executor (:mod:`wingopt.solver.batch`). Each finished chunk goes to the runner's chunk
+cache at once, so an interrupted run resumes from the chunks it finished; chunks are keyed
+by index and size, and results are assembled in case order, so the tables do not depend
+on the executor, the worker count or the interruption.
 """
 
 from __future__ import annotations
 
 import os
 import time
-import warnings
-from contextlib import contextmanager
-from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
-from scipy.stats import qmc
-from threadpoolctl import threadpool_limits
 
-from wingopt.conventions import AERO_TARGETS, BOUNDS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
+from wingopt.conventions import AERO_TARGETS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
+from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
+from wingopt.pipeline.definitions import ExecutionSettings, GenerateSettings, SolverSettings, StudySettings
 from wingopt.pipeline.errors import ConfigError
+from wingopt.sampling import design_box_sample
+from wingopt.solver import batch
+from wingopt.solver.batch import SOLVED_COLUMNS, ChunkTask, solve_chunk
+from wingopt.solver.devices import resolve_device
 
 AERO_COLUMNS = AERO_TARGETS + DIMENSIONAL_COLUMNS
-SOLVED_COLUMNS = AERO_COLUMNS + DYNAMICS_TARGETS
+
+__all__ = ["AERO_COLUMNS", "SOLVED_COLUMNS", "ChunkTask", "GenerateInputs", "GenerateOutputs", "GenerateParams",
+           "check_backend", "run", "sample_box", "solve_chunk", "solve_on_executor"]
+
+
+class GenerateInputs(StageInputs):
+    """``generate`` reads no artifact."""
+
+
+class GenerateParams(StageParams):
+    study: StudySettings
+    solver: SolverSettings
+    generate: GenerateSettings
+
+
+class GenerateOutputs(StageOutputs):
+    inputs: pa.Table
+    aero: pa.Table
+    dynamics: pa.Table
+    metrics: dict
 
 
 def sample_box(n: int, seed: int, sampler: str = "sobol") -> np.ndarray:
-    """``n`` points [n, 8] in the design box, columns in ``INPUT_COLUMNS`` order."""
-    d = len(INPUT_COLUMNS)
-    if sampler == "sobol":
-        engine = qmc.Sobol(d=d, scramble=True, seed=np.random.default_rng(seed))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)  # balance warning for n not a power of two
-            u = engine.random(n)
-    elif sampler == "lhs":
-        u = qmc.LatinHypercube(d=d, seed=np.random.default_rng(seed)).random(n)
-    else:
-        raise ValueError(f"unknown sampler '{sampler}'")
-    lo = np.array([BOUNDS[c][0] for c in INPUT_COLUMNS])
-    hi = np.array([BOUNDS[c][1] for c in INPUT_COLUMNS])
-    return lo + u * (hi - lo)
+    """``n`` cases ``x[n, 8]`` in the design box, columns in ``INPUT_COLUMNS`` order (seed as given)."""
+    return design_box_sample(n, INPUT_COLUMNS, seed, sampler)
 
 
-@dataclass(frozen=True)
-class ChunkTask:
-    """One chunk of cases to solve (picklable: sent to worker processes)."""
-
-    index: int
-    case_id: np.ndarray
-    x: np.ndarray
-    n_chord: int
-    n_span: int
-    batch_size: int
-    backend: str = "numpy"
-    device: str = "cpu"
-    columns: tuple[str, ...] = SOLVED_COLUMNS
-
-
-def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int, backend: str = "numpy",
-                 device: str = "cpu") -> dict[str, np.ndarray]:
-    """Every solver output of the cases ``x[n, 8]`` (``INPUT_COLUMNS`` order), which must
-    lie in the design box."""
-    from wingopt.solver import LatticeSettings, SolverConfig, solve_batch
-    from wingopt.solver.table import validate_cases
-
-    wing = validate_cases({c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}, check_bounds=True)
-    config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span), backend=backend, device=device)
-    # Multi-threaded BLAS changes the last bits of the LU solves with the thread count;
-    # one thread makes the tables identical whatever the executor or workers.
-    with threadpool_limits(limits=1, user_api="blas"), _torch_threads(1 if backend == "torch" else None):
-        return solve_batch(wing, config, batch_size=batch_size)
-
-
-@contextmanager
-def _torch_threads(n: int | None):
-    """torch's own intra-op thread count (threadpoolctl does not reach it), restored after."""
-    if n is None:
-        yield
-        return
-    import torch
-
-    old = torch.get_num_threads()
-    torch.set_num_threads(n)
-    try:
-        yield
-    finally:
-        torch.set_num_threads(old)
-
-
-def check_backend(stage: str, solver: dict) -> None:
+def check_backend(stage: str, solver: SolverSettings | dict) -> None:
     """A backend this machine cannot run (torch without CUDA) as a one-line error, before any work."""
-    from wingopt.solver.backends import backend_of
-
+    backend, device = (solver["backend"], solver["device"]) if isinstance(solver, dict) else \
+        (solver.backend, solver.device)  # TRANSITION: dict settings until verify has its contract
     try:
-        backend_of(solver["backend"], solver["device"])
+        resolve_device(backend, device)
     except ValueError as exc:
         raise ConfigError(f"{stage}: {exc}") from None
 
 
-def solve_chunk(task: ChunkTask) -> tuple[int, pa.Table]:
-    """Solve one chunk; returns the solving process's id and a table of ``case_id`` and
-    the task's solver output columns."""
-    out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size, task.backend, task.device)
-    cols = {ID_COLUMN: task.case_id}
-    cols.update({k: out[k] for k in task.columns})
-    return os.getpid(), pa.table(cols)
-
-
-def solve_on_executor(executor, x: np.ndarray, solver: dict, execution: dict,
+def solve_on_executor(executor, x: np.ndarray, solver: SolverSettings | dict, execution: ExecutionSettings | dict,
                       columns: tuple[str, ...]) -> tuple[dict, list[int]]:
-    """The solver ``columns`` of the cases ``x[n, 8]``, in case order, solved in one chunk
-    per worker on ``executor`` (each case's result does not depend on the chunking), and
-    the ids of the processes that solved them."""
-    n = len(x)
-    size = -(-n // max(1, execution.get("workers", 1)))
-    tasks = [ChunkTask(i, np.arange(s, min(n, s + size)), x[s:s + size], solver["n_chord"], solver["n_span"],
-                       execution.get("batch_size", 16), solver["backend"], solver["device"], tuple(columns))
-             for i, s in enumerate(range(0, n, size))]
-    parts = dict(executor.map(solve_chunk, tasks))
-    table = pa.concat_tables([parts[i][1] for i in range(len(tasks))])
-    return {c: table.column(c).to_numpy() for c in columns}, sorted({parts[i][0] for i in parts})
+    """TRANSITION re-export of :func:`wingopt.solver.batch.solve_on_executor` for ``verify``,
+    which still passes its settings as dicts (remove once it has its contract)."""
+    if isinstance(solver, dict):
+        solver = SolverSettings(**solver)
+    if isinstance(execution, dict):
+        execution = ExecutionSettings(**{"workers": 1, **execution})
+    return batch.solve_on_executor(executor, x, solver, execution, columns)
 
 
-def run(inputs, params, ctx):
-    study, solver, gen = params["study"], params["solver"], params["generate"]
-    check_backend("generate", solver)
-    ex = ctx.resources["execution"]
-    n, chunk = study["n_cases"], ex["chunk_size"]
-    x = sample_box(n, study["seed"], gen["sampler"])
-    ids = np.arange(n, dtype=np.int64)
-    tasks = [ChunkTask(i, ids[s:s + chunk], x[s:s + chunk], solver["n_chord"], solver["n_span"], ex["batch_size"],
-                       solver["backend"], solver["device"])
-             for i, s in enumerate(range(0, n, chunk))]
+def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -> tuple[dict[int, pa.Table], dict]:
+    """Every task's table by index, reusing the chunks cached by an interrupted run, and the timing metrics."""
     key = lambda t: f"chunk-{chunk}-{t.index:05d}"  # noqa: E731
-
     done: dict[int, pa.Table] = {}
     for t in tasks:
         cached = ctx.cache.get(key(t))
@@ -159,20 +100,31 @@ def run(inputs, params, ctx):
         finished += table.num_rows
         ctx.progress("solving cases", finished, n)
     seconds = time.perf_counter() - t0
+    ex = ctx.execution
+    # how the work was cut and run changes nothing in the tables: volatile, not hashed
+    timing = {"chunks": len(tasks), "chunks_reused": reused, "cases_solved": solved_cases,
+              "solve_seconds": round(seconds, 3),
+              "cases_per_second": round(solved_cases / seconds, 2) if solved_cases and seconds > 0 else None,
+              "executor": ex.executor, "workers": ex.workers, "solver_pids": sorted(pids), "stage_pid": os.getpid()}
+    return done, timing
 
+
+def run(inputs: GenerateInputs, params: GenerateParams, ctx: Context) -> GenerateOutputs:
+    study, solver = params.study, params.solver
+    check_backend("generate", solver)
+    n, chunk = study.n_cases, ctx.execution.chunk_size
+    x = sample_box(n, study.seed, params.generate.sampler)
+    ids = np.arange(n, dtype=np.int64)
+    tasks = batch.chunk_tasks(ids, x, chunk, solver, ctx.execution.batch_size)
+    done, timing = _solve_resumable(tasks, chunk, n, ctx)
     results = pa.concat_tables([done[t.index] for t in tasks]).combine_chunks()
-    inputs_table = pa.table({ID_COLUMN: ids, **{c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}})
-    aero = results.select([ID_COLUMN, *AERO_COLUMNS])
-    dynamics = results.select([ID_COLUMN, *DYNAMICS_TARGETS])
     metrics = {
         "n_cases": n,
-        "sampler": gen["sampler"],
-        "lattice": {"n_chord": solver["n_chord"], "n_span": solver["n_span"]},
-        "solver": {"backend": solver["backend"], "device": solver["device"]},
-        # how the work was cut and run changes nothing in the tables: volatile, not hashed
-        "timing": {"chunks": len(tasks), "chunks_reused": reused, "cases_solved": solved_cases, "solve_seconds": round(seconds, 3),
-                   "cases_per_second": round(solved_cases / seconds, 2) if solved_cases and seconds > 0 else None,
-                   "executor": ex["executor"], "workers": ex["workers"], "solver_pids": sorted(pids),
-                   "stage_pid": os.getpid()},
+        "sampler": params.generate.sampler,
+        "lattice": {"n_chord": solver.n_chord, "n_span": solver.n_span},
+        "solver": {"backend": solver.backend, "device": solver.device},
+        "timing": timing,
     }
-    return {"inputs": inputs_table, "aero": aero, "dynamics": dynamics, "metrics": metrics}
+    return GenerateOutputs(inputs=pa.table({ID_COLUMN: ids, **{c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}}),
+                           aero=results.select([ID_COLUMN, *AERO_COLUMNS]),
+                           dynamics=results.select([ID_COLUMN, *DYNAMICS_TARGETS]), metrics=metrics)

@@ -93,11 +93,11 @@ def scaled_rmse(pred_std: np.ndarray, y_std: np.ndarray) -> float:
 
 
 def resolve_device(device: str) -> str:
-    if device == "auto":
-        return "cuda" if torch.cuda.is_available() else "cpu"
-    if device == "cuda" and not torch.cuda.is_available():
-        raise ValueError("train.device = 'cuda' but no CUDA device is available (use 'cpu' or 'auto')")
-    return device
+    """``train.device`` (cpu | cuda | auto) as the torch device to train on (the rule is
+    :func:`wingopt.solver.devices.resolve_device`'s)."""
+    from wingopt.solver.devices import resolve_device as resolve
+
+    return resolve("torch", device, setting="train")
 
 
 def fit_networks(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray, config: FitConfig,

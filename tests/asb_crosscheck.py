@@ -1,4 +1,4 @@
-"""The same wing in AeroSandbox's vortex-lattice method (test and benchmark only).
+"""Independent cross-check solver for the tests and benchmarks: the same wing in AeroSandbox's VLM.
 
 AeroSandbox (``pip install wingopt[dev]``) is an independent open-source VLM: its own
 mesher, kernels and finite-difference stability derivatives. The wing is given one
