@@ -11,9 +11,10 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import pytest
 
+from scipy.stats import norm
+
 from conftest import drop_lock_entries, invoke, stage_hashes
-from wingopt.calibration.conformal import METHODS, OPT_INDEX, ConformalIntervals, cap_binds
-from wingopt.calibration.support import SupportScore
+from wingopt.calibration.conformal import METHODS
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline import Definitions, PipelineError, load_definitions, partition_sizes
 from wingopt.pipeline import seals
@@ -54,8 +55,9 @@ def test_calibrate_metrics(smoke):
     assert set(m["floors"]) == set(TARGET_COLUMNS) and all(v > 0 for v in m["floors"].values())
     n = partition_sizes(2400)["calibration"]
     assert m["n_calibration"] == n == sum(m["calibration_bin_counts"])
-    # the cap flags follow the bin counts: smoke's most distant bin is too small for 95%
-    assert q["capped"]["support_95"] == [cap_binds(c, 0.05) for c in m["calibration_bin_counts"]]
+    # the cap flags follow the bin counts: even the largest of n scores covers only n/(n+1),
+    # below 0.95 for n < 19; smoke's most distant bin is that small
+    assert q["capped"]["support_95"] == [c < 19 for c in m["calibration_bin_counts"]]
     assert q["capped"]["global_95"] is False and q["capped"]["support_95"][-1] is True
     assert set(m["directional"]) == {"train_n_beta_positive", "train_n_r_negative", "train_both",
                                      "hidden_n_beta_certified", "hidden_n_r_certified", "hidden_both_certified"}
@@ -65,19 +67,52 @@ def test_calibrate_metrics(smoke):
     assert m["certificate"]["method"] == "global_joint" and len(m["certificate"]["targets"]) == 14
 
 
+def kth_smallest(scores, n_plus_one_times_level: int) -> float:
+    """``R_(k)`` with ``k = min(ceil((n + 1) level), n)``, the ceiling given by the caller."""
+    return float(np.sort(scores)[min(n_plus_one_times_level, len(scores)) - 1])
+
+
+def brute_d20(train, query, exclude_self):
+    """Mean distance to the 20 nearest training points in training-standardised features."""
+    mean, std = train.mean(axis=0), train.std(axis=0)
+    a, b = (train - mean) / std, (query - mean) / std
+    dist = np.sort(np.sqrt(((b[:, None, :] - a[None, :, :]) ** 2).sum(axis=2)), axis=1)
+    return dist[:, 1:21].mean(axis=1) if exclude_self else dist[:, :20].mean(axis=1)
+
+
 def test_calibration_is_recomputed_from_the_calibration_partition_alone(smoke):
-    """Floors, thresholds and quantiles follow from calibration labels, the stored ensemble
-    predictions and the training features, nothing else: equal to the last bit."""
+    """Floors, thresholds and quantiles from paper App. D, written out here: they follow
+    from the calibration labels, the stored ensemble predictions and the training
+    features, nothing else."""
     intervals = art(smoke, "calibrate", "intervals.json")
     mu, sigma = stored(smoke, "calibration")
     y = y_of(smoke, "calibration")
-    d = SupportScore().fit(features_matrix(art(smoke, "split", "train_features.parquet"))).score(
-        features_matrix(art(smoke, "split", "calibration_features.parquet")))
-    ci = ConformalIntervals().conformalize(y, mu, sigma, y_of(smoke, "train").std(axis=0), d)
-    assert {k: intervals[k] for k in ci.to_dict()} == ci.to_dict()
-    r = np.abs(y - mu) / (sigma + ci.floors_)
     n = len(y)
-    assert intervals["global_joint"]["0.95"] == np.sort(r[:, OPT_INDEX].max(axis=1))[math.ceil((n + 1) * 0.95) - 1]
+    x_train = features_matrix(art(smoke, "split", "train_features.parquet"))
+    x_cal = features_matrix(art(smoke, "split", "calibration_features.parquet"))
+    sup = art(smoke, "calibrate", "support.parquet").to_pandas()
+    d = sup[sup.partition == "calibration"].d20.to_numpy()
+    assert np.allclose(d, brute_d20(x_train, x_cal, False), rtol=1e-12, atol=0)  # Eq. D6
+    d_train = sup[sup.partition == "train"].d20.to_numpy()
+    assert np.allclose(d_train, brute_d20(x_train, x_train, True), rtol=1e-12, atol=0)
+    # Eq. D9: eps_j = max(Q_0.10 of the calibration sigma, 1% of the training sd)
+    eps = np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * y_of(smoke, "train").std(axis=0))
+    assert np.allclose(intervals["floors"], eps, rtol=1e-15, atol=0)
+    r = np.abs(y - mu) / (sigma + eps)                                      # Eq. D1
+    opt = [j for j, t in enumerate(TARGET_COLUMNS) if t not in ("Cm", "L_beta")]
+    joint = r[:, opt].max(axis=1)                                           # Eq. D2
+    t = np.percentile(d, [50, 80, 95])
+    assert np.allclose(intervals["support_thresholds"], t, rtol=1e-15, atol=0)
+    b = (d > t[0]).astype(int) + (d > t[1]) + (d > t[2])                   # bin 0: d <= p50, ...
+    assert intervals["bin_counts"] == np.bincount(b, minlength=4).tolist() and intervals["n_calibration"] == n
+    for level in (0.90, 0.95):
+        k = math.ceil(round((n + 1) * level, 9))                           # Eq. D3
+        key = repr(level)
+        assert intervals["global_joint"][key] == pytest.approx(kth_smallest(joint, k), rel=1e-14)
+        assert intervals["marginal"][key] == pytest.approx([kth_smallest(r[:, j], k) for j in range(16)], rel=1e-14)
+        per_bin = [kth_smallest(joint[b == i], math.ceil(round(((b == i).sum() + 1) * level, 9))) for i in range(4)]
+        assert intervals["support_mondrian"][key] == pytest.approx(per_bin, rel=1e-14)
+    assert intervals["certificate_level"] == 0.95 and intervals["neighbours"] == 20
 
 
 def test_calibrate_reads_no_test_labels_so_its_outputs_carry_none(smoke):
@@ -157,35 +192,57 @@ def test_point_accuracy_is_recomputed_from_stored_predictions_and_labels(smoke):
             assert (ev[(ev.model == model) & (ev.subset == f"ood:{cat}")].n == sel.sum()).all()
 
 
-def test_stored_coverage_is_reproduced_by_the_reloaded_intervals(smoke):
-    ci = ConformalIntervals.from_dict(art(smoke, "calibrate", "intervals.json"))
+def half_widths(intervals: dict, sigma, d, method: str, level: float) -> np.ndarray:
+    """``h[n, 16]`` of the four methods from their formulas (docs/calibration.md) and the
+    stored multipliers; Cm and L_beta keep their marginal interval under every conformal one."""
+    key = repr(level)
+    if method == "raw":
+        return norm.ppf(0.5 + level / 2) * sigma
+    q = np.tile(np.asarray(intervals["marginal"][key]), (len(sigma), 1))
+    opt = [j for j, t in enumerate(TARGET_COLUMNS) if t not in ("Cm", "L_beta")]
+    if method == "global_joint":
+        q[:, opt] = intervals["global_joint"][key]
+    elif method == "support_mondrian":
+        t = intervals["support_thresholds"]
+        b = (d > t[0]).astype(int) + (d > t[1]) + (d > t[2])
+        q[:, opt] = np.asarray(intervals["support_mondrian"][key])[b][:, None]
+    return q * (sigma + np.asarray(intervals["floors"]))
+
+
+def test_stored_coverage_follows_from_the_interval_formulas(smoke):
+    intervals = art(smoke, "calibrate", "intervals.json")
     cov = art(smoke, "evaluate", "coverage.parquet").to_pandas()
     sup = art(smoke, "calibrate", "support.parquet").to_pandas()
     s_train = y_of(smoke, "train").std(axis=0)
+    m = art(smoke, "evaluate", "metrics.json")
+    cats = np.asarray(art(smoke, "split", "ood_features.parquet").column("ood_category").to_pylist())
+    opt = [j for j, t in enumerate(TARGET_COLUMNS) if t not in ("Cm", "L_beta")]
     for part in ("id_test", "ood"):
         mu, sigma = stored(smoke, part)
         y = y_of(smoke, part)
         d = sup[sup.partition == part]["d20"].to_numpy()
         for method in METHODS:
             for level in (0.90, 0.95):
-                lo, hi = ci.predict_interval(mu, sigma, method, level, support=d)
-                inside = (y >= lo) & (y <= hi)
+                h = half_widths(intervals, sigma, d, method, level)
+                inside = np.abs(y - mu) <= h
+                # rows within 1e-12 of a bound may fall either way in floating point
+                edge = np.isclose(np.abs(y - mu), h, rtol=1e-12, atol=0)
                 row = cov[(cov.method == method) & (cov.level == level) & (cov.subset == part)]
                 joint = row[row.scope == "joint"]
-                assert joint.coverage.item() == float(inside[:, OPT_INDEX].all(axis=1).mean()), (method, part)
-                assert joint.width.item() == pytest.approx(((hi - lo) / s_train)[:, OPT_INDEX].mean(), rel=1e-12)
-                assert row[row.scope == "marginal"].coverage.item() == float(inside[:, OPT_INDEX].mean())
+                slack = edge[:, opt].any(axis=1).mean()
+                assert abs(joint.coverage.item() - inside[:, opt].all(axis=1).mean()) <= slack, (method, part)
+                assert joint.width.item() == pytest.approx((2 * h / s_train)[:, opt].mean(), rel=1e-12)
+                marginal = row[row.scope == "marginal"].coverage.item()
+                assert abs(marginal - inside[:, opt].mean()) <= edge[:, opt].mean()  # the 14, not 16
                 per = row.set_index("scope").loc[list(TARGET_COLUMNS)]
-                assert np.array_equal(per.coverage.to_numpy(), inside.mean(axis=0))
-                assert np.allclose(per.width.to_numpy(), ((hi - lo) / s_train).mean(axis=0), rtol=1e-12)
+                assert np.all(np.abs(per.coverage.to_numpy() - inside.mean(axis=0)) <= edge.mean(axis=0))
+                assert np.allclose(per.width.to_numpy(), (2 * h / s_train).mean(axis=0), rtol=1e-12)
                 if part == "ood" and level == 0.95:
-                    cats = np.asarray(art(smoke, "split", "ood_features.parquet").column("ood_category").to_pylist())
-                    m = art(smoke, "evaluate", "metrics.json")
                     for cat in OOD_CATEGORIES:
                         sel = cats == cat
-                        assert m["coverage"][method]["ood_category"][cat] == \
-                            float(inside[sel][:, OPT_INDEX].all(axis=1).mean())
-    m = art(smoke, "evaluate", "metrics.json")
+                        want = inside[sel][:, opt].all(axis=1).mean()
+                        got = m["coverage"][method]["ood_category"][cat]
+                        assert abs(got - want) <= edge[sel][:, opt].any(axis=1).mean()
     c = cov[(cov.method == "global_joint") & (cov.level == 0.95) & (cov.subset == "id_test") & (cov.scope == "joint")]
     assert m["coverage"]["global_joint"]["id"] == c.coverage.item()
 

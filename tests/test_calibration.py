@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-import math
+from fractions import Fraction
 
 import numpy as np
 import pytest
@@ -12,8 +12,11 @@ from wingopt.calibration import support as support_mod
 from wingopt.calibration.conformal import (METHODS, OPT_INDEX, OPT_TARGETS, ConformalIntervals,
                                            NotConformalizedError, cap_binds, conformal_quantile, floors,
                                            nonconformity)
-from wingopt.calibration.evaluation import interval_quality
-from wingopt.calibration.support import SupportScore, support_bin, support_thresholds
+from wingopt.calibration.directional import directional_signs
+from wingopt.calibration.evaluation import covered, interval_quality, joint_coverage, marginal_coverage
+from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
+from wingopt.calibration.support import (SupportScore, score_partitions, support_bin, support_summary,
+                                         support_thresholds)
 from wingopt.conventions import TARGET_COLUMNS
 
 J = len(TARGET_COLUMNS)
@@ -40,13 +43,36 @@ def fitted(n=600, seed=0, **kw):
 
 # ----------------------------------------------------------- the order statistic
 
-@pytest.mark.parametrize("n, alpha, k", [(99, 0.05, 95), (100, 0.10, 91), (19, 0.05, 19), (10, 0.05, 10),
-                                         (1, 0.5, 1), (2000, 0.05, 1901), (15000, 0.05, 14251),
-                                         (99, 0.45, 55)])  # 100 x (1 - 0.45) = 55.00000000000001
-def test_conformal_quantile_is_the_kth_order_statistic(n, alpha, k):
-    assert k == min(math.ceil(round((n + 1) * (1 - alpha), 9)), n)
-    r = np.random.default_rng(n).permutation(np.arange(1, n + 1, dtype=float))
-    assert conformal_quantile(r, alpha) == float(k)  # the k-th smallest of 1..n is k
+def brute_quantile(scores, alpha) -> float:
+    """Split conformal from its definition: the smallest order statistic ``R_(k)`` for
+    which a new exchangeable score falls at or below it with probability ``k / (n + 1)
+    >= 1 - alpha``, found by trying every k in exact rational arithmetic (``alpha`` as its
+    decimal text); with no such k <= n, the largest score."""
+    r = sorted(float(v) for v in scores)
+    n, target = len(r), 1 - Fraction(str(alpha))
+    k = next((k for k in range(1, n + 1) if Fraction(k, n + 1) >= target), n)
+    return r[k - 1]
+
+
+def test_conformal_quantile_by_hand():
+    # n = 3, alpha = 0.5: k/4 >= 1/2 first at k = 2, the second smallest score
+    assert conformal_quantile([3.0, 1.0, 2.0], 0.5) == 2.0
+    # n = 4, alpha = 0.2: k/5 >= 4/5 at k = 4, the largest
+    assert conformal_quantile([0.4, 0.1, 0.3, 0.2], 0.2) == 0.4
+    # n = 9, alpha = 0.2: k/10 >= 8/10 at k = 8
+    assert conformal_quantile(np.arange(9.0, 0.0, -1.0), 0.2) == 8.0
+    # n = 2, alpha = 0.1: no k <= 2 reaches 0.9 (2/3 < 0.9): the cap, the largest score
+    assert conformal_quantile([5.0, 7.0], 0.1) == 7.0 and cap_binds(2, 0.1)
+
+
+@pytest.mark.parametrize("n, alpha", [(99, 0.05), (100, 0.10), (19, 0.05), (10, 0.05), (1, 0.5), (2000, 0.05),
+                                      (15000, 0.05), (99, 0.45),  # 100 x (1 - 0.45) = 55.00000000000001
+                                      (18, 0.05), (57, 0.3)])
+def test_conformal_quantile_is_the_kth_order_statistic_by_brute_force(n, alpha):
+    r = np.random.default_rng(n).exponential(size=n)
+    assert conformal_quantile(r, alpha) == brute_quantile(r, alpha)
+    # the cap binds exactly when even R_(n) gives n/(n+1) < 1 - alpha
+    assert cap_binds(n, alpha) == (Fraction(n, n + 1) < 1 - Fraction(str(alpha)))
 
 
 def test_conformal_quantile_refuses_bad_input():
@@ -58,24 +84,41 @@ def test_conformal_quantile_refuses_bad_input():
         conformal_quantile([1.0, 2.0], 1.0)
 
 
-def test_floors_and_scores_follow_eq_d9_and_d1():
-    # by hand: sigma of target 0 is 1..11 (Q_0.10 = 2), of target 1 is 0.001 x that (Q_0.10 = 0.002)
+def test_floors_follow_eq_d9_by_hand():
+    """``eps_j = max(Q_0.10(sigma_j over the calibration rows), 0.01 s_j,train)`` (App. D,
+    docs/calibration.md), with Q the linearly interpolated sample quantile: for n sorted
+    values it sits at position 0.1 (n - 1), counted from 0."""
     sigma = np.ones((11, J))
-    sigma[:, 0] = np.arange(1.0, 12.0)
-    sigma[:, 1] = np.arange(1.0, 12.0) / 1000
+    sigma[:, 0] = np.arange(11.0, 0.0, -1.0)  # 1..11: position 1.0 -> 2
+    sigma[:, 1] = np.arange(1.0, 12.0) / 1000  # Q = 0.002, below 1% of s = 0.1
+    sigma[:6, 2] = [6.0, 1.0, 5.0, 2.0, 4.0, 3.0]  # then five 1s: sorted 1,1,1,1,1,1,2,..: position 1 -> 1
+    sigma[:, 3] = np.linspace(0.0, 10.0, 11) * 0.5  # 0, 0.5, ..., 5: position 1 -> 0.5, and 1% of 10 is 0.1
     s = np.full(J, 10.0)
     eps = floors(sigma, s)
     assert eps[0] == 2.0          # the 10th percentile of the spread wins
     assert eps[1] == 0.1          # 1% of the training sd wins over 0.002
     assert eps[2] == 1.0
-    rng = np.random.default_rng(1)
-    sigma = rng.lognormal(-4, 1, size=(500, J))
-    eps = floors(sigma, S_TRAIN)
-    assert np.array_equal(eps, np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * S_TRAIN))
-    y, mu = rng.normal(size=(500, J)), rng.normal(size=(500, J))
-    assert np.allclose(nonconformity(y, mu, sigma, eps), np.abs(y - mu) / (sigma + eps), rtol=0, atol=0)
+    assert eps[3] == 0.5
+    assert np.all(eps[4:] == 1.0)
+    # between sample points: 1..6 puts Q_0.10 at position 0.5, halfway from 1 to 2
+    six = np.tile(np.arange(1.0, 7.0)[:, None], (1, J))
+    assert floors(six, np.full(J, 1.0))[0] == 1.5
+    # other quantile and fraction: Q_0.5 of 1..11 is 6; 30% of 10 is 3
+    assert floors(sigma, s, quantile=0.5, fraction=0.3)[0] == 6.0
+    assert floors(sigma, s, quantile=0.5, fraction=0.3)[1] == 3.0
     with pytest.raises(ValueError, match="positive"):
         floors(sigma, np.zeros(J))
+
+
+def test_nonconformity_follows_eq_d1_by_hand():
+    y, mu, sigma, eps = (np.zeros((3, J)) for _ in range(4))
+    y[:, 0], mu[:, 0], sigma[:, 0], eps[:, 0] = [3.0, -1.0, 2.0], [1.0, 1.0, 2.0], [0.5, 1.0, 0.1], [0.5, 1.0, 0.1]
+    sigma[:, 1:], eps[:, 1:] = 1.0, 1.0
+    y[:, 1] = [-4.0, 0.0, 4.0]
+    r = nonconformity(y, mu, sigma, eps)
+    assert r[:, 0].tolist() == [2.0, 1.0, 0.0]  # |3 - 1| / 1, |-1 - 1| / 2, an exact prediction
+    assert r[:, 1].tolist() == [2.0, 0.0, 2.0]  # symmetric in the sign of the error
+    assert (r[:, 2:] == 0.0).all()
 
 
 # --------------------------------------------------------------- coverage tiers
@@ -98,8 +141,9 @@ def _assert_in_bracket(cov: np.ndarray, n: int, alpha: float):
     se = cov.std(ddof=1) / np.sqrt(len(cov))
     lo, hi = 1 - alpha, 1 - alpha + 1 / (n + 1)
     assert lo - 4 * se <= cov.mean() <= hi + 4 * se, (cov.mean(), se, lo, hi)
-    # and the exact expectation k/(n+1) of continuous exchangeable scores
-    k = min(math.ceil(round((n + 1) * (1 - alpha), 9)), n)
+    # and the exact expectation k/(n+1) of continuous exchangeable scores: the rank of
+    # brute_quantile among 1..n is k
+    k = brute_quantile(np.arange(1.0, n + 1), alpha)
     assert cov.mean() == pytest.approx(k / (n + 1), abs=4 * se)
 
 
@@ -213,15 +257,17 @@ def test_interval_half_widths_are_the_stated_formulas():
 def test_quantiles_are_recomputed_from_the_calibration_scores():
     y, mu, sigma, d = synthetic(777, np.random.default_rng(12))
     ci = ConformalIntervals().conformalize(y, mu, sigma, S_TRAIN, d)
-    r = np.abs(y - mu) / (sigma + ci.floors_)
-    joint = r[:, OPT_INDEX].max(axis=1)
-    k = math.ceil(778 * 0.95)
-    assert ci.quantile("global_joint", 0.95) == np.sort(joint)[k - 1]
-    assert ci.quantile("marginal", 0.90)[3] == np.sort(r[:, 3])[math.ceil(778 * 0.90) - 1]
+    eps = np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * S_TRAIN)  # Eq. D9
+    r = np.abs(y - mu) / (sigma + eps)  # Eq. D1
+    opt = [j for j, t in enumerate(TARGET_COLUMNS) if t not in ("Cm", "L_beta")]
+    joint = r[:, opt].max(axis=1)  # Eq. D2
+    assert ci.quantile("global_joint", 0.95) == brute_quantile(joint, 0.05)
+    assert ci.quantile("global_joint", 0.95) == np.sort(joint)[740 - 1]  # ceil(778 x 0.95) = ceil(739.1)
+    assert ci.quantile("marginal", 0.90)[3] == brute_quantile(r[:, 3], 0.10) == np.sort(r[:, 3])[701 - 1]
     t = np.percentile(d, [50, 80, 95])
     assert np.array_equal(ci.support_thresholds_, t)
-    far = joint[d > t[2]]
-    assert ci.quantile("support_mondrian", 0.95)[3] == conformal_quantile(far, 0.05)
+    for b, rows in enumerate((d <= t[0], (d > t[0]) & (d <= t[1]), (d > t[1]) & (d <= t[2]), d > t[2])):
+        assert ci.quantile("support_mondrian", 0.95)[b] == brute_quantile(joint[rows], 0.05), b
 
 
 # ------------------------------------------------------------------- lifecycle
@@ -319,3 +365,80 @@ def test_support_score_errors_and_bins():
     assert np.array_equal(support_thresholds(np.arange(101.0)), [50.0, 80.0, 95.0])
     with pytest.raises(ValueError, match="increase strictly"):
         support_thresholds(np.arange(10.0), (80, 50))
+
+
+# ------------------------------------------------- coverage, summaries, signs
+
+def test_marginal_and_joint_coverage_name_their_targets():
+    inside = np.ones((4, J), dtype=bool)
+    cm, lb = TARGET_COLUMNS.index("Cm"), TARGET_COLUMNS.index("L_beta")
+    inside[0, cm] = False          # a diagnostic target: outside the 14
+    inside[1, lb] = False
+    inside[2, TARGET_COLUMNS.index("CL")] = False
+    # over the 14 optimisation outputs (evaluate): 1 miss of 56 pairs; 3 of 4 rows whole
+    assert marginal_coverage(inside) == 55 / 56
+    assert joint_coverage(inside) == 0.75
+    # over all 16 (verify): 3 misses of 64 pairs; 1 of 4 rows whole
+    assert marginal_coverage(inside, TARGET_COLUMNS) == 61 / 64
+    assert joint_coverage(inside, TARGET_COLUMNS) == 0.25
+    assert marginal_coverage(inside, ("Cm",)) == 0.75
+    assert np.isnan(marginal_coverage(inside[:0]))
+    with pytest.raises(ValueError, match="TARGET_COLUMNS"):
+        marginal_coverage(inside, ("lift",))
+    # covered() is inclusive at both bounds
+    assert covered(np.array([1.0, 2.0, 3.0]), 1.0, 2.0).tolist() == [True, True, False]
+
+
+def test_interval_quality_by_hand():
+    y = np.zeros((2, J))
+    lo, hi = y - 1.0, y + 1.0
+    s = np.full(J, 4.0)
+    y[1, TARGET_COLUMNS.index("CD")] = 2.0  # one miss of 28 optimisation pairs
+    q = interval_quality(y, lo, hi, s)
+    assert q["joint"] == 0.5 and q["marginal"] == 27 / 28
+    assert q["width"] == 0.5 and (q["per_target_width"] == 0.5).all()  # (1 - (-1)) / 4
+    assert q["per_target_coverage"][TARGET_COLUMNS.index("CD")] == 0.5
+
+
+def test_support_summary_and_partition_scores():
+    d = {"train": np.array([1.0, 2.0, 3.0, 4.0]), "ood": np.array([5.0, 0.5])}
+    out = support_summary(d, [1.5, 2.5, 3.5])
+    p95 = out["train"].pop("p95")
+    assert p95 == pytest.approx(3.85, rel=1e-15)  # position 0.95 x 3 = 2.85: 3 + 0.85
+    assert out["train"] == {"n": 4, "min": 1.0, "p50": 2.5, "max": 4.0, "bin_shares": [0.25, 0.25, 0.25, 0.25]}
+    assert out["ood"]["bin_shares"] == [0.5, 0.0, 0.0, 0.5]
+    rng = np.random.default_rng(3)
+    x = {"train": rng.normal(size=(60, 12)), "id_test": rng.normal(size=(7, 12))}
+    seen = []
+    support, scores = score_partitions(x, k=5, progress=lambda done, total: seen.append((done, total)))
+    assert support.k == 5 and seen == [(0, 2), (1, 2), (2, 2)]
+    assert np.allclose(scores["train"], _brute_d(x["train"], x["train"], 5, exclude_self=True), rtol=1e-13)
+    assert np.allclose(scores["id_test"], _brute_d(x["train"], x["id_test"], 5), rtol=1e-13)
+
+
+def test_directional_signs_by_hand():
+    nb, nr = TARGET_COLUMNS.index("N_beta"), TARGET_COLUMNS.index("N_r")
+    y = np.zeros((4, J))
+    y[:, nb] = [1.0, 1.0, -1.0, 0.0]   # 2 of 4 stable (0 is not > 0)
+    y[:, nr] = [-1.0, 1.0, -1.0, -1.0]  # 3 of 4 damped
+    lo, hi = np.zeros((5, J)), np.zeros((5, J))
+    lo[:, nb] = [0.1, 0.1, -0.1, 0.2, 0.3]   # 4 of 5 certified stable
+    hi[:, nr] = [-0.1, 0.1, -0.1, 0.0, -0.2]  # 3 of 5 certified damped
+    assert directional_signs(y, lo, hi) == {
+        "train_n_beta_positive": 0.5, "train_n_r_negative": 0.75, "train_both": 0.25,
+        "hidden_n_beta_certified": 0.8, "hidden_n_r_certified": 0.6, "hidden_both_certified": 0.4}
+
+
+def test_calibration_summaries_and_settings():
+    from wingopt.pipeline.definitions import CalibrateSettings
+
+    settings = CalibrateSettings(levels=[0.8, 0.9], certificate_level=0.9, floor_fraction=0.02,
+                                 support_percentiles=[25.0, 75.0])
+    y, mu, sigma, d = synthetic(400, np.random.default_rng(8))
+    ci = ConformalIntervals.from_settings(settings).conformalize(y, mu, sigma, S_TRAIN, d)
+    assert ci.levels == (0.8, 0.9) and ci.floor_fraction == 0.02 and ci.support_percentiles == (25.0, 75.0)
+    assert threshold_metrics(ci) == {"p25": float(np.percentile(d, 25)), "p75": float(np.percentile(d, 75))}
+    q = quantile_metrics(ci)
+    assert set(q) == {"global_80", "global_90", "support_80", "support_90", "capped"}
+    assert len(q["support_90"]) == 3 and q["capped"]["support_90"] == [False, False, False]
+    assert list(floor_metrics(ci)) == list(TARGET_COLUMNS)

@@ -11,16 +11,17 @@ import torch
 import torch.nn.functional as F
 
 from wingopt.conventions import AERO_TARGETS, DYNAMICS_TARGETS, FEATURE_COLUMNS, SIMILARITY_COLUMNS, TARGET_COLUMNS
+from wingopt.pipeline.definitions import LightGBMSettings, TrainSettings
 from wingopt.pipeline.hashing import table_content_hash
 from wingopt.surrogate import selection
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm, predict_lightgbm
 from wingopt.surrogate.bundle import MODELS, Bundle
-from wingopt.surrogate.fit import (DivergedError, FitConfig, fit_networks, member_losses, poisson_weights, predict_std, row_loss,
-                                   smooth_l1)
+from wingopt.surrogate.fit import (DivergedError, FitConfig, fit_networks, member_losses, poisson_weights, predict_std,
+                                   row_loss, smooth_l1)
 from wingopt.surrogate.nets import DualHeadEnsemble, compact_mlp
-from wingopt.surrogate.scaling import Standardizer
+from wingopt.surrogate.suite import fit_suite
 
-LGB = dict(n_trees=20, learning_rate=0.05, num_leaves=31, min_child_samples=20, feature_fraction=0.9, lambda_l2=1e-4)
+LGB = LightGBMSettings(n_trees=20)
 
 
 def synthetic(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
@@ -124,11 +125,48 @@ def test_poisson_weights_are_poisson_one_per_member_and_reproducible():
     assert torch.equal(w, poisson_weights(5, 200_000, torch.Generator().manual_seed(7)).double())
 
 
+def test_the_two_nrmses_by_hand():
+    y = np.array([[1.0, 5.0, 2.0], [3.0, 5.0, 4.0]])
+    pred = np.array([[2.0, 4.0, 2.0], [2.0, 6.0, 4.0]])
+    # RMSE per column: sqrt((1 + 1)/2) = 1, sqrt((1 + 1)/2) = 1, sqrt((0 + 0)/2) = 0
+    assert selection.rmse(y, pred).tolist() == [1.0, 1.0, 0.0]
+    # by the training sd (selection, evaluate): RMSE / s_train
+    assert selection.nrmse_train_sd(y, pred, np.array([2.0, 4.0, 1.0])).tolist() == [0.5, 0.25, 0.0]
+    # by the truth's own sd, ddof 0 (verify, paper Eq. E11): columns 0 and 2 have sd 1;
+    # column 1 is constant, so it has no NRMSE
+    out = selection.nrmse_truth_sd(y, pred)
+    assert out[0] == 1.0 and np.isnan(out[1]) and out[2] == 0.0
+    assert not hasattr(selection, "nrmse")  # one name per quantity, no ambiguous third
+
+
+def test_selection_decision_from_validation_predictions():
+    rng = np.random.default_rng(2)
+    y_train, y_val = rng.normal(size=(300, 16)), rng.normal(size=(200, 16))
+    s = y_train.std(axis=0)
+    preds = {"physics_ensemble": y_val + 0.10 * rng.normal(size=y_val.shape),
+             "ridge": y_val + 0.50 * rng.normal(size=y_val.shape)}
+    thresholds, evals = selection.evaluate_models(y_val, preds, y_train, s)
+    assert thresholds == {t: float(np.quantile(np.abs(y_train[:, TARGET_COLUMNS.index(t)]), 0.10))
+                          for t in selection.SIGN_TARGETS}
+    assert set(evals) == set(preds) and evals["physics_ensemble"]["score"] < evals["ridge"]["score"]
+    assert selection.choose(evals) == selection.Selection(selected="physics_ensemble")
+    # much worse than ridge: the ensemble is not retained
+    preds["physics_ensemble"] = y_val + 2.0 * rng.normal(size=y_val.shape)
+    assert selection.choose(selection.evaluate_models(y_val, preds, y_train, s)[1]).selected == "ridge"
+
+
+def test_fit_config_from_the_train_settings():
+    t = TrainSettings(members=3, epochs=7, batch_size_cpu=64, batch_size_cuda=128, lr=1e-3, smooth_l1_delta=0.25)
+    cpu = FitConfig.from_settings(t, seed=9, device="cpu")
+    assert cpu == FitConfig(members=3, epochs=7, batch_size=64, lr=1e-3, weight_decay=1e-5, delta=0.25, seed=9)
+    assert FitConfig.from_settings(t, seed=9, device="cuda").batch_size == 128
+
+
 def test_selection_metrics_and_composite_score():
     rng = np.random.default_rng(0)
     y = rng.normal(size=(400, 16))
     s = np.full(16, 2.0)
-    assert selection.nrmse(y, y + 0.1, s) == pytest.approx(np.full(16, 0.05))
+    assert selection.nrmse_train_sd(y, y + 0.1, s) == pytest.approx(np.full(16, 0.05))
     assert selection.rank_quality(y, y) == pytest.approx(1.0)
     d, b = TARGET_COLUMNS.index("CD"), TARGET_COLUMNS.index("C_bend")
     rev = y.copy()
@@ -182,12 +220,9 @@ def test_ridge_solves_the_penalised_normal_equations():
 def _fit(seed: int, epochs: int = 3):
     x, y = synthetic(600, 0)
     xv, yv = synthetic(200, 1)
-    sx, sy = Standardizer.fit(x), Standardizer.fit(y)
     cfg = FitConfig(members=3, epochs=epochs, batch_size=64, seed=seed)
-    fit = fit_networks(sx.transform(x), sy.transform(y), sx.transform(xv), sy.transform(yv), cfg)
-    bundle = Bundle(sx, sy, fit.ensemble, fit.compact, Ridge.fit(sx.transform(x), sy.transform(y), 1e-4),
-                    fit_lightgbm(x, sy.transform(y), LGB, seed))
-    return fit, bundle, xv, yv
+    suite = fit_suite(x, y, xv, yv, cfg, 1e-4, LGB)
+    return suite.networks, suite.bundle, xv, yv
 
 
 def test_same_seed_same_weights_hash_on_cpu_and_another_seed_differs():

@@ -50,6 +50,28 @@ def test_train_writes_all_models_metrics_and_predictions(smoke):
     assert pq.read_table(smoke / "artifacts/train/validation.parquet").num_rows == 5 * 16
 
 
+def test_selection_artifact_holds_the_decision_and_calibrate_reads_it(smoke):
+    """The decision downstream stages act on is train.selection (its own schema), not a
+    metrics key: calibrate takes it as an input and never train.metrics."""
+    stored = json.loads((smoke / "artifacts/train/selection.json").read_text())
+    assert stored.pop("_wingopt")["artifact"] == "train.selection"  # the store's seal record, not content
+    assert stored == {"selected": metrics(smoke)["selected"]}
+    assert selection.Selection.model_validate(stored).selected in MODELS
+    # the 5% retention rule, recomputed from the stored scores
+    scores = {k: v["score"] for k, v in metrics(smoke)["models"].items()}
+    best = min(scores.values())
+    want = "physics_ensemble" if scores["physics_ensemble"] <= 1.05 * best else min(scores, key=scores.get)
+    assert stored["selected"] == want
+    with pytest.raises(ValueError):
+        selection.Selection.model_validate({"selected": "gpr"})
+    with pytest.raises(ValueError):
+        selection.Selection.model_validate({**stored, "score": 0.1})
+    deps = load_definitions().get("calibrate").inputs
+    assert "train.selection" in deps and "train.metrics" not in deps
+    for stage in load_definitions().stages:
+        assert "train.metrics" not in stage.inputs, stage.name
+
+
 def test_reloaded_model_reproduces_stored_predictions_and_validation_scores(smoke):
     bundle = Bundle.from_table(pq.read_table(smoke / "artifacts/train/model.parquet"))
     feats = pq.read_table(smoke / "artifacts/split/validation_features.parquet")

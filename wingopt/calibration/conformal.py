@@ -31,6 +31,7 @@ from scipy.stats import norm
 
 from wingopt.calibration.support import support_bin, support_thresholds
 from wingopt.conventions import TARGET_COLUMNS
+from wingopt.pipeline.definitions import CalibrateSettings
 
 DIAGNOSTIC_TARGETS = ("Cm", "L_beta")
 OPT_TARGETS = tuple(t for t in TARGET_COLUMNS if t not in DIAGNOSTIC_TARGETS)
@@ -143,6 +144,11 @@ class ConformalIntervals:
         self.floor_quantile = float(floor_quantile)
         self.floor_fraction = float(floor_fraction)
         self.support_percentiles = tuple(float(p) for p in support_percentiles)
+
+    @classmethod
+    def from_settings(cls, settings: CalibrateSettings) -> "ConformalIntervals":
+        """An uncalibrated object with the ``[calibrate]`` section's levels, floor and support bins."""
+        return cls(settings.levels, settings.floor_quantile, settings.floor_fraction, settings.support_percentiles)
 
     # ------------------------------------------------------------ calibration
 

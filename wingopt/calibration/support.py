@@ -14,13 +14,14 @@ points), otherwise every training score would include a zero distance.
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+
 import numpy as np
 from scipy.spatial import cKDTree
 
 from wingopt.surrogate.scaling import Standardizer
 
 NEIGHBOURS = 20
-BINS = 4
 #: Queries per cKDTree call: bounds the [chunk, k] distance block held at once.
 _CHUNK = 65_536
 
@@ -87,3 +88,45 @@ def support_thresholds(d_calibration, percentiles=(50.0, 80.0, 95.0)) -> np.ndar
 def support_bin(d, thresholds) -> np.ndarray:
     """Bin index per score: 0 for ``d <= t_1``, ..., ``len(t)`` for ``d > t_last``."""
     return np.searchsorted(np.asarray(thresholds, dtype=np.float64), np.asarray(d, dtype=np.float64), side="left")
+
+
+def score_partitions(x: Mapping[str, np.ndarray], k: int = NEIGHBOURS, workers: int = 1, train: str = "train",
+                     progress: Callable[[int, int], None] = lambda done, total: None
+                     ) -> tuple[SupportScore, dict[str, np.ndarray]]:
+    """The support score of every partition against the training one.
+
+    Parameters
+    ----------
+    x : mapping of str to ndarray, shape [n_p, 12]
+        Features of each partition (``FEATURE_COLUMNS`` order); ``x[train]`` is the
+        reference set, and its own rows are scored leaving themselves out.
+    k : int
+        Neighbours averaged.
+    workers : int
+        cKDTree query threads (never changes the result).
+
+    Returns
+    -------
+    support : SupportScore
+        Fitted on ``x[train]``.
+    d : dict of str to ndarray, shape [n_p]
+        ``d_k`` of each partition's rows, in the order of ``x`` [standardised units].
+    """
+    support = SupportScore(k).fit(x[train])
+    d = {}
+    for i, (part, xp) in enumerate(x.items()):
+        progress(i, len(x))
+        d[part] = support.score(xp, workers=workers, exclude_self=part == train)
+    progress(len(x), len(x))
+    return support, d
+
+
+def support_summary(d: Mapping[str, np.ndarray], thresholds) -> dict[str, dict]:
+    """Per partition: ``n``, min, median, 95th percentile and max of ``d``, and the share
+    of rows in each support bin (``bin_shares[len(thresholds) + 1]``)."""
+    out = {}
+    for part, v in d.items():
+        b = np.bincount(support_bin(v, thresholds), minlength=len(thresholds) + 1) / len(v)
+        out[part] = {"n": len(v), "min": float(v.min()), "p50": float(np.median(v)),
+                     "p95": float(np.percentile(v, 95)), "max": float(v.max()), "bin_shares": b.tolist()}
+    return out

@@ -7,6 +7,9 @@ labels, and ``search`` can read them without any access to the ID-test or OOD se
 It also records the directional sign statistics of the training partition and, from
 features alone, the share of hidden-pool candidates certified for those signs.
 Evaluation on the ID-test and OOD labels is the separate stage ``evaluate``.
+
+The numerics live in ``wingopt.calibration`` (``support``, ``conformal``,
+``directional``, ``summary``); this module loads, calls and assembles.
 """
 
 from __future__ import annotations
@@ -15,108 +18,109 @@ import time
 
 import numpy as np
 import pyarrow as pa
+from pydantic import ValidationError
 
 from wingopt.calibration.conformal import METHODS, OPT_TARGETS, ConformalIntervals
-from wingopt.calibration.support import SupportScore, support_bin
-from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS, level_key
-from wingopt.pipeline.errors import PipelineError
-from wingopt.stages.partitions import ENSEMBLE, PARTITIONS, StoredPredictions, labels
+from wingopt.calibration.directional import directional_signs
+from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
+from wingopt.calibration.support import score_partitions, support_bin, support_summary
+from wingopt.conventions import ENSEMBLE, ID_COLUMN, PARTITIONS
+from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
+from wingopt.pipeline.definitions import CalibrateSettings
+from wingopt.pipeline.errors import PipelineError, first_error
+from wingopt.stages.partitions import StoredPredictions, labels
 from wingopt.surrogate.bundle import Bundle, features_matrix
-
-N_BETA, N_R = TARGET_COLUMNS.index("N_beta"), TARGET_COLUMNS.index("N_r")
-
-
-def _support_summary(d: dict[str, np.ndarray], thresholds: np.ndarray) -> dict:
-    out = {}
-    for part, v in d.items():
-        b = np.bincount(support_bin(v, thresholds), minlength=len(thresholds) + 1) / len(v)
-        out[part] = {"n": len(v), "min": float(v.min()), "p50": float(np.median(v)),
-                     "p95": float(np.percentile(v, 95)), "max": float(v.max()), "bin_shares": b.tolist()}
-    return out
+from wingopt.surrogate.selection import Selection
 
 
-def quantile_metrics(ci: ConformalIntervals) -> dict:
-    """``global_<pct>`` and ``support_<pct>`` for every calibrated level, and where the
-    order-statistic cap binds."""
-    out = {}
-    for v in ci.levels:
-        out[f"global_{level_key(v)}"] = ci.quantile("global_joint", v)
-        out[f"support_{level_key(v)}"] = ci.quantile("support_mondrian", v).tolist()
-    out["capped"] = {f"{kind}_{level_key(v)}": ci.capped(method, v) for v in ci.levels
-                     for kind, method in (("global", "global_joint"), ("support", "support_mondrian"))}
-    return out
+class CalibrateInputs(StageInputs):
+    train_features: pa.Table
+    train_labels: pa.Table
+    validation_features: pa.Table
+    calibration_features: pa.Table
+    calibration_labels: pa.Table
+    id_test_features: pa.Table
+    ood_features: pa.Table
+    hidden_features: pa.Table
+    model: pa.Table
+    predictions: pa.Table
+    ensemble_sigma: pa.Table
+    selection: dict
 
 
-def threshold_metrics(ci: ConformalIntervals) -> dict:
-    return {f"p{q:g}": float(t) for q, t in zip(ci.support_percentiles, ci.support_thresholds_)}
+class CalibrateParams(StageParams):
+    calibrate: CalibrateSettings
 
 
-def run(inputs, params, ctx):
-    p = params["calibrate"]
-    workers = ctx.resources.get("execution", {}).get("workers", 1)
-    bundle = Bundle.from_table(inputs["model"])
-    selected = inputs["metrics"].get("selected", ENSEMBLE)
-    if selected != ENSEMBLE:  # only the ensemble has a member spread to calibrate
-        ctx.log(f"train selected {selected}; the intervals calibrate the physics ensemble, the only model with a "
-                "member spread, and the certificate is the ensemble's")
-    xs = {part: features_matrix(inputs[f"{part}_features"]) for part in PARTITIONS}
-    ids = {part: inputs[f"{part}_features"].column(ID_COLUMN).to_pylist() for part in PARTITIONS}
-    preds = StoredPredictions(inputs["predictions"], inputs["ensemble_sigma"], ids)
+class CalibrateOutputs(StageOutputs):
+    intervals: dict
+    support: pa.Table
+    metrics: dict
 
-    t0 = time.perf_counter()
-    support = SupportScore(p["neighbours"]).fit(xs["train"])
-    d = {}
-    for k, part in enumerate(PARTITIONS):
-        ctx.progress("support scores (partitions)", k, len(PARTITIONS))
-        d[part] = support.score(xs[part], workers=workers, exclude_self=part == "train")
-    ctx.progress("support scores (partitions)", len(PARTITIONS), len(PARTITIONS))
-    t1 = time.perf_counter()
 
-    ci = ConformalIntervals(p["levels"], p["floor_quantile"], p["floor_fraction"], p["support_percentiles"])
-    try:
-        ci.conformalize(labels(inputs, "calibration"), preds.mean("calibration"), preds.sigma("calibration"),
-                        bundle.y_scaler.std, d["calibration"])
-    except ValueError as exc:
-        raise PipelineError(f"calibrate: {exc}") from None
-    quantiles = quantile_metrics(ci)
-    capped = [k for k, v in quantiles["capped"].items() if np.any(v)]
-    if capped:
-        ctx.log(f"too few calibration rows for {', '.join(capped)}: the quantile is the largest score there, and "
-                "its coverage is below nominal (n/(n+1))")
-
-    # directional sign coexistence (paper §4.3): training labels; hidden-pool features only
-    cert = p["certificate_level"]
-    y_train = labels(inputs, "train")
-    lo, hi = ci.predict_interval(preds.mean("hidden"), preds.sigma("hidden"), "global_joint", cert)
-    directional = {
-        "train_n_beta_positive": float(np.mean(y_train[:, N_BETA] > 0)),
-        "train_n_r_negative": float(np.mean(y_train[:, N_R] < 0)),
-        "train_both": float(np.mean((y_train[:, N_BETA] > 0) & (y_train[:, N_R] < 0))),
-        "hidden_n_beta_certified": float(np.mean(lo[:, N_BETA] > 0)),
-        "hidden_n_r_certified": float(np.mean(hi[:, N_R] < 0)),
-        "hidden_both_certified": float(np.mean((lo[:, N_BETA] > 0) & (hi[:, N_R] < 0))),
-    }
-
-    thresholds = ci.support_thresholds_
-    metrics = {
-        "quantiles": quantiles,
-        "support_thresholds": threshold_metrics(ci),
-        "floors": dict(zip(TARGET_COLUMNS, map(float, ci.floors_))),
-        "calibration_bin_counts": ci.bin_counts_.tolist(),
-        "n_calibration": ci.n_calibration_,
-        "support": _support_summary(d, thresholds),
-        "directional": directional,
-        "certificate": {"method": "global_joint", "level": cert, "targets": list(OPT_TARGETS), "model": ENSEMBLE,
-                        "selected_by_train": selected},
-        "methods": list(METHODS),
-        "timing": {"support_seconds": round(t1 - t0, 3)},
-    }
-    support_table = pa.table({
+def _support_table(ids: dict[str, list], d: dict[str, np.ndarray], thresholds: np.ndarray) -> pa.Table:
+    """``case_id, partition, d20, support_bin`` of every row, partitions in ``PARTITIONS`` order."""
+    return pa.table({
         ID_COLUMN: pa.array([i for part in PARTITIONS for i in ids[part]]),
         "partition": pa.array([part for part in PARTITIONS for _ in ids[part]]),
         "d20": pa.array(np.concatenate([d[part] for part in PARTITIONS]), pa.float64()),
         "support_bin": pa.array(np.concatenate([support_bin(d[part], thresholds) for part in PARTITIONS]),
                                 pa.int64()),
     })
-    return {"intervals": {**ci.to_dict(), "certificate_level": cert, "neighbours": support.k},
-            "support": support_table, "metrics": metrics}
+
+
+def _selected(stored: dict, ctx: Context) -> str:
+    """The model train selected (``train.selection``); the intervals are the ensemble's regardless."""
+    try:
+        selected = Selection.model_validate(stored).selected
+    except ValidationError as exc:
+        raise PipelineError(f"train.selection: {first_error(exc)}") from None
+    if selected != ENSEMBLE:  # only the ensemble has a member spread to calibrate
+        ctx.log(f"train selected {selected}; the intervals calibrate the physics ensemble, the only model with a "
+                "member spread, and the certificate is the ensemble's")
+    return selected
+
+
+def _log_capped(quantiles: dict, ctx: Context) -> None:
+    capped = [k for k, v in quantiles["capped"].items() if np.any(v)]
+    if capped:
+        ctx.log(f"too few calibration rows for {', '.join(capped)}: the quantile is the largest score there, and "
+                "its coverage is below nominal (n/(n+1))")
+
+
+def run(inputs: CalibrateInputs, params: CalibrateParams, ctx: Context) -> CalibrateOutputs:
+    p = params.calibrate
+    bundle = Bundle.from_table(inputs.model)
+    selected = _selected(inputs.selection, ctx)
+    features = {part: getattr(inputs, f"{part}_features") for part in PARTITIONS}
+    ids = {part: f.column(ID_COLUMN).to_pylist() for part, f in features.items()}
+    preds = StoredPredictions(inputs.predictions, inputs.ensemble_sigma, ids)
+
+    t0 = time.perf_counter()
+    support, d = score_partitions({part: features_matrix(f) for part, f in features.items()}, p.neighbours,
+                                  ctx.execution.workers,
+                                  progress=lambda done, total: ctx.progress("support scores (partitions)", done, total))
+    t1 = time.perf_counter()
+    try:
+        ci = ConformalIntervals.from_settings(p).conformalize(
+            labels(inputs, "calibration"), preds.mean("calibration"), preds.sigma("calibration"),
+            bundle.y_scaler.std, d["calibration"])
+    except ValueError as exc:
+        raise PipelineError(f"calibrate: {exc}") from None
+    quantiles = quantile_metrics(ci)
+    _log_capped(quantiles, ctx)
+    # directional sign coexistence (paper §4.3): training labels; hidden-pool features only
+    lo, hi = ci.predict_interval(preds.mean("hidden"), preds.sigma("hidden"), "global_joint", p.certificate_level)
+    metrics = {
+        "quantiles": quantiles, "support_thresholds": threshold_metrics(ci), "floors": floor_metrics(ci),
+        "calibration_bin_counts": ci.bin_counts_.tolist(), "n_calibration": ci.n_calibration_,
+        "support": support_summary(d, ci.support_thresholds_),
+        "directional": directional_signs(labels(inputs, "train"), lo, hi),
+        "certificate": {"method": "global_joint", "level": p.certificate_level, "targets": list(OPT_TARGETS),
+                        "model": ENSEMBLE, "selected_by_train": selected},
+        "methods": list(METHODS),
+        "timing": {"support_seconds": round(t1 - t0, 3)},
+    }
+    return CalibrateOutputs(intervals={**ci.to_dict(), "certificate_level": p.certificate_level,
+                                       "neighbours": support.k},
+                            support=_support_table(ids, d, ci.support_thresholds_), metrics=metrics)

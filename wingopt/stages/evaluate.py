@@ -8,10 +8,10 @@ the study, so the labels judge one model and one calibration, once.
 It evaluates, on the ID test, the whole OOD set and each OOD category:
 
 * the point accuracy of all five locked models (``train.predictions``, made before any
-  test label was read): per-target NRMSE and R², mean NRMSE;
+  test label was read): per-target NRMSE (by the training sd) and R², mean NRMSE;
 * the four interval methods of ``calibrate.intervals`` at every calibrated level: joint
   and marginal coverage over the 14 optimisation outputs, per-target coverage, and the
-  mean normalised width.
+  mean normalised width (``wingopt.calibration.evaluation``).
 
 Nothing it computes feeds back into the intervals.
 """
@@ -23,17 +23,42 @@ import pyarrow as pa
 
 from wingopt.calibration.conformal import METHODS, ConformalIntervals
 from wingopt.calibration.evaluation import interval_quality, point_quality
-from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS, level_key
+from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
+from wingopt.conventions import ID_COLUMN, SURROGATE_MODELS, TARGET_COLUMNS, level_key
+from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.errors import PipelineError
-from wingopt.stages.calibrate import quantile_metrics, threshold_metrics
 from wingopt.stages.partitions import StoredPredictions, group_rows, labels
 from wingopt.stages.split import OOD_CATEGORIES
-from wingopt.surrogate.bundle import MODELS, Bundle
+from wingopt.surrogate.bundle import Bundle
 
 EVALUATED = ("id_test", "ood")
+#: A subset: its partition and its rows there (None: all of them).
+Subsets = dict[str, tuple[str, np.ndarray | None]]
 
 
-def _subsets(ood_features: pa.Table) -> dict[str, tuple[str, np.ndarray | None]]:
+class EvaluateInputs(StageInputs):
+    id_test_features: pa.Table
+    id_test_labels: pa.Table
+    ood_features: pa.Table
+    ood_labels: pa.Table
+    model: pa.Table
+    predictions: pa.Table
+    ensemble_sigma: pa.Table
+    intervals: dict
+    support: pa.Table
+
+
+class EvaluateParams(StageParams):
+    """``evaluate`` has no parameters: it judges what train and calibrate locked."""
+
+
+class EvaluateOutputs(StageOutputs):
+    evaluation: pa.Table
+    coverage: pa.Table
+    metrics: dict
+
+
+def _subsets(ood_features: pa.Table) -> Subsets:
     """The ID test, the whole OOD set and each OOD category (rows of the OOD set)."""
     subsets = {"id_test": ("id_test", None), "ood": ("ood", None)}
     groups = group_rows(ood_features, ("ood_category",))
@@ -55,55 +80,52 @@ def _support(table: pa.Table, part: str, ids: list, groups: dict | None = None) 
     return table.column("d20").to_numpy()[rows]
 
 
-def run(inputs, params, ctx):
+def _take(a: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
+    return a if rows is None else a[rows]
+
+
+def _intervals(stored: dict) -> tuple[ConformalIntervals, float]:
     try:
-        ci = ConformalIntervals.from_dict(inputs["intervals"])
+        ci = ConformalIntervals.from_dict(stored)
     except ValueError as exc:
         raise PipelineError(f"calibrate.intervals: {exc}") from None
-    if "certificate_level" not in inputs["intervals"]:
+    if "certificate_level" not in stored:
         raise PipelineError("calibrate.intervals names no certificate_level")
-    cert = inputs["intervals"]["certificate_level"]
-    s_train = Bundle.from_table(inputs["model"]).y_scaler.std
-    ids = {part: inputs[f"{part}_features"].column(ID_COLUMN).to_pylist() for part in EVALUATED}
-    preds = StoredPredictions(inputs["predictions"], inputs["ensemble_sigma"], ids)
-    y = {part: labels(inputs, part) for part in EVALUATED}
-    by_partition = group_rows(inputs["support"], ("partition",))
-    d = {part: _support(inputs["support"], part, ids[part], by_partition) for part in EVALUATED}
-    subsets = _subsets(inputs["ood_features"])
+    return ci, stored["certificate_level"]
 
-    point_rows, nrmse, r2_min, nrmse_cat = [], {}, {}, {}
-    for m in MODELS:
-        nrmse[m], r2_min[m], nrmse_cat[m] = {}, {}, {}
-        for name, (part, rows) in subsets.items():
-            sel = slice(None) if rows is None else rows
-            q = point_quality(y[part][sel], preds.mean(part, m)[sel], s_train)
-            point_rows += [(m, name, t, float(q["nrmse_per_target"][j]), float(q["r2_per_target"][j]), q["n"])
-                           for j, t in enumerate(TARGET_COLUMNS)]
-            if rows is None:
-                short = "id" if part == "id_test" else "ood"
-                nrmse[m][short], r2_min[m][short] = q["nrmse"], float(np.min(q["r2_per_target"]))
-            else:
-                nrmse_cat[m][name.split(":", 1)[1]] = q["nrmse"]
 
-    cover_rows, quality = [], {}
+def _interval_qualities(ci: ConformalIntervals, subsets: Subsets, y: dict, preds: StoredPredictions, d: dict,
+                        s_train: np.ndarray, ctx: Context) -> dict[tuple[str, float, str], dict]:
+    """``interval_quality`` of every method at every level on every subset."""
+    out = {}
     for k, method in enumerate(METHODS):
         ctx.progress("interval methods", k, len(METHODS))
         for level in ci.levels:
             for name, (part, rows) in subsets.items():
-                sel = slice(None) if rows is None else rows
-                lo, hi = ci.predict_interval(preds.mean(part)[sel], preds.sigma(part)[sel], method, level,
-                                             support=d[part][sel])
-                q = quality[(method, level, name)] = interval_quality(y[part][sel], lo, hi, s_train)
-                cover_rows.append((method, level, name, "joint", q["joint"], q["width"]))
-                cover_rows.append((method, level, name, "marginal", q["marginal"], q["width"]))
-                cover_rows += [(method, level, name, t, float(q["per_target_coverage"][j]),
-                                float(q["per_target_width"][j])) for j, t in enumerate(TARGET_COLUMNS)]
+                lo, hi = ci.predict_interval(_take(preds.mean(part), rows), _take(preds.sigma(part), rows), method,
+                                             level, support=_take(d[part], rows))
+                out[(method, level, name)] = interval_quality(_take(y[part], rows), lo, hi, s_train)
     ctx.progress("interval methods", len(METHODS), len(METHODS))
+    return out
 
+
+def _point_metrics(points: dict[tuple[str, str], dict]) -> dict:
+    """``nrmse.<model>.{id, ood}``, ``r2_min.<model>.{id, ood}``, ``nrmse_ood_category.<model>.<category>``."""
+    short = {"id_test": "id", "ood": "ood"}
+    return {"nrmse": {m: {short[n]: points[(m, n)]["nrmse"] for n in EVALUATED} for m in SURROGATE_MODELS},
+            "r2_min": {m: {short[n]: float(np.min(points[(m, n)]["r2_per_target"])) for n in EVALUATED}
+                       for m in SURROGATE_MODELS},
+            "nrmse_ood_category": {m: {n.split(":", 1)[1]: q["nrmse"] for (mm, n), q in points.items()
+                                       if mm == m and n.startswith("ood:")} for m in SURROGATE_MODELS}}
+
+
+def _coverage_metrics(quality: dict, levels: tuple[float, ...], cert: float, subsets: Subsets) -> dict:
+    """Per method: joint and marginal coverage and width on ID and OOD at every level
+    (``by_level``), those at the certificate level on top, and the joint coverage per OOD category."""
     coverage = {}
     for method in METHODS:
         by_level = {}
-        for level in ci.levels:
+        for level in levels:
             qi, qo = quality[(method, level, "id_test")], quality[(method, level, "ood")]
             by_level[level_key(level)] = {"id": qi["joint"], "ood": qo["joint"], "id_width": qi["width"],
                                           "ood_width": qo["width"], "id_marginal": qi["marginal"],
@@ -111,21 +133,49 @@ def run(inputs, params, ctx):
         coverage[method] = {**by_level[level_key(cert)], "by_level": by_level,
                             "ood_category": {n.split(":", 1)[1]: quality[(method, cert, n)]["joint"]
                                              for n in subsets if n.startswith("ood:")}}
+    return coverage
 
+
+def _evaluation_table(points: dict[tuple[str, str], dict]) -> pa.Table:
+    rows = [(m, name, t, float(q["nrmse_per_target"][j]), float(q["r2_per_target"][j]), q["n"])
+            for (m, name), q in points.items() for j, t in enumerate(TARGET_COLUMNS)]
+    model, subset, target, nr, rr, n = zip(*rows)
+    return pa.table({"model": pa.array(model), "subset": pa.array(subset), "target": pa.array(target),
+                     "nrmse": pa.array(nr, pa.float64()), "r2": pa.array(rr, pa.float64()),
+                     "n": pa.array(n, pa.int64())})
+
+
+def _coverage_table(quality: dict[tuple[str, float, str], dict]) -> pa.Table:
+    rows = []
+    for (method, level, name), q in quality.items():
+        rows.append((method, level, name, "joint", q["joint"], q["width"]))
+        rows.append((method, level, name, "marginal", q["marginal"], q["width"]))
+        rows += [(method, level, name, t, float(q["per_target_coverage"][j]), float(q["per_target_width"][j]))
+                 for j, t in enumerate(TARGET_COLUMNS)]
+    method, level, subset, scope, cov, width = zip(*rows)
+    return pa.table({"method": pa.array(method), "level": pa.array(level, pa.float64()),
+                     "subset": pa.array(subset), "scope": pa.array(scope),
+                     "coverage": pa.array(cov, pa.float64()), "width": pa.array(width, pa.float64())})
+
+
+def run(inputs: EvaluateInputs, params: EvaluateParams, ctx: Context) -> EvaluateOutputs:
+    ci, cert = _intervals(inputs.intervals)
+    s_train = Bundle.from_table(inputs.model).y_scaler.std
+    ids = {part: getattr(inputs, f"{part}_features").column(ID_COLUMN).to_pylist() for part in EVALUATED}
+    preds = StoredPredictions(inputs.predictions, inputs.ensemble_sigma, ids)
+    y = {part: labels(inputs, part) for part in EVALUATED}
+    by_partition = group_rows(inputs.support, ("partition",))
+    d = {part: _support(inputs.support, part, ids[part], by_partition) for part in EVALUATED}
+    subsets = _subsets(inputs.ood_features)
+
+    points = {(m, name): point_quality(_take(y[part], rows), _take(preds.mean(part, m), rows), s_train)
+              for m in SURROGATE_MODELS for name, (part, rows) in subsets.items()}
+    quality = _interval_qualities(ci, subsets, y, preds, d, s_train, ctx)
     metrics = {
-        "nrmse": nrmse, "r2_min": r2_min, "nrmse_ood_category": nrmse_cat, "coverage": coverage,
+        **_point_metrics(points), "coverage": _coverage_metrics(quality, ci.levels, cert, subsets),
         # the calibration these coverages belong to (calibrate.intervals), for one-file reading
-        "quantiles": quantile_metrics(ci), "support_thresholds": threshold_metrics(ci),
-        "floors": dict(zip(TARGET_COLUMNS, map(float, ci.floors_))),
+        "quantiles": quantile_metrics(ci), "support_thresholds": threshold_metrics(ci), "floors": floor_metrics(ci),
         "certificate_level": cert,
         "n": {"calibration": ci.n_calibration_, **{part: len(y[part]) for part in EVALUATED}},
     }
-    model, subset, target, nr, rr, n = zip(*point_rows)
-    evaluation = pa.table({"model": pa.array(model), "subset": pa.array(subset), "target": pa.array(target),
-                           "nrmse": pa.array(nr, pa.float64()), "r2": pa.array(rr, pa.float64()),
-                           "n": pa.array(n, pa.int64())})
-    method, level, subset, scope, cov, width = zip(*cover_rows)
-    coverage_table = pa.table({"method": pa.array(method), "level": pa.array(level, pa.float64()),
-                               "subset": pa.array(subset), "scope": pa.array(scope),
-                               "coverage": pa.array(cov, pa.float64()), "width": pa.array(width, pa.float64())})
-    return {"evaluation": evaluation, "coverage": coverage_table, "metrics": metrics}
+    return EvaluateOutputs(evaluation=_evaluation_table(points), coverage=_coverage_table(quality), metrics=metrics)

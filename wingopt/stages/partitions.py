@@ -5,16 +5,16 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from wingopt.conventions import ID_COLUMN, PARTITIONS
+from wingopt.conventions import ENSEMBLE, ID_COLUMN
+from wingopt.pipeline.contract import StageInputs
 from wingopt.pipeline.errors import PipelineError
 from wingopt.surrogate.bundle import targets_matrix
 
-ENSEMBLE = "physics_ensemble"
 
-
-def labels(inputs, part: str) -> np.ndarray:
-    """``y[n, 16]`` of a labelled partition, checked to be row-aligned with its features."""
-    f, y = inputs[f"{part}_features"], inputs[f"{part}_labels"]
+def labels(inputs: StageInputs, part: str) -> np.ndarray:
+    """``y[n, 16]`` of a labelled partition (the ``<part>_features`` and ``<part>_labels``
+    fields of a stage's inputs), checked to be row-aligned with its features."""
+    f, y = getattr(inputs, f"{part}_features"), getattr(inputs, f"{part}_labels")
     if f.column(ID_COLUMN).to_pylist() != y.column(ID_COLUMN).to_pylist():
         raise PipelineError(f"split.{part}_features and split.{part}_labels do not hold the same case ids in the "
                             "same order")

@@ -1,41 +1,82 @@
 """Stage ``train`` (SPEC §6; paper §3.5–3.6, App. B, Table 5).
 
 Fits, on the training partition only, the physics-structured dual-head ensemble jointly
-with the compact MLP, then ridge and the 16 LightGBM regressors; scores all five models
-on the validation partition (paper Eq. 14) and selects one with the 5% retention rule.
-It reads train and validation labels and nothing else; the features of the other
-partitions are only predicted, so that evaluation (``calibrate``) never re-runs training.
+with the compact MLP, then ridge and the 16 LightGBM regressors
+(``wingopt.surrogate.suite``); scores all five models on the validation partition (paper
+Eq. 14) and selects one with the 5% retention rule (``wingopt.surrogate.selection``),
+recorded in ``train.selection`` for the stages downstream. It reads train and validation
+labels and nothing else; the features of the other partitions are only predicted, so
+that evaluation never re-runs training.
 """
 
 from __future__ import annotations
 
-import time
-
+import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import ID_COLUMN, PARTITIONS, TARGET_COLUMNS
+from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
+from wingopt.pipeline.definitions import LightGBMSettings, StudySettings, TrainSettings
 from wingopt.pipeline.errors import ConfigError, PipelineError
 from wingopt.stages.partitions import labels
 from wingopt.surrogate import selection
-from wingopt.surrogate.baselines import Ridge, fit_lightgbm
-from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix
-from wingopt.surrogate.fit import DivergedError, FitConfig, fit_networks, resolve_device
-from wingopt.surrogate.scaling import Standardizer
-
-#: Partitions whose features are predicted, in this order.
+from wingopt.surrogate.bundle import Bundle, features_matrix
+from wingopt.surrogate.fit import DivergedError, FitConfig, resolve_device
+from wingopt.surrogate.suite import FittedSuite, fit_suite
 
 
-def _prediction_tables(predicted: dict) -> tuple[pa.Table, pa.Table]:
-    """Point predictions of every model, and the ensemble's member spread, per partition."""
-    preds, sigmas = [], []
-    for part, (ids, by_model, members) in predicted.items():
-        n = len(ids)
-        for model, y in by_model.items():
-            preds.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * n), "model": pa.array([model] * n),
-                                   **{t: y[:, j] for j, t in enumerate(TARGET_COLUMNS)}}))
-        sigma = members.std(axis=0, ddof=1)
-        sigmas.append(pa.table({ID_COLUMN: ids, "partition": pa.array([part] * n),
-                                **{t: sigma[:, j] for j, t in enumerate(TARGET_COLUMNS)}}))
+class TrainInputs(StageInputs):
+    train_features: pa.Table
+    train_labels: pa.Table
+    validation_features: pa.Table
+    validation_labels: pa.Table
+    calibration_features: pa.Table
+    id_test_features: pa.Table
+    ood_features: pa.Table
+    hidden_features: pa.Table
+
+
+class TrainParams(StageParams):
+    study: StudySettings
+    train: TrainSettings
+    lightgbm: LightGBMSettings
+
+
+class TrainOutputs(StageOutputs):
+    model: pa.Table
+    predictions: pa.Table
+    ensemble_sigma: pa.Table
+    validation: pa.Table
+    history: pa.Table
+    selection: dict
+    metrics: dict
+
+
+#: One partition's predictions: case ids, every model's ``y[n, 16]``, the members ``y[M, n, 16]``.
+Predicted = tuple[pa.ChunkedArray, dict[str, np.ndarray], np.ndarray]
+
+
+def _predict(bundle: Bundle, inputs: TrainInputs, xs: dict[str, np.ndarray], ctx: Context) -> dict[str, Predicted]:
+    out = {}
+    for k, part in enumerate(PARTITIONS):
+        ctx.progress("predicting partitions", k, len(PARTITIONS))
+        out[part] = (getattr(inputs, f"{part}_features").column(ID_COLUMN), *bundle.predict_all(xs[part]))
+    ctx.progress("predicting partitions", len(PARTITIONS), len(PARTITIONS))
+    return out
+
+
+def _target_table(ids: pa.ChunkedArray, y: np.ndarray, **keys: str) -> pa.Table:
+    n = len(ids)
+    return pa.table({ID_COLUMN: ids, **{k: pa.array([v] * n) for k, v in keys.items()},
+                     **{t: y[:, j] for j, t in enumerate(TARGET_COLUMNS)}})
+
+
+def _prediction_tables(predicted: dict[str, Predicted]) -> tuple[pa.Table, pa.Table]:
+    """Point predictions of every model, and the ensemble's member spread (ddof 1), per partition."""
+    preds = [_target_table(ids, y, partition=part, model=model)
+             for part, (ids, by_model, _) in predicted.items() for model, y in by_model.items()]
+    sigmas = [_target_table(ids, members.std(axis=0, ddof=1), partition=part)
+              for part, (ids, _, members) in predicted.items()]
     return pa.concat_tables(preds), pa.concat_tables(sigmas)
 
 
@@ -47,70 +88,55 @@ def _validation_table(evals: dict) -> pa.Table:
                      "r2": pa.array(r2, pa.float64()), "boundary_accuracy": pa.array(boundary, pa.float64())})
 
 
-def run(inputs, params, ctx):
-    p, seed = params["train"], params["study"]["seed"]
-    workers = ctx.resources.get("execution", {}).get("workers", 1)
-    xs = {part: features_matrix(inputs[f"{part}_features"]) for part in PARTITIONS}
-    x, y = xs["train"], labels(inputs, "train")
-    xv, yv = xs["validation"], labels(inputs, "validation")
-    sx, sy = Standardizer.fit(x), Standardizer.fit(y)
-    try:
-        device = resolve_device(p["device"])
-    except ValueError as exc:
-        raise ConfigError(str(exc)) from None
-    config = FitConfig(members=p["members"], epochs=p["epochs"], lr=p["lr"], weight_decay=p["weight_decay"],
-                       delta=p["smooth_l1_delta"], seed=seed, device=device,
-                       batch_size=p["batch_size_cuda"] if device == "cuda" else p["batch_size_cpu"])
-    ctx.log(f"training {config.members} dual-head members and the compact MLP on {len(x)} rows "
-            f"({config.epochs} epochs, batch {config.batch_size}, {device})")
-    try:
-        fit = fit_networks(sx.transform(x), sy.transform(y), sx.transform(xv), sy.transform(yv), config,
-                           progress=lambda done, total: ctx.progress("training networks (epochs)", done, total))
-    except DivergedError as exc:
-        raise PipelineError(f"train: {exc}") from None
-    t0 = time.perf_counter()
-    ridge = Ridge.fit(sx.transform(x), sy.transform(y), p["ridge_alpha"])
-    t1 = time.perf_counter()
-    boosters = fit_lightgbm(x, sy.transform(y), params["lightgbm"], seed, threads=workers,
-                            progress=lambda done, total: ctx.progress("fitting LightGBM (targets)", done, total))
-    t2 = time.perf_counter()
-    bundle = Bundle(x_scaler=sx, y_scaler=sy, ensemble=fit.ensemble, compact=fit.compact, ridge=ridge,
-                    lightgbm=boosters, threads=workers)
-
-    predicted = {}
-    for k, part in enumerate(PARTITIONS):
-        ctx.progress("predicting partitions", k, len(PARTITIONS))
-        predicted[part] = (inputs[f"{part}_features"].column(ID_COLUMN), *bundle.predict_all(xs[part]))
-    ctx.progress("predicting partitions", len(PARTITIONS), len(PARTITIONS))
-    predictions, sigma = _prediction_tables(predicted)
-
-    _, pv, members_v = predicted["validation"]
-    thresholds = selection.boundary_thresholds(y)
-    evals = {m: selection.evaluate(yv, pv[m], sy.std, thresholds) for m in MODELS}
-    scores = {m: e["score"] for m, e in evals.items()}
-    try:
-        chosen = selection.select(scores)
-    except ValueError as exc:
-        raise PipelineError(f"train: {exc}") from None
-
-    metrics = {
+def _metrics(suite: FittedSuite, config: FitConfig, evals: dict, chosen: str, thresholds: dict,
+             y_val: np.ndarray, members_val: np.ndarray, n_train: int) -> dict:
+    fit, s_train = suite.networks, suite.bundle.y_scaler.std
+    return {
         "models": {m: {k: e[k] for k in ("val_nrmse", "boundary", "rank", "score")} for m, e in evals.items()},
         "selected": chosen,
-        "best_model": selection.best_model(scores),
+        "best_model": selection.best_model({m: e["score"] for m, e in evals.items()}),
         "ensemble_retained": chosen == selection.PREFERRED,
         "params_per_member": fit.ensemble.params_per_member(),
         "ensemble_params": sum(q.numel() for q in fit.ensemble.parameters()),
         "compact_params": fit.compact.params_per_member(),
-        "members_val_nrmse": [float(selection.nrmse(yv, members_v[m], sy.std).mean()) for m in range(config.members)],
+        "members_val_nrmse": [float(selection.nrmse_train_sd(y_val, member, s_train).mean()) for member in members_val],
         "best_epoch": fit.best_epoch,
         "best_val_rmse": {k: fit.history[fit.best_epoch[k] - 1][f"val_rmse_{k}"] for k in fit.best_epoch},
         "boundary_thresholds": thresholds,
-        "n_train": len(x), "n_validation": len(xv),
-        "device": device, "batch_size": config.batch_size, "epochs": config.epochs,
-        "train_seconds": round(fit.seconds + (t2 - t0), 3),
-        "timing": {"networks_seconds": round(fit.seconds, 3), "ridge_seconds": round(t1 - t0, 3),
-                   "lightgbm_seconds": round(t2 - t1, 3)},
+        "n_train": n_train, "n_validation": len(y_val),
+        "device": config.device, "batch_size": config.batch_size, "epochs": config.epochs,
+        "train_seconds": round(suite.train_seconds, 3),
+        "timing": {"networks_seconds": round(fit.seconds, 3), "ridge_seconds": round(suite.ridge_seconds, 3),
+                   "lightgbm_seconds": round(suite.lightgbm_seconds, 3)},
     }
-    history = pa.table({k: [row[k] for row in fit.history] for k in fit.history[0]})
-    return {"model": bundle.to_table(), "predictions": predictions, "ensemble_sigma": sigma,
-            "validation": _validation_table(evals), "history": history, "metrics": metrics}
+
+
+def run(inputs: TrainInputs, params: TrainParams, ctx: Context) -> TrainOutputs:
+    xs = {part: features_matrix(getattr(inputs, f"{part}_features")) for part in PARTITIONS}
+    y, y_val = labels(inputs, "train"), labels(inputs, "validation")
+    try:
+        device = resolve_device(params.train.device)
+    except ValueError as exc:
+        raise ConfigError(str(exc)) from None
+    config = FitConfig.from_settings(params.train, params.study.seed, device)
+    ctx.log(f"training {config.members} dual-head members and the compact MLP on {len(y)} rows "
+            f"({config.epochs} epochs, batch {config.batch_size}, {device})")
+    try:
+        suite = fit_suite(xs["train"], y, xs["validation"], y_val, config, params.train.ridge_alpha, params.lightgbm,
+                          threads=ctx.execution.workers, progress=ctx.progress)
+    except DivergedError as exc:
+        raise PipelineError(f"train: {exc}") from None
+    predicted = _predict(suite.bundle, inputs, xs, ctx)
+    predictions, sigma = _prediction_tables(predicted)
+    _, pred_val, members_val = predicted["validation"]
+    thresholds, evals = selection.evaluate_models(y_val, pred_val, y, suite.bundle.y_scaler.std)
+    try:
+        chosen = selection.choose(evals)
+    except ValueError as exc:
+        raise PipelineError(f"train: {exc}") from None
+    history = pa.table({k: [row[k] for row in suite.networks.history] for k in suite.networks.history[0]})
+    return TrainOutputs(model=suite.bundle.to_table(), predictions=predictions, ensemble_sigma=sigma,
+                        validation=_validation_table(evals), history=history,
+                        selection=chosen.model_dump(mode="json"),
+                        metrics=_metrics(suite, config, evals, chosen.selected, thresholds, y_val, members_val,
+                                         len(y)))

@@ -7,9 +7,12 @@ takes the raw features, since trees do not depend on the scale of a feature.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
+
+from wingopt.pipeline.definitions import LightGBMSettings
 
 
 @dataclass(frozen=True)
@@ -34,15 +37,15 @@ class Ridge:
         return x @ self.coef + self.intercept
 
 
-def lightgbm_params(params: dict, seed: int, threads: int) -> dict:
-    """LightGBM settings from the preset's ``lightgbm`` section, made deterministic."""
+def lightgbm_params(settings: LightGBMSettings, seed: int, threads: int) -> dict:
+    """LightGBM's parameter dict from the ``[lightgbm]`` settings, made deterministic."""
     return {
         "objective": "regression",
-        "learning_rate": params["learning_rate"],
-        "num_leaves": params["num_leaves"],
-        "min_child_samples": params["min_child_samples"],
-        "feature_fraction": params["feature_fraction"],
-        "lambda_l2": params["lambda_l2"],
+        "learning_rate": settings.learning_rate,
+        "num_leaves": settings.num_leaves,
+        "min_child_samples": settings.min_child_samples,
+        "feature_fraction": settings.feature_fraction,
+        "lambda_l2": settings.lambda_l2,
         "seed": seed,
         "deterministic": True,
         "force_col_wise": True,
@@ -51,15 +54,28 @@ def lightgbm_params(params: dict, seed: int, threads: int) -> dict:
     }
 
 
-def fit_lightgbm(x: np.ndarray, y: np.ndarray, params: dict, seed: int, threads: int = 1,
-                 progress=lambda done, total: None) -> list[str]:
-    """One booster per target column of ``y``; returns their model texts."""
+def fit_lightgbm(x: np.ndarray, y: np.ndarray, settings: LightGBMSettings, seed: int, threads: int = 1,
+                 progress: Callable[[int, int], None] = lambda done, total: None) -> list[str]:
+    """One booster per target column of ``y``; returns their model texts.
+
+    Parameters
+    ----------
+    x : ndarray, shape [n, 12]
+        Raw features (trees do not depend on a feature's scale).
+    y : ndarray, shape [n, p]
+        Standardised targets; target ``j`` uses seed ``seed + j``.
+    settings : LightGBMSettings
+        The ``[lightgbm]`` section (a plain dict of the same keys is validated into one).
+    threads : int
+        LightGBM threads; results do not depend on it (``deterministic``).
+    """
     import lightgbm as lgb
 
+    settings = LightGBMSettings.model_validate(settings)
     texts = []
     for j in range(y.shape[1]):
-        booster = lgb.train(lightgbm_params(params, seed + j, threads), lgb.Dataset(x, y[:, j], free_raw_data=True),
-                            num_boost_round=params["n_trees"])
+        booster = lgb.train(lightgbm_params(settings, seed + j, threads), lgb.Dataset(x, y[:, j], free_raw_data=True),
+                            num_boost_round=settings.n_trees)
         texts.append(model_text(booster))
         progress(j + 1, y.shape[1])
     return texts

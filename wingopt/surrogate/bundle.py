@@ -21,13 +21,13 @@ import numpy as np
 import pyarrow as pa
 import torch
 
-from wingopt.conventions import FEATURE_COLUMNS, TARGET_COLUMNS
+from wingopt.conventions import FEATURE_COLUMNS, SURROGATE_MODELS, TARGET_COLUMNS
 from wingopt.surrogate.baselines import Ridge, predict_lightgbm
 from wingopt.surrogate.fit import predict_std
 from wingopt.surrogate.nets import AERO_INDEX, SIM_INDEX, DualHeadEnsemble, StackedMLP, compact_mlp
 from wingopt.surrogate.scaling import Standardizer
 
-MODELS = ("physics_ensemble", "physics_single", "lightgbm", "compact_mlp", "ridge")
+MODELS = SURROGATE_MODELS
 SCHEMA = pa.schema([("model", pa.string()), ("member", pa.int64()), ("tensor", pa.string()),
                     ("shape", pa.list_(pa.int64())), ("values", pa.list_(pa.float64())), ("text", pa.string())])
 

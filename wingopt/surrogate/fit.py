@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
+from wingopt.pipeline.definitions import TrainSettings
 from wingopt.surrogate.nets import AERO_INDEX, DYNAMICS_INDEX, DualHeadEnsemble, StackedMLP, compact_mlp
 
 EVAL_CHUNK = 16384
@@ -35,6 +36,8 @@ class DivergedError(ValueError):
 
 @dataclass(frozen=True)
 class FitConfig:
+    """One network training run: the ``[train]`` settings resolved for one device."""
+
     members: int = 5
     epochs: int = 12
     batch_size: int = 4096
@@ -43,6 +46,14 @@ class FitConfig:
     delta: float = 0.5
     seed: int = 0
     device: str = "cpu"
+
+    @classmethod
+    def from_settings(cls, train: TrainSettings, seed: int, device: str) -> "FitConfig":
+        """The run of ``train`` on ``device`` (``cpu`` | ``cuda``, already resolved): its
+        batch is ``batch_size_cuda`` on CUDA, else ``batch_size_cpu``."""
+        return cls(members=train.members, epochs=train.epochs, lr=train.lr, weight_decay=train.weight_decay,
+                   delta=train.smooth_l1_delta, seed=seed, device=device,
+                   batch_size=train.batch_size_cuda if device == "cuda" else train.batch_size_cpu)
 
 
 @dataclass
@@ -89,12 +100,13 @@ def predict_std(model: torch.nn.Module, x: np.ndarray, device: str = "cpu") -> n
 
 
 def scaled_rmse(pred_std: np.ndarray, y_std: np.ndarray) -> float:
+    """``sqrt(mean e^2)`` over all rows and targets of standardised ``[n, 16]`` arrays."""
     return float(np.sqrt(np.mean((pred_std - y_std) ** 2)))
 
 
 def resolve_device(device: str) -> str:
-    """``train.device`` (cpu | cuda | auto) as the torch device to train on (the rule is
-    :func:`wingopt.solver.devices.resolve_device`'s)."""
+    """``cpu`` | ``cuda`` for a requested ``cpu`` | ``cuda`` | ``auto`` (CUDA when present);
+    ``ValueError`` for ``cuda`` on a machine without it."""
     from wingopt.solver.devices import resolve_device as resolve
 
     return resolve("torch", device, setting="train")

@@ -9,21 +9,40 @@
 * rank quality: the mean of Spearman(CD, CD_hat) and Spearman(|C_bend|, |C_bend_hat|);
 * ``S = mean NRMSE + 0.15 (1 - A_boundary) + 0.15 (1 - R_rank)``, lower is better;
 * the ensemble is retained when its score is within 5% of the lowest.
+
+The decision is ``Selection``, the schema of the artifact ``train.selection``: what the
+stages downstream read (``calibrate``), so that ``train.metrics`` stays for people.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from typing import Literal
+
 import numpy as np
+from pydantic import BaseModel, ConfigDict
 from scipy.stats import spearmanr
 
-from wingopt.conventions import TARGET_COLUMNS
+from wingopt.conventions import ENSEMBLE, SURROGATE_MODELS, TARGET_COLUMNS
 
 SIGN_TARGETS = ("Cm_alpha", "Cl_p", "Cm_q", "F_YV", "F_ZW", "M_alpha", "N_beta", "L_p", "N_r")
 BOUNDARY_QUANTILE = 0.10
 WEIGHT_BOUNDARY = 0.15
 WEIGHT_RANK = 0.15
 RETENTION = 0.05
-PREFERRED = "physics_ensemble"
+PREFERRED = ENSEMBLE
+
+
+class Selection(BaseModel):
+    """``train.selection``: the model the retention rule selected on validation.
+
+    Read with ``Selection.model_validate(inputs.selection)``; stored as
+    ``model_dump(mode="json")``.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid")
+
+    selected: Literal[SURROGATE_MODELS]  # type: ignore[valid-type]
 
 
 def rmse(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
@@ -82,10 +101,6 @@ def nrmse_truth_sd(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
     return rmse(y, pred) / np.where(sd > 0, sd, np.nan)
 
 
-#: TRANSITION: the old, ambiguous name of ``nrmse_train_sd`` (verify imports it until it is converted).
-nrmse = nrmse_train_sd
-
-
 def r2(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
     """Per-column coefficient of determination ``1 - SS_res / SS_tot`` (NaN for a constant
     column of ``y``): y, pred [n, p] -> [p], dimensionless."""
@@ -131,6 +146,38 @@ def evaluate(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray, thresholds: d
             "nrmse_per_target": dict(zip(TARGET_COLUMNS, map(float, per_target))),
             "r2_per_target": dict(zip(TARGET_COLUMNS, map(float, r2(y, pred)))),
             "boundary_per_target": per_boundary}
+
+
+def evaluate_models(y_val: np.ndarray, predictions: Mapping[str, np.ndarray], y_train: np.ndarray,
+                    s_train: np.ndarray) -> tuple[dict[str, float], dict[str, dict]]:
+    """The boundary thresholds (from the training labels) and every model's ``evaluate``.
+
+    Parameters
+    ----------
+    y_val : ndarray, shape [n, 16]
+        Validation labels, physical units.
+    predictions : mapping of str to ndarray, shape [n, 16]
+        Each model's validation predictions, physical units.
+    y_train : ndarray, shape [m, 16]
+        Training labels (for the thresholds ``Q_0.10(|y|)`` only).
+    s_train : ndarray, shape [16]
+        Training sd of each target.
+
+    Returns
+    -------
+    thresholds : dict
+        ``boundary_thresholds(y_train)``.
+    evals : dict
+        Per model, ``evaluate(y_val, pred, s_train, thresholds)``.
+    """
+    thresholds = boundary_thresholds(y_train)
+    return thresholds, {m: evaluate(y_val, p, s_train, thresholds) for m, p in predictions.items()}
+
+
+def choose(evals: Mapping[str, dict]) -> Selection:
+    """The retention rule (``select``) on the models' composite scores; ``ValueError``
+    if no model has a finite score."""
+    return Selection(selected=select({m: e["score"] for m, e in evals.items()}))
 
 
 def select(scores: dict[str, float], preferred: str = PREFERRED, tolerance: float = RETENTION) -> str:

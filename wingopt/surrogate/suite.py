@@ -1,0 +1,78 @@
+"""The five surrogates fitted on one training partition (paper §3.6, App. B).
+
+The networks (dual-head ensemble and compact MLP) are trained jointly, then ridge and the
+16 LightGBM regressors; all learn standardised targets (training statistics) and end in
+one ``Bundle``. ``physics_single`` is member 0 of the ensemble, not a separate fit.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+
+from wingopt.pipeline.definitions import LightGBMSettings
+from wingopt.surrogate.baselines import Ridge, fit_lightgbm
+from wingopt.surrogate.bundle import Bundle
+from wingopt.surrogate.fit import FitConfig, FitResult, fit_networks
+from wingopt.surrogate.scaling import Standardizer
+
+#: ``progress(task, done, total)``, as a stage's context hands it down.
+Progress = Callable[[str, int, int], None]
+
+
+@dataclass(frozen=True)
+class FittedSuite:
+    """Every fitted model, the networks' training record, and the wall times [s]."""
+
+    bundle: Bundle
+    networks: FitResult
+    ridge_seconds: float
+    lightgbm_seconds: float
+
+    @property
+    def train_seconds(self) -> float:
+        return self.networks.seconds + self.ridge_seconds + self.lightgbm_seconds
+
+
+def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray, config: FitConfig,
+              ridge_alpha: float, lightgbm: LightGBMSettings, threads: int = 1,
+              progress: Progress = lambda task, done, total: None) -> FittedSuite:
+    """Fit all five surrogates on the training rows; the validation rows only pick the
+    networks' best epochs.
+
+    Parameters
+    ----------
+    x, x_val : ndarray, shape [n, 12] and [m, 12]
+        Training and validation features, ``FEATURE_COLUMNS`` order, table units.
+    y, y_val : ndarray, shape [n, 16] and [m, 16]
+        Their labels, ``TARGET_COLUMNS`` order, physical units.
+    config : FitConfig
+        The network run (``FitConfig.from_settings``); its seed also seeds LightGBM.
+    ridge_alpha : float
+        Ridge penalty on standardised data.
+    lightgbm : LightGBMSettings
+        The ``[lightgbm]`` section.
+    threads : int
+        LightGBM threads for fitting and predicting (never changes results).
+
+    Raises
+    ------
+    DivergedError
+        The networks' training loss or validation error stopped being finite.
+    """
+    sx, sy = Standardizer.fit(x), Standardizer.fit(y)
+    zx, zy = sx.transform(x), sy.transform(y)
+    networks = fit_networks(zx, zy, sx.transform(x_val), sy.transform(y_val), config,
+                            progress=lambda done, total: progress("training networks (epochs)", done, total))
+    t0 = time.perf_counter()
+    ridge = Ridge.fit(zx, zy, ridge_alpha)
+    t1 = time.perf_counter()
+    boosters = fit_lightgbm(x, zy, lightgbm, config.seed, threads=threads,
+                            progress=lambda done, total: progress("fitting LightGBM (targets)", done, total))
+    t2 = time.perf_counter()
+    bundle = Bundle(x_scaler=sx, y_scaler=sy, ensemble=networks.ensemble, compact=networks.compact, ridge=ridge,
+                    lightgbm=boosters, threads=threads)
+    return FittedSuite(bundle=bundle, networks=networks, ridge_seconds=t1 - t0, lightgbm_seconds=t2 - t1)
