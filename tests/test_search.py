@@ -186,6 +186,18 @@ def test_sobol_geometries_are_seeded_and_in_the_frozen_box():
     assert not np.array_equal(G, sobol_geometries(10, seed=6))
 
 
+def test_features_by_hand():
+    """c_r = 1 m, b = 5 m, taper 0.5: S = b c_r (1 + taper) = 7.5 m^2, AR = (2b)^2 / S = 13.33,
+    mac = 2/3 (1 + 0.5 + 0.25) / 1.5 = 0.7778 m; q = rho V^2 / 2 at 45 m/s, rho(1200 m) = 1.08996."""
+    G = np.array([[1.0, 2.0, 5.0, 1.5, 0.5, 3.0]])
+    x = features(G, np.array([3.0]), np.array([45.0]))[0]
+    col = dict(zip(FEATURE_COLUMNS, x))
+    assert col["S"] == pytest.approx(7.5) and col["AR"] == pytest.approx(100 / 7.5)
+    assert col["mac"] == pytest.approx(7 / 9) and col["q"] == pytest.approx(0.5 * 1.089960964052 * 45**2)
+    assert (col["c_r"], col["sweep"], col["b"], col["twist"], col["taper"], col["dihedral"]) == tuple(G[0])
+    assert (col["alpha"], col["V"]) == (3.0, 45.0)
+
+
 def test_features_match_ingest_definitions():
     G = sobol_geometries(4, seed=0)
     x = features(G, np.full(16, 3.0), np.full(16, 45.0))
@@ -194,7 +206,6 @@ def test_features_match_ingest_definitions():
     assert np.array_equal(x[:, FEATURE_COLUMNS.index("AR")], AR)
     assert np.array_equal(x[:, FEATURE_COLUMNS.index("mac")], mac)
     assert np.array_equal(x[:, FEATURE_COLUMNS.index("q")], dynamic_pressure(np.full(16, 45.0)))
-    assert np.array_equal(x[:, FEATURE_COLUMNS.index("twist")], G[:, 3])
 
 
 @pytest.mark.parametrize("kw, msg", [({"speeds": (38.0, 45.0), "speed_weights": (1.0,)}, "one weight"),
@@ -266,3 +277,119 @@ def test_objectives_follow_the_stated_formulas():
     assert J[0, 2] == pytest.approx(max(0.1, 3.0 / 20.0))
     lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = 1.0, -1.0  # every sign certified: no deficit
     assert objectives(lo, hi, qS, [16.0], (0.25, 0.5, 0.25), 100.0, 20.0)[0, 2] == 0.0
+
+
+# ------------------------------------------- screening (no workspace, fake surrogate)
+
+class LinearLift:
+    """A stand-in ensemble: every member's C_L = 0.1 alpha + 0.2 (+ 0.01 per member)."""
+
+    def aero_members(self, x):
+        alpha = x[:, FEATURE_COLUMNS.index("alpha")]
+        y = np.zeros((3, len(x), 9))
+        y[:, :, 0] = 0.1 * alpha + 0.2 + 0.01 * np.arange(3)[:, None]
+        return y
+
+
+def test_surrogate_points_and_mean_lift_by_hand():
+    from wingopt.search.screening import Surrogate
+
+    G = np.array([[1.0, 2.0, 5.0, 1.0, 0.5, 3.0]])  # c_r, sweep, b, twist, taper, dihedral
+    sur = Surrogate(LinearLift(), G, (40.0, 50.0))
+    q = 0.5 * 1.089960964052 * np.array([40.0, 50.0]) ** 2  # rho at 1200 m
+    assert np.allclose(sur.qS, q * 5.0 * 1.0 * 1.5)  # S = b c_r (1 + taper) = 7.5 m^2
+    x = sur.x(np.array([3.0, 4.0]))
+    assert x[:, FEATURE_COLUMNS.index("alpha")].tolist() == [3.0, 4.0]
+    assert x[:, FEATURE_COLUMNS.index("V")].tolist() == [40.0, 50.0]
+    assert np.allclose(sur.mean_lift(np.array([4.0]), np.array([1])), (0.4 + 0.2 + 0.01) * sur.qS[1])
+    assert sur.calls == 1
+
+
+def _points(mu, reach, d20, qS, b=5.0):
+    from wingopt.search.screening import OperatingPoints
+
+    n, K = mu.shape[:2]
+    G = np.tile([1.0, 2.0, b, 1.0, 0.5, 3.0], (n, 1))
+    return OperatingPoints(G, np.tile([38.0, 52.0][:K], n), np.zeros(n * K), np.asarray(reach).ravel(),
+                           mu.reshape(n * K, -1), np.zeros_like(mu.reshape(n * K, -1)), np.asarray(d20).ravel(),
+                           np.asarray(qS, float).ravel())
+
+
+def test_one_certificate_screens_objectives_and_front_by_hand():
+    """Mean-only bounds (zero width) on three geometries at two speeds, qS = 1000 N."""
+    mission = Mission(1000.0, (38.0, 52.0), (0.5, 0.5), (-2.5, 7.5))
+    mu = np.zeros((3, 2, 16))
+    mu[..., T["CL"]] = 1.0  # L = W at every point
+    mu[..., T["Cm_alpha"]] = mu[..., T["Cl_p"]] = mu[..., T["Cm_q"]] = -1.0
+    mu[..., T["CD"]] = [[0.02, 0.02], [0.01, 0.03], [0.03, 0.03]]
+    mu[..., T["C_bend"]] = [[0.01, -0.02], [0.01, 0.01], [0.01, 0.01]]
+    mu[..., T["N_beta"]] = 1.0
+    mu[..., T["N_r"]] = -1.0
+    ops = _points(mu, [True] * 6, [1.0] * 6, [1000.0] * 6)
+    lim = Limits(1000.0, 0.05, 0.4, 0.1, 1.5)
+    scr = ops.screen(None, "mean", None, lim, mission, {"s_n_beta": 1.0, "s_n_r": 1.0})
+    assert scr.passed["all"].all()
+    # J_D = 0.5 (20 + 20), 0.5 (10 + 30), 0.5 (30 + 30) N; J_B = max_k qS 2b |C_bend| with 2b = 10 m
+    assert np.allclose(scr.J, [[20.0, 200.0, 0.0], [20.0, 100.0, 0.0], [30.0, 100.0, 0.0]])
+    assert scr.front.tolist() == [False, True, False]  # geometry 1 dominates both others
+    # an untrimmed geometry passes nothing and has no objectives
+    ops = _points(mu, [True, True, True, False, True, True], [1.0] * 6, [1000.0] * 6)
+    scr = ops.screen(None, "mean", None, lim, mission, {"s_n_beta": 1.0, "s_n_r": 1.0})
+    assert scr.passed["all"].tolist() == [True, False, True] and np.isnan(scr.J[1]).all()
+    assert scr.front.tolist() == [True, False, True]  # (20 N, 200 N m) and (30 N, 100 N m) trade
+    err = ops.lift_error(scr, 1000.0)
+    assert np.isnan(err[1, 1]) and np.allclose(err[0], 0.0)
+
+
+def test_training_scales_and_base_limits_by_hand():
+    from types import SimpleNamespace
+
+    from wingopt.search.screening import base_limits, training_scales
+
+    y = np.zeros((101, 16))
+    y[:, T["C_shear"]] = -np.arange(101.0)  # |C_shear| = 0..100: the p-th percentile is p
+    y[:, T["C_twist"]] = np.arange(101.0) / 100
+    y[:, T["N_beta"]], y[:, T["N_r"]] = -3.0, np.r_[np.ones(50), 2 * np.ones(51)]
+    s = training_scales(y, [90.0, 95.0])
+    assert s["load_limits"] == {"q90": {"shear": 90.0, "twist": 0.9}, "q95": {"shear": 95.0, "twist": 0.95}}
+    assert s["s_n_beta"] == 3.0 and s["s_n_r"] == 2.0
+    ci = SimpleNamespace(support_percentiles=(50.0, 95.0), support_thresholds_=np.array([1.0, 1.7]))
+    lim = base_limits(SearchSettings(), ci, s)
+    assert lim == Limits(5886.0, 0.05, 95.0, 0.95, 1.7)
+    with pytest.raises(ValueError, match="support percentiles"):
+        base_limits(SearchSettings(support_percentile=80.0), ci, s)
+
+
+def test_the_sensitivity_scenarios_of_table_f3():
+    from types import SimpleNamespace
+
+    from wingopt.search.screening import scenarios
+
+    base = Limits(5886.0, 0.05, 0.4, 0.1, 1.5)
+    scales = {"load_limits": {"q90": {"shear": 0.3, "twist": 0.08}, "q95": {"shear": 0.4, "twist": 0.1},
+                              "q99": {"shear": 0.5, "twist": 0.2}}}
+    cases = {c[0]: c[1:] for c in scenarios(SimpleNamespace(levels=(0.9, 0.95)), SearchSettings(), base, scales)}
+    assert list(cases) == ["mean_only", "global_joint_90", "global_joint_95", "no_support_limit", "lift_tolerance_3",
+                           "lift_tolerance_5", "lift_tolerance_7", "load_q90", "load_q95", "load_q99"]
+    assert cases["mean_only"] == ("mean", None, base) and cases["global_joint_90"] == ("global_joint", 0.9, base)
+    assert cases["no_support_limit"][2].support is None
+    assert cases["lift_tolerance_3"][2].lift_tolerance == 0.03
+    assert (cases["load_q99"][2].shear, cases["load_q99"][2].twist) == (0.5, 0.2)
+
+
+def test_the_search_certificate_is_validated_on_read():
+    from wingopt.search.certificate import SearchCertificate
+
+    good = {"method": "global_joint", "level": 0.95,
+            "limits": {"weight": 5886.0, "lift_tolerance": 0.05, "shear": 0.4, "twist": 0.1, "support": None},
+            "scales": {"s_n_beta": 10.0, "s_n_r": 2.0},
+            "mission": {"weight": 5886.0, "speeds": [38.0, 45.0], "speed_weights": [0.5, 0.5],
+                        "alpha_range": [-2.5, 7.5], "bisection_steps": 15}}
+    cert = SearchCertificate.read(good)
+    assert cert.n_speeds == 2 and cert.limits.limits() == Limits(5886.0, 0.05, 0.4, 0.1, None)
+    assert cert.model_dump(mode="json") == good  # round trip
+    for bad, msg in (({**good, "method": "raw"}, "method"),
+                     ({k: v for k, v in good.items() if k != "scales"}, "scales"),
+                     ({**good, "mission": {**good["mission"], "speed_weights": [0.6, 0.6]}}, "sum to 1")):
+        with pytest.raises(ValueError, match=msg):
+            SearchCertificate.read(bad)

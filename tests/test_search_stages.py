@@ -13,17 +13,15 @@ import pytest
 
 from conftest import drop_lock_entries, invoke, stage_hashes
 from wingopt.calibration.conformal import OPT_INDEX, ConformalIntervals
-from wingopt.conventions import INPUT_COLUMNS, TARGET_COLUMNS, level_key, method_key
+from wingopt.conventions import BOUNDS, INPUT_COLUMNS, TARGET_COLUMNS, level_key, method_key
 from wingopt.pipeline import Definitions, load_definitions, load_preset
 from wingopt.pipeline import seals
 from wingopt.conventions import GEOMETRY_COLUMNS
-from wingopt.search.mission import sobol_geometries
-from wingopt.search.pareto import nondominated
 from wingopt.search.robust import OBJECTIVES, SCREENS
 from wingopt.search.frozen import interval_methods
-from wingopt.search.verification import error_table
 
 T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
+P = len(TARGET_COLUMNS)
 
 
 def art(ws, stage, name):
@@ -78,19 +76,46 @@ def test_search_metrics_hold_the_screening_table_and_sensitivity(smoke):
         assert 0 <= v["nondominated"] <= v["feasible"]
 
 
+def dominated_by_any(J):
+    """Brute force: row i is dominated when some row is <= in every objective and < in one."""
+    return np.array([np.any(np.all(J <= J[i], axis=1) & np.any(J < J[i], axis=1)) for i in range(len(J))], bool)
+
+
+def closed_form_bounds(intervals: dict, mu, sigma, d20, method: str, level: float):
+    """Paper App. D from the stored calibration, without ConformalIntervals: ``mu -+ h`` with
+    ``h = z sigma`` (raw) or ``q_j (sigma + floor_j)``, ``q_j`` the marginal quantile except
+    on the 14 optimisation outputs (global joint, or the support bin's Mondrian quantile;
+    bin = number of thresholds strictly below d20)."""
+    from statistics import NormalDist
+
+    key = f"{level:g}"
+    if method == "raw":
+        h = NormalDist().inv_cdf(0.5 + level / 2) * sigma
+        return mu - h, mu + h
+    q = np.tile(np.asarray(intervals["marginal"][key]), (len(mu), 1))
+    opt = [T[t] for t in intervals["opt_targets"]]
+    if method == "global_joint":
+        q[:, opt] = intervals["global_joint"][key]
+    else:
+        b = (np.asarray(d20)[:, None] > np.asarray(intervals["support_thresholds"])[None, :]).sum(axis=1)
+        q[:, opt] = np.asarray(intervals["support_mondrian"][key])[b][:, None]
+    h = q * (sigma + np.asarray(intervals["floors"]))
+    return mu - h, mu + h
+
+
 def test_search_tables_reproduce_the_metrics_and_the_front(smoke):
     c = art(smoke, "search", "candidates.parquet")
     m = art(smoke, "search", "metrics.json")
-    preset = load_preset("smoke")
-    G = sobol_geometries(preset.search.log2_geometries, preset.study.seed)
-    assert np.array_equal(c[list(GEOMETRY_COLUMNS)].to_numpy(), G)  # the stored geometries are the seeded draw
+    for j, g in enumerate(GEOMETRY_COLUMNS):  # the geometries fill the design box of paper Table 1
+        lo, hi = BOUNDS[g]
+        assert c[g].between(lo, hi).all() and c[g].max() - c[g].min() > 0.9 * (hi - lo)
+    assert np.array_equal(c.span, 2 * c.b)
     for s in SCREENS:
         assert int(c[f"pass_{s}"].sum()) == m["counts"][s]
     assert np.array_equal(c.feasible, np.logical_and.reduce([c[f"pass_{s}"] for s in SCREENS]))
     assert not c.feasible[~c.trimmed].any()
     feas = c[c.feasible]
-    front = nondominated(feas[list(OBJECTIVES)].to_numpy())
-    assert np.array_equal(feas.nondominated.to_numpy(), front)
+    assert np.array_equal(feas.nondominated.to_numpy(), ~dominated_by_any(feas[list(OBJECTIVES)].to_numpy()))
     assert not c.nondominated[~c.feasible].any()
     pts = art(smoke, "search", "points.parquet")
     assert len(pts) == 3 * len(c)
@@ -98,6 +123,55 @@ def test_search_tables_reproduce_the_metrics_and_the_front(smoke):
     ok = pts[pts.trimmed]
     assert ok.alpha.between(-2.5, 7.5).all()
     assert np.all(np.diff(pts.V.to_numpy().reshape(-1, 3), axis=1) > 0)
+
+
+def test_front_screens_and_objectives_follow_from_the_stored_mean_and_spread(smoke):
+    """Paper Eq. C6, E2-E7 recomputed in the test: the front's bounds from its stored mean
+    and spread and the calibration; qS from the closed forms; limits and scales from the
+    training labels."""
+    preset = load_preset("smoke").search
+    f = art(smoke, "search", "front.parquet").sort_values(["candidate_id", "point"])
+    c = art(smoke, "search", "candidates.parquet").set_index("candidate_id")
+    intervals = art(smoke, "calibrate", "intervals.json")
+    y_train = art(smoke, "split", "train_labels.parquet")
+    mu = f[[f"mu_{t}" for t in TARGET_COLUMNS]].to_numpy()
+    sig = f[[f"sigma_{t}" for t in TARGET_COLUMNS]].to_numpy()
+    lo, hi = closed_form_bounds(intervals, mu, sig, f.d20.to_numpy(), "global_joint", preset.level)
+    g = c.loc[f.candidate_id]
+    qS = 0.5 * 1.089960964052 * f.V.to_numpy() ** 2 * g.b.to_numpy() * g.c_r.to_numpy() * (1 + g.taper.to_numpy())
+    W, tau = preset.weight, preset.lift_tolerance
+    assert np.all(np.maximum(np.abs(lo[:, T["CL"]] * qS - W), np.abs(hi[:, T["CL"]] * qS - W)) <= tau * W)
+    assert np.all(hi[:, [T["Cm_alpha"], T["Cl_p"], T["Cm_q"]]] < 0)
+    assert np.all(f.d20 <= intervals["support_thresholds"][-1])  # the 95th calibration percentile
+    for load in ("C_shear", "C_twist"):
+        limit = np.percentile(np.abs(y_train[load]), preset.load_percentile)
+        assert np.all(np.maximum(np.abs(lo[:, T[load]]), np.abs(hi[:, T[load]])) <= limit)
+    n = len(f) // 3
+    w = np.asarray(preset.speed_weights)
+    J_D = (hi[:, T["CD"]] * qS).reshape(n, 3) @ w
+    bend = qS * 2 * g.b.to_numpy() * np.maximum(np.abs(lo[:, T["C_bend"]]), np.abs(hi[:, T["C_bend"]]))
+    s_nb, s_nr = np.median(np.abs(y_train.N_beta)), np.median(np.abs(y_train.N_r))
+    deficit = np.maximum(0, np.maximum(-lo[:, T["N_beta"]] / s_nb, hi[:, T["N_r"]] / s_nr))
+    ids = f.candidate_id.to_numpy()[::3]
+    assert np.allclose(c.loc[ids, "J_D"], J_D, rtol=1e-9)
+    assert np.allclose(c.loc[ids, "J_B"], bend.reshape(n, 3).max(axis=1), rtol=1e-9)
+    assert np.allclose(c.loc[ids, "J_dir"], deficit.reshape(n, 3).max(axis=1), rtol=1e-9, atol=1e-12)
+
+
+def test_search_certificate_holds_what_freeze_decides_with(smoke):
+    cert = art(smoke, "search", "certificate.json")
+    m = art(smoke, "search", "metrics.json")
+    y_train = art(smoke, "split", "train_labels.parquet")
+    preset = load_preset("smoke").search
+    assert (cert["method"], cert["level"]) == (preset.method, preset.level)
+    assert cert["mission"] == {"weight": preset.weight, "speeds": preset.speeds, "speed_weights": preset.speed_weights,
+                               "alpha_range": preset.alpha_range, "bisection_steps": preset.bisection_steps}
+    assert cert["scales"]["s_n_r"] == pytest.approx(np.median(np.abs(y_train.N_r)))
+    assert cert["limits"]["shear"] == pytest.approx(np.percentile(np.abs(y_train.C_shear), preset.load_percentile))
+    assert cert["limits"] == m["limits"] and cert["scales"] == m["scales"]  # the metrics say the same, for people
+    frozen = art(smoke, "freeze", "certificate.json")
+    assert {k: frozen[k] for k in ("limits", "scales", "mission")} == {k: cert[k] for k in ("limits", "scales",
+                                                                                           "mission")}
 
 
 def test_freeze_picks_the_representatives_of_the_front(smoke):
@@ -136,11 +210,12 @@ def test_frozen_points_and_bounds_are_recomputed_from_the_search_and_the_interva
     sig = f[[f"sigma_{t}" for t in TARGET_COLUMNS]].to_numpy()
     assert set(map(tuple, b[["method", "level"]].drop_duplicates().to_numpy())) == \
         set(interval_methods(ci, 0.95))
+    intervals = art(smoke, "calibrate", "intervals.json")
     for method, level in interval_methods(ci, 0.95):
-        lo, hi = ci.predict_interval(mu, sig, method, level, support=f.d20.to_numpy())
+        lo, hi = closed_form_bounds(intervals, mu, sig, f.d20.to_numpy(), method, level)
         sub = b[(b.method == method) & (b.level == level)]
-        assert np.array_equal(sub.lo.to_numpy().reshape(-1, 16), lo)
-        assert np.array_equal(sub.hi.to_numpy().reshape(-1, 16), hi)
+        assert np.allclose(sub.lo.to_numpy().reshape(-1, P), lo, rtol=1e-12, atol=1e-15)
+        assert np.allclose(sub.hi.to_numpy().reshape(-1, P), hi, rtol=1e-12, atol=1e-15)
     cert = art(smoke, "freeze", "certificate.json")
     assert cert["quantiles"]["global_joint_95"] == ci.quantile("global_joint", 0.95)
     assert cert["support_thresholds"] == ci.support_thresholds_.tolist()
@@ -161,11 +236,13 @@ def test_verify_tables_are_recomputed_from_the_solver_and_the_frozen_bounds(smok
     assert np.allclose(np.column_stack([np.asarray(fresh[t]) for t in TARGET_COLUMNS]), y, rtol=1e-10,
                        atol=1e-12)
     cert = b[(b.method == "global_joint") & (b.level == 0.95)]
-    mu = cert.mu.to_numpy().reshape(-1, 16)
+    mu = cert.mu.to_numpy().reshape(-1, P)
     t = art(smoke, "verify", "targets.parquet")
-    e = error_table(y, mu)
-    for k in ("mae", "rmse", "nrmse", "r2"):
-        assert np.allclose(t[k], e[k], rtol=1e-12)
+    e = mu - y  # paper Eq. E11: the RMSE normalised by the sd of the new outputs (ddof 0)
+    assert np.allclose(t.mae, np.abs(e).mean(axis=0), rtol=1e-12)
+    assert np.allclose(t.rmse, np.sqrt((e**2).mean(axis=0)), rtol=1e-12)
+    assert np.allclose(t.nrmse, np.sqrt((e**2).mean(axis=0)) / y.std(axis=0), rtol=1e-12)
+    assert np.allclose(t.r2, 1 - (e**2).sum(axis=0) / ((y - y.mean(axis=0)) ** 2).sum(axis=0), rtol=1e-12)
     assert np.allclose(t.r2, 1 - t.nrmse**2, rtol=1e-9)
     vm = art(smoke, "verify", "metrics.json")
     assert vm["nrmse_mean"] == pytest.approx(t.nrmse.mean()) and vm["r2_min"] == pytest.approx(t.r2.min())
@@ -173,7 +250,7 @@ def test_verify_tables_are_recomputed_from_the_solver_and_the_frozen_bounds(smok
     for method, level in interval_methods(ConformalIntervals.from_dict(art(smoke, "calibrate", "intervals.json")),
                                           0.95):
         sub = b[(b.method == method) & (b.level == level)]
-        lo, hi = sub.lo.to_numpy().reshape(-1, 16), sub.hi.to_numpy().reshape(-1, 16)
+        lo, hi = sub.lo.to_numpy().reshape(-1, P), sub.hi.to_numpy().reshape(-1, P)
         joint = ((y >= lo) & (y <= hi))[:, OPT_INDEX].all(axis=1).mean()
         assert cov.loc[method_key(method, level), "joint_coverage"] == pytest.approx(joint)
         assert vm["joint_coverage"][method_key(method, level)] == pytest.approx(joint)
@@ -181,7 +258,7 @@ def test_verify_tables_are_recomputed_from_the_solver_and_the_frozen_bounds(smok
     dim = art(smoke, "verify", "dimensional.parquet").set_index("quantity")
     qS = pts.q.to_numpy() * pts.S.to_numpy()
     factor = {"L": qS, "D": qS, "F_root": qS, "M_bend": qS * 2 * pts.b.to_numpy(), "M_twist": qS * pts.mac.to_numpy()}
-    lo_c, hi_c = cert.lo.to_numpy().reshape(-1, 16), cert.hi.to_numpy().reshape(-1, 16)
+    lo_c, hi_c = cert.lo.to_numpy().reshape(-1, P), cert.hi.to_numpy().reshape(-1, P)
     for name, coef in (("L", "CL"), ("D", "CD"), ("F_root", "C_shear"), ("M_bend", "C_bend"), ("M_twist", "C_twist")):
         e = mu[:, T[coef]] * factor[name] - truth[name].to_numpy()
         assert dim.loc[name, "mae"] == pytest.approx(np.abs(e).mean(), rel=1e-12)
@@ -211,12 +288,20 @@ def test_verify_objectives_constraints_and_realised_front(smoke):
     lim = cert["limits"]
     lift_ok = (np.abs(truth.L - lim["weight"]) <= lim["lift_tolerance"] * lim["weight"]).to_numpy()
     signs_ok = ((truth.Cm_alpha < 0) & (truth.Cl_p < 0) & (truth.Cm_q < 0)).to_numpy()
+    shear_ok = (np.abs(truth.C_shear) <= lim["shear"]).to_numpy()
+    twist_ok = (np.abs(truth.C_twist) <= lim["twist"]).to_numpy()
+    support_ok = (art(smoke, "freeze", "operating_points.parquet").d20 <= lim["support"]).to_numpy()
     c = art(smoke, "verify", "constraints.parquet").set_index("constraint")
     assert c.loc["lift", "passing"] == lift_ok.sum() and c.loc["signs", "passing"] == signs_ok.sum()
+    assert c.loc["shear", "passing"] == shear_ok.sum() and c.loc["twist", "passing"] == twist_ok.sum()
+    assert c.loc["support", "passing"] == support_ok.sum()
+    every = lift_ok & signs_ok & shear_ok & twist_ok & support_ok
+    assert c.loc["all", "passing"] == every.sum()
+    assert np.array_equal(o.hard_feasible.to_numpy(), every.reshape(-1, 3).all(axis=1))
     assert c.loc["all", "passing"] <= min(c.loc[k, "passing"] for k in ("lift", "signs", "support", "shear", "twist"))
     assert vm["hard_feasible"] == int(o.hard_feasible.sum())
     real = o[[f"{x}_realised" for x in OBJECTIVES]].to_numpy()
-    assert np.array_equal(o.nondominated.to_numpy(), nondominated(real))
+    assert np.array_equal(o.nondominated.to_numpy(), ~dominated_by_any(real))
     assert vm["nondominated"] == int(o.nondominated.sum())
 
 

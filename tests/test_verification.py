@@ -1,0 +1,119 @@
+"""``wingopt.search.verification`` and ``wingopt.search.frozen`` on hand-made arrays (no
+workspace): every expected value is computed by hand in the test (paper §4.5, Eq. E11)."""
+
+import numpy as np
+import pytest
+
+from wingopt.conventions import TARGET_COLUMNS
+from wingopt.search.frozen import bounds_table, design_point_rows
+from wingopt.search.robust import Limits
+from wingopt.search.verification import (CONSTRAINTS, coverage_by_method, dimensional_accuracy, error_table,
+                                         frozen_bound_arrays, hard_constraints, input_mismatch, objective_check,
+                                         realised_minima, target_coverage)
+
+T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
+P = len(TARGET_COLUMNS)
+
+
+def test_error_table_by_hand():
+    y = np.array([[0.0], [1.0], [2.0], [3.0]])
+    mu = y + np.array([[1.0], [-1.0], [1.0], [-1.0]])
+    e = error_table(y, mu)
+    # |e| = 1 everywhere; sd(y) (ddof 0) = sqrt(1.25); SS_res = 4, SS_tot = 5
+    assert e["mae"][0] == pytest.approx(1.0) and e["rmse"][0] == pytest.approx(1.0)
+    assert e["nrmse"][0] == pytest.approx(1.0 / np.sqrt(1.25))
+    assert e["r2"][0] == pytest.approx(0.2) == pytest.approx(1.0 - e["nrmse"][0] ** 2)
+    # a constant truth has no spread to normalise by
+    assert np.isnan(error_table(np.ones((3, 1)), np.zeros((3, 1)))["nrmse"][0])
+
+
+def test_coverage_counts_14_outputs_jointly_and_16_marginally():
+    y = np.zeros((4, P))
+    lo, hi = -np.ones((4, P)), np.ones((4, P))
+    hi_a = hi.copy()
+    hi_a[0, T["CD"]] = -0.5  # run 0 misses an optimisation output
+    hi_a[1, T["Cm"]] = -0.5  # run 1 misses Cm, which is not one of the 14
+    cov = coverage_by_method(y, {"b_method": (lo, hi, y), "a_method": (lo, hi_a, y)})
+    assert cov["method"] == ["a_method", "b_method"]  # sorted
+    assert cov["covered"] == [3, 4] and cov["n"] == [4, 4]
+    assert cov["joint_coverage"] == [pytest.approx(0.75), 1.0]
+    assert cov["marginal_coverage"] == [pytest.approx(62 / 64), 1.0]
+    assert target_coverage(y, lo, hi_a)[T["CD"]] == pytest.approx(0.75)
+
+
+def test_hard_constraints_on_a_hand_made_run():
+    lim = Limits(weight=1000.0, lift_tolerance=0.05, shear=0.4, twist=0.1, support=1.5)
+    y = np.zeros((1, 2, P))
+    y[..., T["Cm_alpha"]], y[..., T["Cl_p"]], y[..., T["Cm_q"]] = -1.0, -0.4, -2.0
+    y[0, :, T["CL"]] = [1.04, 1.06]  # qS = 1000 N: 4% and 6% off W
+    y[0, :, T["C_shear"]] = [-0.39, 0.41]
+    y[0, :, T["C_twist"]] = [0.05, -0.2]
+    y[0, 1, T["Cl_p"]] = 0.1
+    ok = hard_constraints(y, np.array([[1.0, 2.0]]), np.full((1, 2), 1000.0), lim)
+    assert set(ok) == set(CONSTRAINTS)
+    expect = {"lift": [True, False], "signs": [True, False], "support": [True, False], "shear": [True, False],
+              "twist": [True, False], "all": [True, False]}
+    for c in CONSTRAINTS:
+        assert ok[c][0].tolist() == expect[c], c
+
+
+def test_objective_check_and_realised_front_by_hand():
+    qS = np.array([[100.0, 200.0], [100.0, 200.0], [100.0, 200.0]])
+    y = np.zeros((3, 2, P))
+    y[:, :, T["CD"]] = [[0.02, 0.01], [0.03, 0.01], [0.01, 0.02]]
+    y[:, :, T["C_bend"]] = [[0.1, -0.05], [0.1, 0.06], [0.02, 0.03]]
+    y[:, :, T["N_beta"]] = 5.0  # positive N_beta and negative N_r: no directional deficit
+    y[:, :, T["N_r"]] = -1.0
+    y[2, 0, T["N_r"]] = 2.0  # design 2: N_r / s_Nr = 0.2
+    span = np.array([10.0, 10.0, 10.0])
+    J_D = np.array([0.5 * 2 + 0.5 * 2, 0.5 * 3 + 0.5 * 2, 0.5 * 1 + 0.5 * 4])
+    J_B = np.array([max(100, 200 * 10 * 0.05), max(100, 200 * 10 * 0.06), max(20, 200 * 10 * 0.03)])
+    bound = np.column_stack([J_D + 0.1, J_B + np.array([-1.0, -1.0, 1.0]), [0.0, 0.0, 0.3]])
+    check = objective_check(y, qS, span, bound, (0.5, 0.5), s_n_beta=50.0, s_n_r=10.0)
+    assert np.allclose(check.J_real, np.column_stack([J_D, J_B, [0.0, 0.0, 0.2]]))
+    assert check.ok.tolist() == [[True, False, True], [True, False, True], [True, True, True]]
+    # design 1 (2.5 N, 120 N m) is dominated by design 0 (2.0 N, 100 N m); 2 trades drag for bending
+    assert check.front.tolist() == [True, False, True]
+    assert realised_minima(np.array([7, 3, 5]), np.array([[1.0, 2.0], [1.0, 3.0], [2.0, 1.0]])) == [3, 5]
+
+
+def test_dimensional_accuracy_by_hand():
+    mu, lo, hi = np.zeros((2, P)), np.zeros((2, P)), np.zeros((2, P))
+    mu[:, T["CL"]], lo[:, T["CL"]], hi[:, T["CL"]] = [1.0, 0.5], [0.9, 0.4], [1.1, 0.45]
+    factor = {"qS": np.array([100.0, 200.0]), "qSB": np.array([1.0, 1.0]), "qSc": np.array([1.0, 1.0])}
+    solved = {"L": np.array([110.0, 95.0]), **{k: np.ones(2) for k in ("D", "F_root", "M_bend", "M_twist")}}
+    dim = dimensional_accuracy(solved, mu, lo, hi, factor)
+    i = dim["quantity"].index("L")
+    # predictions 100 and 100 N against 110 and 95 N; the second truth is above its 90 N bound
+    assert dim["mae"][i] == pytest.approx(7.5) and dim["rmse"][i] == pytest.approx(np.sqrt((100 + 25) / 2))
+    assert dim["relative_mae"][i] == pytest.approx(7.5 / 102.5) and dim["coverage"][i] == pytest.approx(0.5)
+    assert dim["unit"][i] == "N"
+
+
+def test_frozen_bounds_are_found_in_any_row_order_and_a_gap_is_refused():
+    ids, point = np.array([4, 4, 9, 9]), np.array([0, 1, 0, 1])
+    mu = np.arange(4 * P, dtype=float).reshape(4, P)
+    table = bounds_table(ids, point, mu, mu, {("raw", 0.95): (mu - 1, mu + 1), ("global_joint", 0.9): (mu - 2, mu + 2)})
+    assert table.num_rows == 2 * 4 * P
+    cols = {c: table.column(c).to_numpy(zero_copy_only=False) for c in table.column_names}
+    perm = np.random.default_rng(0).permutation(table.num_rows)
+    out = frozen_bound_arrays({c: v[perm] for c, v in cols.items()}, ids, point)
+    assert set(out) == {"raw_95", "global_joint_90"}
+    lo, hi, m = out["global_joint_90"]
+    assert np.array_equal(m, mu) and np.array_equal(lo, mu - 2) and np.array_equal(hi, mu + 2)
+    keep = cols["target"] != "N_r"
+    with pytest.raises(ValueError, match="lacks some bounds"):
+        frozen_bound_arrays({c: v[keep] for c, v in cols.items()}, ids, point)
+
+
+def test_design_point_rows_follow_the_design_order_and_the_speeds():
+    ids = np.array([5, 2, 5, 2, 5, 2])
+    pt = np.array([2, 1, 0, 0, 1, 2])
+    assert design_point_rows(ids, pt, [2, 5], 3).tolist() == [3, 1, 5, 2, 4, 0]
+    with pytest.raises(ValueError, match="3 operating points of candidate 7"):
+        design_point_rows(ids, pt, [7], 3)
+
+
+def test_input_mismatch_is_the_largest_relative_difference():
+    assert input_mismatch({"S": np.array([2.0, 4.1]), "q": np.array([1.0, 1.0])},
+                          {"S": np.array([2.0, 4.0]), "q": np.array([1.0, 1.0])}) == pytest.approx(0.025)
