@@ -4,7 +4,8 @@ NRMSE = RMSE of a target over the standard deviation of its 20 x 40 values.
 Run: python bench/lattice_convergence.py
 """
 import numpy as np
-from wingopt.stages.generate import sample_box, solve_chunk, ChunkTask
+from wingopt.solver.batch import ChunkTask, solve_chunk
+from wingopt.stages.generate import sample_box
 from wingopt.conventions import TARGET_COLUMNS
 x = sample_box(48, 7)
 ref = solve_chunk(ChunkTask(0, np.arange(48), x, 20, 40, 16))

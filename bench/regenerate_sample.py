@@ -26,7 +26,8 @@ import pyarrow.parquet as pq
 from wingopt.conventions import DYNAMICS_TARGETS, INPUT_COLUMNS
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline.executor import Executor
-from wingopt.stages.generate import AERO_COLUMNS, ChunkTask, sample_box, solve_chunk
+from wingopt.solver.batch import ChunkTask, solve_chunk
+from wingopt.stages.generate import AERO_COLUMNS, sample_box
 
 
 def main(argv=None) -> int:

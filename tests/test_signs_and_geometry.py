@@ -50,14 +50,21 @@ def test_dimensional_outputs_decode_from_coefficients(conventional):
     assert out["M_bend"][0] > 0
 
 
-def test_reference_geometry_formulas():
-    S, AR, mac = reference_geometry(1.0, 7.5, 0.45)
-    assert S == pytest.approx(7.5 * 1.45)
-    assert AR == pytest.approx(15.0**2 / S)
-    # MAC by numerical integration of c^2 over the span
-    y = np.linspace(0, 7.5, 200001)
-    c = 1.0 * (1 - 0.55 * y / 7.5)
-    assert mac == pytest.approx(2 / S * np.trapezoid(c**2, y), rel=1e-9)
+def test_reference_geometry_is_the_trapezoid_of_the_lattice():
+    """S, AR and mac from the planform itself: the chords at the lattice's own stations
+    (leading to trailing edge of the untwisted, flat wing), integrated over the span by
+    Simpson's rule (exact for the linear chord and its square), both halves."""
+    c_r, b, taper = 1.0, 7.5, 0.45
+    S, AR, mac = reference_geometry(c_r, b, taper)
+    w = WingBatch.from_degrees(c_r=c_r, b=b, taper=taper, sweep=3.0, twist=0.0, dihedral=0.0, alpha=0.0, V=45.0)
+    cor = trapezoid_corners(np.zeros((1, 3)), w.b, w.c_r, w.c_r * w.taper, w.sweep, w.dihedral, w.twist, 1, 40)[0]
+    y, chord = cor[0, :, 1], cor[-1, :, 0] - cor[0, :, 0]  # stations [41] and their chords
+    h = y[1] - y[0]
+    simpson = lambda f: h / 3 * (f[0] + f[-1] + 4 * f[1:-1:2].sum() + 2 * f[2:-1:2].sum())  # noqa: E731
+    area = 2 * simpson(chord)
+    assert S == pytest.approx(area, rel=1e-12)
+    assert AR == pytest.approx((2 * y[-1]) ** 2 / area, rel=1e-12)
+    assert mac == pytest.approx(2 * simpson(chord**2) / area, rel=1e-12)
 
 
 def test_lattice_tip_position_area_and_linear_twist():
@@ -114,6 +121,21 @@ def test_half_wing_loads_are_consistent_with_the_whole_wing(conventional):
     assert out["M_twist"][0] < 0
 
 
+def _munk_constant_by_quadrature(length: float, diameter: float) -> float:
+    """``(k2 - k1) Vol`` [m^3] of a prolate spheroid from the potential-flow integrals of
+    Lamb (Hydrodynamics, §373), evaluated numerically: semi-axes ``a = l/2``, ``r = d/2``,
+    ``alpha0 = a r^2 int_0^inf dl / ((a^2 + l)^(3/2) (r^2 + l))``,
+    ``beta0 = a r^2 int_0^inf dl / ((a^2 + l)^(1/2) (r^2 + l)^2)``,
+    ``k1 = alpha0 / (2 - alpha0)``, ``k2 = beta0 / (2 - beta0)``, ``Vol = 4/3 pi a r^2``."""
+    from scipy.integrate import quad
+
+    a, r = length / 2, diameter / 2
+    alpha0 = a * r**2 * quad(lambda t: 1 / ((a**2 + t) ** 1.5 * (r**2 + t)), 0, np.inf, epsabs=0, epsrel=1e-12)[0]
+    beta0 = a * r**2 * quad(lambda t: 1 / ((a**2 + t) ** 0.5 * (r**2 + t) ** 2), 0, np.inf, epsabs=0, epsrel=1e-12)[0]
+    assert alpha0 + 2 * beta0 == pytest.approx(2.0, rel=1e-9)  # Lamb's identity: a check on the quadrature
+    return (beta0 / (2 - beta0) - alpha0 / (2 - alpha0)) * 4 / 3 * np.pi * a * r**2
+
+
 def test_fuselage_adds_its_munk_moments_and_nothing_else():
     from dataclasses import replace
 
@@ -125,7 +147,10 @@ def test_fuselage_adds_its_munk_moments_and_nothing_else():
     slim = replace(cfg, aircraft=replace(cfg.aircraft, fuselage_diameter=1e-6))
     w = CONVENTIONAL
     full, none = analyse(w, cfg).aircraft, analyse(w, slim).aircraft
-    K = munk_constant(6.0, 0.5)
+    K = _munk_constant_by_quadrature(6.0, 0.5)
+    assert munk_constant(6.0, 0.5) == pytest.approx(K, rel=1e-9)
+    # slender-body theory (k2 - k1 -> 1): the couple is q Vol sin(2 alpha), within 5% at l/d = 12
+    assert K == pytest.approx(np.pi / 6 * 6.0 * 0.5**2, rel=0.05)
     S, c, B = w.s_ref[0], w.c_ref[0], w.b_ref[0]
     assert full.d["alpha"]["Cm"][0] - none.d["alpha"]["Cm"][0] == pytest.approx(
         2 * K * np.cos(2 * w.alpha[0]) / (S * c), rel=1e-6)  # destabilising: positive

@@ -63,7 +63,8 @@ def test_torch_assembly_equals_the_compiled_kernels():
         np.testing.assert_allclose(got, ref, rtol=0, atol=1e-11 * np.abs(ref).max())
 
 
-@pytest.mark.skipif(not torch.cuda.is_available(), reason="no CUDA device: the torch backend was checked on the CPU only")
+@pytest.mark.skipif(not torch.cuda.is_available(),
+                    reason="no CUDA device: the torch backend was checked on the CPU only")
 def test_torch_backend_on_cuda_gives_numpy_results_to_1e_10():
     wings = random_wings(4, 24)
     assert_outputs_close(analyse(wings, SolverConfig()).outputs(),

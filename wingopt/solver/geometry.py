@@ -61,7 +61,8 @@ class WingBatch:
         for k in ("c_r", "b", "taper", "V"):
             bad = getattr(self, k) <= 0
             if bad.any():
-                raise GeometryError(f"{k}: must be positive, case {int(np.argmax(bad))} has {getattr(self, k)[bad][0]:g}")
+                raise GeometryError(f"{k}: must be positive, case {int(np.argmax(bad))} has "
+                                    f"{getattr(self, k)[bad][0]:g}")
         for k in ("sweep", "dihedral", "alpha", "twist"):
             bad = np.abs(getattr(self, k)) >= np.deg2rad(60.0)
             if bad.any():

@@ -37,7 +37,8 @@ def _columns_of(cases) -> dict[str, np.ndarray]:
             if v.ndim != 1:
                 raise CaseError(f"column '{k}': expected one value per row, got an array of shape {v.shape}")
         return cols
-    raise CaseError(f"cases must be a pyarrow Table, a pandas DataFrame or a mapping of columns, not {type(cases).__name__}")
+    raise CaseError("cases must be a pyarrow Table, a pandas DataFrame or a mapping of columns, "
+                    f"not {type(cases).__name__}")
 
 
 def _no_duplicates(names: list[str]) -> None:

@@ -18,18 +18,13 @@ import pyarrow as pa
 
 from wingopt.conventions import AERO_TARGETS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import ExecutionSettings, GenerateSettings, SolverSettings, StudySettings
+from wingopt.pipeline.definitions import GenerateSettings, SolverSettings, StudySettings
 from wingopt.pipeline.errors import ConfigError
 from wingopt.sampling import design_box_sample
-from wingopt.solver import batch
-from wingopt.solver.batch import SOLVED_COLUMNS, ChunkTask, solve_chunk
+from wingopt.solver.batch import ChunkTask, chunk_tasks, solve_chunk
 from wingopt.solver.devices import resolve_device
 
 AERO_COLUMNS = AERO_TARGETS + DIMENSIONAL_COLUMNS
-
-__all__ = ["AERO_COLUMNS", "SOLVED_COLUMNS", "ChunkTask", "GenerateInputs", "GenerateOutputs", "GenerateParams",
-           "check_backend", "run", "sample_box", "solve_chunk", "solve_on_executor"]
-
 
 class GenerateInputs(StageInputs):
     """``generate`` reads no artifact."""
@@ -53,25 +48,13 @@ def sample_box(n: int, seed: int, sampler: str = "sobol") -> np.ndarray:
     return design_box_sample(n, INPUT_COLUMNS, seed, sampler)
 
 
-def check_backend(stage: str, solver: SolverSettings | dict) -> None:
-    """A backend this machine cannot run (torch without CUDA) as a one-line error, before any work."""
-    backend, device = (solver["backend"], solver["device"]) if isinstance(solver, dict) else \
-        (solver.backend, solver.device)  # TRANSITION: dict settings until verify has its contract
+def check_backend(stage: str, solver: SolverSettings) -> None:
+    """A backend this machine cannot run (torch without CUDA) as a one-line error naming
+    ``stage``, before any work (``generate`` and ``verify``)."""
     try:
-        resolve_device(backend, device)
+        resolve_device(solver.backend, solver.device)
     except ValueError as exc:
         raise ConfigError(f"{stage}: {exc}") from None
-
-
-def solve_on_executor(executor, x: np.ndarray, solver: SolverSettings | dict, execution: ExecutionSettings | dict,
-                      columns: tuple[str, ...]) -> tuple[dict, list[int]]:
-    """TRANSITION re-export of :func:`wingopt.solver.batch.solve_on_executor` for ``verify``,
-    which still passes its settings as dicts (remove once it has its contract)."""
-    if isinstance(solver, dict):
-        solver = SolverSettings(**solver)
-    if isinstance(execution, dict):
-        execution = ExecutionSettings(**{"workers": 1, **execution})
-    return batch.solve_on_executor(executor, x, solver, execution, columns)
 
 
 def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -> tuple[dict[int, pa.Table], dict]:
@@ -115,7 +98,7 @@ def run(inputs: GenerateInputs, params: GenerateParams, ctx: Context) -> Generat
     n, chunk = study.n_cases, ctx.execution.chunk_size
     x = sample_box(n, study.seed, params.generate.sampler)
     ids = np.arange(n, dtype=np.int64)
-    tasks = batch.chunk_tasks(ids, x, chunk, solver, ctx.execution.batch_size)
+    tasks = chunk_tasks(ids, x, chunk, solver, ctx.execution.batch_size)
     done, timing = _solve_resumable(tasks, chunk, n, ctx)
     results = pa.concat_tables([done[t.index] for t in tasks]).combine_chunks()
     metrics = {

@@ -14,8 +14,6 @@ from wingopt.data.splitting import OOD_CATEGORIES, STRATA, assign_ood, draw_part
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.definitions import SplitSettings, StudySettings, partition_sizes
 
-__all__ = ["OOD_CATEGORIES", "PARTITIONS", "SplitInputs", "SplitOutputs", "SplitParams", "run"]
-
 
 class SplitInputs(StageInputs):
     database: pa.Table
