@@ -6,15 +6,30 @@ the NACA 2412 camber into the geometry (wingopt tilts the normals), and its
 derivatives are one-sided finite differences (step 0.001 deg / 0.001 in p_hat).
 """
 
+import os
+
 import numpy as np
 import pytest
-from asb_crosscheck import asb_vlm
-from conftest import random_wings
 
-from wingopt.solver import SolverConfig, analyse
+# Where AeroSandbox is not installed the cross-check is skipped, with the reason in the
+# summary; CI (.ci/run sets WINGOPT_REQUIRE_AEROSANDBOX=1) must run it, so there a
+# missing or broken AeroSandbox fails the suite instead.
+if os.environ.get("WINGOPT_REQUIRE_AEROSANDBOX") == "1":
+    try:
+        import aerosandbox  # noqa: F401
+    except Exception as exc:  # noqa: BLE001 - any import failure means the check cannot run
+        pytest.fail(f"WINGOPT_REQUIRE_AEROSANDBOX=1 but aerosandbox cannot be imported ({exc!r}): "
+                    "install it with `pip install -e .[dev]`", pytrace=False)
+else:
+    pytest.importorskip("aerosandbox", reason="aerosandbox is not installed (pip install -e .[dev]): "
+                        "the AeroSandbox cross-check did not run")
+
+from asb_crosscheck import asb_vlm  # noqa: E402
+from conftest import random_wings  # noqa: E402
+
+from wingopt.solver import SolverConfig, analyse  # noqa: E402
 
 N_WINGS = 20
-pytest.importorskip("aerosandbox")
 
 
 @pytest.fixture(scope="module")
