@@ -132,14 +132,26 @@ def test_a_train_that_declares_test_labels_is_refused(trained):
         _with_train(inputs=lambda i: i + ["split.hidden_labels"], reads_labels=["train", "validation", "hidden"])
 
 
-def test_changed_train_parameter_makes_only_train_stale(trained):
+def test_changed_train_parameter_makes_only_train_stale(smoke, trained):
     st = Runner(trained, preset="smoke", overrides=["train.epochs=3"]).states()
     assert [st[n].state for n in ("generate", "ingest", "split", "train")] == ["done", "done", "done", "stale"]
     assert "train.epochs" in st["train"].reason
-    res = invoke("run", "train", "--workspace", trained, "--set", "train.device=cuda")
+    # the CPU's batch size on the GPU too, so that only the arithmetic differs from the smoke study
+    res = invoke("run", "train", "--workspace", trained, "--set", "train.device=cuda",
+                 "--set", "train.batch_size_cuda=256")
     import torch
     if not torch.cuda.is_available():
         assert res.exit_code == 2 and "no CUDA device" in res.output
+    else:  # on a GPU: it trains there, and agrees with the CPU run
+        assert res.exit_code == 0, res.output
+        gpu, cpu = metrics(trained), metrics(smoke)
+        assert gpu["device"] == "cuda" and gpu["batch_size"] == 256
+        for name in ("lightgbm", "ridge"):  # not torch models: the device does not touch them
+            assert gpu["models"][name]["val_nrmse"] == cpu["models"][name]["val_nrmse"], name
+        # same initial weights, batches and bootstrap draws (CPU generators); float32 on
+        # the GPU vs the CPU: validation NRMSE within 10% after the 15 smoke epochs
+        for name in ("physics_ensemble", "physics_single", "compact_mlp"):
+            assert gpu["models"][name]["val_nrmse"] == pytest.approx(cpu["models"][name]["val_nrmse"], rel=0.10), name
     res = invoke("run", "train", "--workspace", trained, "--set", "train.epochs=0")
     assert res.exit_code == 2 and "train.epochs" in res.output
 
