@@ -271,12 +271,12 @@ def test_objectives_follow_the_stated_formulas():
     hi[0, :, T["CD"]] = [0.02, 0.018, 0.017]
     lo[0, :, T["C_bend"]], hi[0, :, T["C_bend"]] = [-0.09, 0.01, 0.02], [0.05, 0.06, 0.05]
     lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = [-10.0, 5.0, 1.0], [-1.0, 3.0, -2.0]
-    J = objectives(lo, hi, qS, [16.0], (0.25, 0.5, 0.25), 100.0, 20.0)
+    J = objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), 100.0, 20.0)  # 2b = 16 m
     assert J[0, 0] == pytest.approx(0.25 * 20 + 0.5 * 21.6 + 0.25 * 25.5)
     assert J[0, 1] == pytest.approx(max(1000 * 16 * 0.09, 1200 * 16 * 0.06, 1500 * 16 * 0.05))
     assert J[0, 2] == pytest.approx(max(0.1, 3.0 / 20.0))
     lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = 1.0, -1.0  # every sign certified: no deficit
-    assert objectives(lo, hi, qS, [16.0], (0.25, 0.5, 0.25), 100.0, 20.0)[0, 2] == 0.0
+    assert objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), 100.0, 20.0)[0, 2] == 0.0
 
 
 # ------------------------------------------- screening (no workspace, fake surrogate)
@@ -312,7 +312,7 @@ def _points(mu, reach, d20, qS, b=5.0):
     G = np.tile([1.0, 2.0, b, 1.0, 0.5, 3.0], (n, 1))
     return OperatingPoints(G, np.tile([38.0, 52.0][:K], n), np.zeros(n * K), np.asarray(reach).ravel(),
                            mu.reshape(n * K, -1), np.zeros_like(mu.reshape(n * K, -1)), np.asarray(d20).ravel(),
-                           np.asarray(qS, float).ravel())
+                           np.asarray(qS, float).ravel(), 2 * b * np.asarray(qS, float).ravel())
 
 
 def test_one_certificate_screens_objectives_and_front_by_hand():

@@ -65,11 +65,10 @@ def test_objective_check_and_realised_front_by_hand():
     y[:, :, T["N_beta"]] = 5.0  # positive N_beta and negative N_r: no directional deficit
     y[:, :, T["N_r"]] = -1.0
     y[2, 0, T["N_r"]] = 2.0  # design 2: N_r / s_Nr = 0.2
-    span = np.array([10.0, 10.0, 10.0])
     J_D = np.array([0.5 * 2 + 0.5 * 2, 0.5 * 3 + 0.5 * 2, 0.5 * 1 + 0.5 * 4])
     J_B = np.array([max(100, 200 * 10 * 0.05), max(100, 200 * 10 * 0.06), max(20, 200 * 10 * 0.03)])
     bound = np.column_stack([J_D + 0.1, J_B + np.array([-1.0, -1.0, 1.0]), [0.0, 0.0, 0.3]])
-    check = objective_check(y, qS, span, bound, (0.5, 0.5), s_n_beta=50.0, s_n_r=10.0)
+    check = objective_check(y, qS, qS * 10.0, bound, (0.5, 0.5), s_n_beta=50.0, s_n_r=10.0)
     assert np.allclose(check.J_real, np.column_stack([J_D, J_B, [0.0, 0.0, 0.2]]))
     assert check.ok.tolist() == [[True, False, True], [True, False, True], [True, True, True]]
     # design 1 (2.5 N, 120 N m) is dominated by design 0 (2.0 N, 100 N m); 2 trades drag for bending

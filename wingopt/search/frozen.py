@@ -67,14 +67,13 @@ def bounds_table(ids, point, mu, sigma, frozen: dict) -> pa.Table:
     return pa.table({c: pa.array(v) for c, v in cols.items()})
 
 
-def frozen_objectives(lo, hi, x, span, K: int, cert: SearchCertificate) -> np.ndarray:
-    """``J[n, 3]`` of the certificate bounds ``lo, hi[n K, 16]`` at the features ``x[n K, 12]``;
-    ``span[n]`` is the full span ``2b`` [m]."""
-    n = len(span)
-    qS = point_factors(x)["qS"].reshape(n, K)
+def frozen_objectives(lo, hi, x, K: int, cert: SearchCertificate) -> np.ndarray:
+    """``J[n, 3]`` of the certificate bounds ``lo, hi[n K, 16]`` at the features ``x[n K, 12]``."""
+    n = len(x) // K
+    f = point_factors(x)
     shape = (n, K, _N_TARGETS)
-    return objectives(lo.reshape(shape), hi.reshape(shape), qS, span, cert.mission.speed_weights,
-                      cert.scales.s_n_beta, cert.scales.s_n_r)
+    return objectives(lo.reshape(shape), hi.reshape(shape), f["qS"].reshape(n, K), f["qSB"].reshape(n, K),
+                      cert.mission.speed_weights, cert.scales.s_n_beta, cert.scales.s_n_r)
 
 
 def designs_table(order, roles: dict, G, J, J_front, ids_front) -> pa.Table:

@@ -82,16 +82,17 @@ def screens(lo, hi, d20, qS, limits: Limits, trimmed) -> dict[str, np.ndarray]:
     return out
 
 
-def objectives(lo, hi, qS, span, weights, s_n_beta: float, s_n_r: float) -> np.ndarray:
-    """``J[n, 3]`` = (J_D [N], J_B [N m], J_dir [-]); ``span`` is the full span ``2b [n]``."""
+def objectives(lo, hi, qS, qSB, weights, s_n_beta: float, s_n_r: float) -> np.ndarray:
+    """``J[n, 3]`` = (J_D [N], J_B [N m], J_dir [-]); ``qS, qSB[n, K]`` are the decoding
+    factors ``qS`` [N] and ``qS 2b`` [N m] (``wingopt.conventions.decoding_factors``)."""
     w = np.asarray(weights, float)
     J_D = (hi[..., _T["CD"]] * qS) @ w
-    bend = qS * np.asarray(span, float)[:, None] * magnitude_bound(lo[..., _T["C_bend"]], hi[..., _T["C_bend"]])
+    bend = qSB * magnitude_bound(lo[..., _T["C_bend"]], hi[..., _T["C_bend"]])
     J_B = bend.max(axis=1)
     deficit = np.maximum.reduce([np.zeros_like(qS), -lo[..., _T["N_beta"]] / s_n_beta, hi[..., _T["N_r"]] / s_n_r])
     return np.column_stack([J_D, J_B, deficit.max(axis=1)])
 
 
-def realised_objectives(y, qS, span, weights, s_n_beta: float, s_n_r: float) -> np.ndarray:
+def realised_objectives(y, qS, qSB, weights, s_n_beta: float, s_n_r: float) -> np.ndarray:
     """The objectives of solver outputs ``y[n, K, 16]`` (an interval of zero width)."""
-    return objectives(y, y, qS, span, weights, s_n_beta, s_n_r)
+    return objectives(y, y, qS, qSB, weights, s_n_beta, s_n_r)

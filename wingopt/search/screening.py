@@ -61,7 +61,8 @@ class Surrogate:
         self.g = np.repeat(geometry, self.K, axis=0)
         self.V = np.tile(np.asarray(speeds, float), len(geometry))
         self.x0 = features(self.g, np.zeros(len(self.g)), self.V)
-        self.qS = point_factors(self.x0)["qS"]  # S, AR, mac, q do not depend on alpha
+        self.factors = point_factors(self.x0)  # S, AR, mac, q do not depend on alpha
+        self.qS = self.factors["qS"]
         self.calls = 0
 
     def x(self, alpha: np.ndarray, rows=slice(None)) -> np.ndarray:
@@ -125,7 +126,8 @@ class Screening:
 class OperatingPoints:
     """The search's points after trim: geometries ``G[n, 6]``, speeds ``V[n K]`` [m/s],
     trim angles ``alpha[n K]`` [deg] (NaN where unreachable), ``reach[n K]``, ensemble
-    mean and spread ``mu, sigma[n K, 16]``, support score ``d20[n K]`` and ``qS[n K]`` [N]."""
+    mean and spread ``mu, sigma[n K, 16]``, support score ``d20[n K]``, and the decoding
+    factors ``qS[n K]`` [N] and ``qSB[n K]`` (``qS 2b``) [N m]."""
 
     G: np.ndarray
     V: np.ndarray
@@ -135,6 +137,7 @@ class OperatingPoints:
     sigma: np.ndarray
     d20: np.ndarray
     qS: np.ndarray
+    qSB: np.ndarray
 
     @classmethod
     def evaluate(cls, sur: Surrogate, alpha, reach, alpha_floor: float, support, workers: int = 1) -> "OperatingPoints":
@@ -142,7 +145,8 @@ class OperatingPoints:
         untrimmed point is evaluated at ``alpha_floor`` [deg] only to keep the arrays whole."""
         x = sur.x(np.where(reach, alpha, alpha_floor))
         mu, sigma = sur.bundle.ensemble_mean_sigma(x)
-        return cls(sur.g[::sur.K], sur.V, alpha, reach, mu, sigma, support.score(x, workers=workers), sur.qS)
+        return cls(sur.g[::sur.K], sur.V, alpha, reach, mu, sigma, support.score(x, workers=workers), sur.qS,
+                   sur.factors["qSB"])
 
     @property
     def n(self) -> int:
@@ -176,7 +180,8 @@ class OperatingPoints:
         lo, hi = self.bounds(ci, method, level)
         qS, trimmed = self.qS.reshape(self.n, self.K), self.trimmed
         passed = screens(lo, hi, self.d20.reshape(self.n, self.K), qS, limits, trimmed)
-        J = objectives(lo, hi, qS, self.span, mission.speed_weights, scales["s_n_beta"], scales["s_n_r"])
+        J = objectives(lo, hi, qS, self.qSB.reshape(self.n, self.K), mission.speed_weights, scales["s_n_beta"],
+                       scales["s_n_r"])
         J[~trimmed] = np.nan
         front = np.zeros(self.n, bool)
         front[passed["all"]] = nondominated(J[passed["all"]])

@@ -119,10 +119,10 @@ class ObjectiveCheck:
     front: np.ndarray
 
 
-def objective_check(y3, qS, span, J_bound, speed_weights, s_n_beta: float, s_n_r: float) -> ObjectiveCheck:
-    """Realised objectives of the truth ``y3[n, K, 16]`` (``qS[n, K]`` [N], full span
-    ``span[n]`` [m]) against the frozen bounds ``J_bound[n, 3]``."""
-    J_real = realised_objectives(y3, qS, span, speed_weights, s_n_beta, s_n_r)
+def objective_check(y3, qS, qSB, J_bound, speed_weights, s_n_beta: float, s_n_r: float) -> ObjectiveCheck:
+    """Realised objectives of the truth ``y3[n, K, 16]`` (decoding factors ``qS`` [N] and
+    ``qSB = qS 2b`` [N m], each ``[n, K]``) against the frozen bounds ``J_bound[n, 3]``."""
+    J_real = realised_objectives(y3, qS, qSB, speed_weights, s_n_beta, s_n_r)
     return ObjectiveCheck(J_real, J_real <= J_bound, nondominated(J_real))
 
 

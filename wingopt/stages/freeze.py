@@ -98,7 +98,7 @@ def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutpu
     frozen = frozen_bounds(ci, mu, sigma, d20, cert.level)
 
     # the frozen objectives are the search's, recomputed from the frozen bounds
-    J = frozen_objectives(*frozen[(cert.method, cert.level)], x, 2.0 * G[:, GEOMETRY_COLUMNS.index("b")], K, cert)
+    J = frozen_objectives(*frozen[(cert.method, cert.level)], x, K, cert)
     if not np.allclose(J, J_all[rows], rtol=OBJECTIVE_RTOL, atol=0.0):
         raise PipelineError("freeze: the objectives recomputed from search.front differ from search.candidates; "
                             "the search's artifacts do not belong together")

@@ -129,7 +129,7 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
     y3, qS = y.reshape(-1, K, len(TARGET_COLUMNS)), factor["qS"].reshape(-1, K)
     run_pass = hard_constraints(y3, points.column("d20").to_numpy().reshape(-1, K), qS, limits)
     J_bound = np.column_stack(_col(designs, *OBJECTIVES))
-    check = objective_check(y3, qS, designs.column("span").to_numpy(), J_bound, cert["mission"]["speed_weights"],
+    check = objective_check(y3, qS, factor["qSB"].reshape(-1, K), J_bound, cert["mission"]["speed_weights"],
                             cert["scales"]["s_n_beta"], cert["scales"]["s_n_r"])
     lift_max = lift_error(y3, y3, qS, limits.weight).max(axis=1)
     metrics = {
