@@ -1,4 +1,5 @@
-"""Test-only stages for the pipeline core: tiny, pure and bit-for-bit deterministic."""
+"""Test-only stages for the pipeline core: tiny, pure and bit-for-bit deterministic, each
+with its typed contract (``wingopt.pipeline.contract``)."""
 
 from __future__ import annotations
 
@@ -6,34 +7,93 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.pipeline import Definitions
+from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
+from wingopt.pipeline.definitions import SplitSettings, StudySettings
 
 
-def make_numbers(inputs, params, ctx):
+class NoInputs(StageInputs):
+    pass
+
+
+class NoParams(StageParams):
+    pass
+
+
+class NumbersParams(StageParams):
+    study: StudySettings
+
+
+class NumbersOutputs(StageOutputs):
+    numbers: pa.Table
+    metrics: dict
+
+
+def make_numbers(inputs: NoInputs, params: NumbersParams, ctx: Context) -> NumbersOutputs:
     n = 5
-    seed = params["study"]["seed"]
-    x = np.arange(n, dtype=float) * 0.5 + seed
+    x = np.arange(n, dtype=float) * 0.5 + params.study.seed
     table = pa.table({"case_id": np.arange(n, dtype=np.int64), "x": x, "y": x**2})
-    return {"numbers": table, "metrics": {"rows": n, "timing": {"note": "volatile"}}}
+    return NumbersOutputs(numbers=table, metrics={"rows": n, "timing": {"note": "volatile"}})
 
 
-def partition(inputs, params, ctx):
-    t = inputs["numbers"]
+class PartitionInputs(StageInputs):
+    numbers: pa.Table
+
+
+class PartitionParams(StageParams):
+    split: SplitSettings
+
+
+class PartitionOutputs(StageOutputs):
+    train_labels: pa.Table
+    secret: pa.Table
+    hidden_labels: pa.Table
+    metrics: dict
+
+
+def partition(inputs: PartitionInputs, params: PartitionParams, ctx: Context) -> PartitionOutputs:
+    t = inputs.numbers
     train = t.slice(0, 3)
-    secret = t.slice(3)
-    return {"train_labels": train, "secret": secret, "hidden_labels": t.slice(4),
-            "metrics": {"bins": params["split"]["strata_bins"], "train": train.num_rows}}
+    return PartitionOutputs(train_labels=train, secret=t.slice(3), hidden_labels=t.slice(4),
+                            metrics={"bins": params.split.strata_bins, "train": train.num_rows})
 
 
-def fit(inputs, params, ctx):
-    return {"model": {"weights": [float(v) for v in inputs["train_labels"].column("y").to_numpy()]}}
+class FitInputs(StageInputs):
+    train_labels: pa.Table
 
 
-def peek(inputs, params, ctx):
-    return {"out": {"seen": sorted(inputs)}}
+class FitOutputs(StageOutputs):
+    model: dict
 
 
-def verify(inputs, params, ctx):
-    return {"results": pa.table({"case_id": [0], "err": [0.0]})}
+def fit(inputs: FitInputs, params: NoParams, ctx: Context) -> FitOutputs:
+    return FitOutputs(model={"weights": [float(v) for v in inputs.train_labels.column("y").to_numpy()]})
+
+
+class PeekInputs(StageInputs):
+    model: dict
+    secret: pa.Table
+
+
+class PeekOutputs(StageOutputs):
+    out: dict
+
+
+def peek(inputs: PeekInputs, params: NoParams, ctx: Context) -> PeekOutputs:
+    """The one reader that runs (model locked, test labels unsealed). The tests also name
+    it in definitions whose inputs it does not match: those are refused before it is called."""
+    return PeekOutputs(out={"seen": sorted(PeekInputs.model_fields)})
+
+
+class VerifyInputs(StageInputs):
+    model: dict
+
+
+class VerifyOutputs(StageOutputs):
+    results: pa.Table
+
+
+def verify(inputs: VerifyInputs, params: NoParams, ctx: Context) -> VerifyOutputs:
+    return VerifyOutputs(results=pa.table({"case_id": [0], "err": [0.0]}))
 
 
 def stage(name, function, inputs=(), outputs=(), **kw):

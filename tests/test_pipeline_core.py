@@ -15,7 +15,7 @@ import pytest
 
 from wingopt.pipeline import (ConfigError, Definitions, LockfileError, PipelineError, Runner, SealError, StaleError,
                               TamperError, WorkspaceBusy, load_preset, partition_sizes)
-from wingopt.pipeline import seals
+from wingopt.pipeline import policy, seals
 from wingopt.pipeline.hashing import json_content_hash, sha256_file, table_content_hash
 from wingopt.pipeline.proclock import PROCESS_LOCK_NAME, WorkspaceLock
 
@@ -179,11 +179,13 @@ def test_changed_parameter_makes_stage_and_descendants_stale(tmp_path):
     st = runner(tmp_path, overrides=["study.seed=4"]).states()
     assert [st[n].state for n in ("alpha", "beta", "gamma")] == ["stale"] * 3
     r = runner(tmp_path, overrides=["study.seed=3", "split.strata_bins=3"])
-    with pytest.raises(StaleError, match="beta"):
-        r.run("gamma")
-    # beta's rerun rewrites train_labels with the same bytes, so gamma is up to date again
-    assert [x.ran for x in r.run_all()] == [False, True, False]
+    with pytest.raises(StaleError, match="input beta.train_labels is stale .*run `wingopt run beta` first"):
+        r.run("gamma", deps=False)
+    # run gamma brings beta up to date first; beta's rerun rewrites train_labels with the
+    # same bytes, so gamma is up to date again
+    assert [(x.stage, x.ran) for x in r.make("gamma")] == [("alpha", False), ("beta", True), ("gamma", False)]
     assert {x.state for x in r.states().values()} == {"done"}
+    assert [x.ran for x in r.run_all()] == [False, False, False]
 
 
 def test_one_changed_byte_fails_check_and_downstream_runs(tmp_path):
@@ -205,8 +207,10 @@ def test_one_changed_byte_fails_check_and_downstream_runs(tmp_path):
     (tmp_path / "artifacts/alpha/numbers.parquet").write_bytes(b"x" + paths[1].read_bytes()[1:])
     with pytest.raises(TamperError, match="alpha"):
         r.run("beta", force=True)
+    with pytest.raises(TamperError, match="stage 'alpha': output artifacts/alpha/numbers.parquet was modified"):
+        r.run("gamma", force=True)  # a tampered upstream stops it, as it stops run all
     with pytest.raises(StaleError, match="upstream stage 'alpha' is tampered"):
-        r.run("gamma", force=True)
+        r.run("gamma", force=True, deps=False)
 
 
 def test_sealed_label_input_refused_by_rule(tmp_path):
@@ -228,11 +232,11 @@ def test_sealed_label_input_refused_by_rule(tmp_path):
     with pytest.raises(ValueError, match="does not take gamma.model"):
         ps.definitions(early)
     # ... and by the reader check, should a definition slip through or the model not be locked
-    reader = seals.Reader("peek", ("id_test",), ("beta.secret",), ("gamma.model", "beta.secret"))
+    reader = policy.Reader("peek", ("id_test",), ("beta.secret",), ("gamma.model", "beta.secret"))
     secret = seals.Seal("beta.secret", seals.SEALED_LABELS, ("id_test",), "after:gamma.model")
-    with pytest.raises(SealError, match=f"\\[{seals.RULE_UNSEAL}\\]"):
-        seals.check_read(reader, secret, recorded=["beta.secret"], external=[])
-    seals.check_read(reader, secret, recorded=["beta.secret", "gamma.model"], external=[])
+    with pytest.raises(SealError, match=f"\\[{policy.RULE_UNSEAL}\\]"):
+        policy.check_read(reader, secret, recorded=["beta.secret"], external=[])
+    policy.check_read(reader, secret, recorded=["beta.secret", "gamma.model"], external=[])
     # unsealed once the model is locked and read by the same stage
     ok = ps.stage("peek", "peek", inputs=["gamma.model", "beta.secret"], reads_labels=["train", "id_test"],
                   unseals=["beta.secret"], outputs=[{"name": "out", "kind": "json"}])
@@ -373,14 +377,12 @@ def test_partition_sizes_follow_paper_table_3():
         assert abs(s["validation"] / n - 0.1) < 0.005 and abs(s["hidden"] / n - 2 / 15) < 0.005
 
 
-class _Ctx:
-    def progress(self, *a):
-        pass
-
-
-def test_split_at_paper_scale_gives_table_3_and_six_disjoint_ood_categories():
+def test_split_at_paper_scale_gives_table_3_and_six_disjoint_ood_categories(tmp_path):
     """The split function alone on a synthetic 150,000-row database (no solver)."""
     from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, ID_COLUMN, INPUT_COLUMNS, TARGET_COLUMNS
+    from wingopt.pipeline.contract import ChunkCache, Context
+    from wingopt.pipeline.definitions import ExecutionSettings, SplitSettings, StudySettings
+    from wingopt.pipeline.executor import Executor
     from wingopt.stages import split
 
     rng = np.random.default_rng(1)
@@ -390,7 +392,10 @@ def test_split_at_paper_scale_gives_table_3_and_six_disjoint_ood_categories():
     cols.update({c: rng.normal(size=n) for c in ("S", "AR", "mac", "q")})
     cols.update({c: rng.normal(size=n) for c in TARGET_COLUMNS})
     db = pa.table({k: cols[k] for k in (ID_COLUMN, *FEATURE_COLUMNS, *TARGET_COLUMNS)})
-    out = split.run({"database": db}, {"study": {"seed": 0}, "split": {"strata_bins": 4}}, _Ctx())
+    result = split.run(split.SplitInputs(database=db),
+                       split.SplitParams(study=StudySettings(seed=0), split=SplitSettings(strata_bins=4)),
+                       Context("split", ExecutionSettings(), ChunkCache(tmp_path), Executor("inline", 1, "")))
+    out = {name: getattr(result, name) for name in split.SplitOutputs.model_fields}
     sizes = {p: out[f"{p}_features"].num_rows for p in split.PARTITIONS}
     assert sizes == {"train": 73_000, "validation": 15_000, "calibration": 15_000, "id_test": 15_000,
                      "ood": 12_000, "hidden": 20_000}
@@ -591,3 +596,151 @@ def test_bad_study_record_or_workspace_path_is_refused(tmp_path):
     f.write_text("x")
     with pytest.raises(ConfigError, match="is a file"):
         Runner(f, definitions=ps.definitions())
+
+
+# ------------------------------------------------ run <stage> brings its upstream up to date
+
+def test_run_on_an_empty_workspace_runs_the_upstream_first(tmp_path):
+    with pytest.raises(StaleError, match=r"input beta.train_labels does not exist yet: run `wingopt run beta` first"):
+        runner(tmp_path / "a").run("gamma", deps=False)
+    assert not (tmp_path / "a" / "wingopt.lock").exists() and not (tmp_path / "a" / "study.json").exists()
+    results = runner(tmp_path / "a").make("gamma")
+    assert [(x.stage, x.ran) for x in results] == [("alpha", True), ("beta", True), ("gamma", True)]
+    # the same lock as running the three stages one by one
+    run_base(tmp_path / "b")
+    assert (tmp_path / "a" / "wingopt.lock").read_text() == (tmp_path / "b" / "wingopt.lock").read_text()
+    assert [(x.stage, x.ran) for x in runner(tmp_path / "a").make("gamma")] == \
+        [("alpha", False), ("beta", False), ("gamma", False)]
+
+
+def test_run_of_a_stage_leaves_its_downstream_and_siblings_alone(tmp_path):
+    late = ps.stage("late", "verify", inputs=["gamma.model"], reads_labels=["train"],
+                    outputs=[{"name": "results", "kind": "table"}])
+    r = runner(tmp_path, late)
+    assert [x.stage for x in r.make("beta")] == ["alpha", "beta"]
+    assert [s.name for s in r.upstream(r.definitions.get("late"))] == ["alpha", "beta", "gamma"]
+    assert [s.name for s in r.upstream(r.definitions.get("late"), handed=["model"])] == []
+    st = r.states()
+    assert [st[n].state for n in ("alpha", "beta", "gamma", "late")] == ["done", "done", "missing", "missing"]
+
+
+def test_run_all_until_a_stage_stops_there(tmp_path):
+    r = runner(tmp_path)
+    assert [(x.stage, x.ran) for x in r.run_all(until="beta")] == [("alpha", True), ("beta", True)]
+    assert r.states()["gamma"].state == "missing"
+    with pytest.raises(ConfigError, match="unknown stage 'nosuch'"):
+        r.run_all(until="nosuch")
+
+
+def test_a_frozen_upstream_is_never_rerun_by_run_stage(tmp_path):
+    verify = ps.stage("verify", "verify", inputs=["gamma.model"], reads_labels=["train"],
+                      outputs=[{"name": "results", "kind": "table", "seal": "external-results"}])
+    ok = ps.stage("peek", "peek", inputs=["gamma.model", "beta.secret"], reads_labels=["train", "id_test"],
+                  unseals=["beta.secret"], outputs=[{"name": "out", "kind": "json"}])
+    run_base(tmp_path)
+    assert runner(tmp_path, ok).run("peek").ran
+    before = (tmp_path / "wingopt.lock").read_bytes()
+    # a new seed makes alpha stale: peek's read of the test labels freezes it
+    with pytest.raises(SealError, match=f"\\[{policy.RULE_AFTER_TEST}\\] stage 'alpha' may not run again"):
+        runner(tmp_path, ok, overrides=["study.seed=4"]).run("peek")
+    assert (tmp_path / "wingopt.lock").read_bytes() == before
+    assert runner(tmp_path, ok, verify).run("verify").ran
+    before = (tmp_path / "wingopt.lock").read_bytes()
+    with pytest.raises(SealError, match=f"\\[{policy.RULE_AFTER_VERIFY}\\] stage 'alpha' may not run again"):
+        runner(tmp_path, ok, verify, overrides=["study.seed=4"]).run_all(until="gamma")
+    assert (tmp_path / "wingopt.lock").read_bytes() == before  # refused before anything ran
+
+
+def test_run_cli_brings_the_upstream_up_to_date_with_run_all_progress(tmp_path, monkeypatch):
+    from conftest import invoke
+
+    monkeypatch.setattr("wingopt.pipeline.runner.load_definitions", ps.definitions)
+    ws = tmp_path / "ws"
+
+    def lines(res):  # stdout's lines (the progress bars, on stderr, leave blank lines)
+        return [ln for ln in res.output.splitlines() if ln.strip()]
+
+    args = ("--workspace", ws, "--preset", "smoke", "--set", "study.seed=3")
+    res = invoke("run", "gamma", *args, "--no-deps")
+    assert res.exit_code == 2 and "input beta.train_labels does not exist yet: run `wingopt run beta` first" in \
+        " ".join(res.output.split()), res.output
+    res = invoke("run", "all", *args, "--until", "beta")
+    assert res.exit_code == 0, res.output
+    assert [ln.split(":")[0] for ln in lines(res)] == ["alpha", "beta"]
+    res = invoke("run", "gamma", *args)
+    assert res.exit_code == 0, res.output
+    assert lines(res)[:2] == ["alpha: up to date", "beta: up to date"]
+    assert lines(res)[2].startswith("gamma: done in")
+    res = invoke("run", "gamma", "--workspace", ws)
+    assert lines(res) == ["alpha: up to date", "beta: up to date", "gamma: up to date",
+                                       "everything is up to date"]
+    res = invoke("run", "gamma", "--workspace", ws, "--until", "beta")
+    assert res.exit_code == 2 and "--until applies to 'all'" in res.output
+
+
+# ---------------------------------------------------------------- typed stage contracts
+
+def test_check_contract_refuses_a_contract_that_differs_from_the_declaration(tmp_path):
+    from wingopt.pipeline.contract import check_contract, contract_of
+
+    defs = ps.definitions()
+    for s in defs.stages:  # the toy stages match their declarations
+        check_contract(s, contract_of(s.load_function()))
+    renamed = [dict(s) for s in ps.BASE]
+    renamed[2] = dict(renamed[2], outputs=[{"name": "weights", "kind": "json"}])
+    gamma = Definitions.model_validate({"stages": renamed}).get("gamma")
+    with pytest.raises(PipelineError, match=r"stage 'gamma': its outputs contract has \['model'\], stages.toml "
+                                            r"declares \['weights'\]"):
+        check_contract(gamma, contract_of(ps.fit))
+    extra = ps.stage("late", "fit", inputs=["beta.train_labels", "alpha.metrics"], reads_labels=["train"],
+                     outputs=[{"name": "model", "kind": "json"}])
+    with pytest.raises(PipelineError, match=r"its inputs contract has \['train_labels'\]"):
+        check_contract(ps.definitions(extra).get("late"), contract_of(ps.fit))
+    other = ps.stage("delta", "make_numbers", params=["split"], outputs=ps.BASE[0]["outputs"])
+    with pytest.raises(PipelineError, match=r"its params contract has \['study'\], stages.toml declares \['split'\]"):
+        check_contract(ps.definitions(other).get("delta"), contract_of(ps.make_numbers))
+    # and a run of such a stage is refused before anything is written
+    run_base(tmp_path)
+    with pytest.raises(PipelineError, match="its inputs contract"):
+        runner(tmp_path, extra).run("late")
+    assert "late" not in json.loads((tmp_path / "wingopt.lock").read_text())["stages"]
+
+
+def test_every_converted_real_stage_matches_its_declaration():
+    import typing
+
+    from wingopt.pipeline import load_definitions
+    from wingopt.pipeline.contract import check_contract, contract_of
+
+    checked = []
+    for s in load_definitions().stages:
+        fn = s.load_function()
+        if not typing.get_type_hints(fn):  # TRANSITION: unconverted stages take dicts (to be made strict)
+            continue
+        check_contract(s, contract_of(fn))
+        checked.append(s.name)
+    if not checked:
+        pytest.skip("no stage has its typed contract yet")
+
+
+# ----------------------------------------------------------------------------- status
+
+def test_status_is_a_typed_report(tmp_path):
+    from wingopt.pipeline.status import StatusReport
+
+    verify = ps.stage("verify", "verify", inputs=["gamma.model"], reads_labels=["train"],
+                      outputs=[{"name": "results", "kind": "table", "seal": "external-results"}])
+    run_base(tmp_path)
+    r = runner(tmp_path, verify)
+    rep = r.status()
+    assert isinstance(rep, StatusReport) and rep.preset == "smoke" and rep.overrides == ["study.seed=3"]
+    assert [(s.stage, s.state) for s in rep.stages] == [("alpha", "done"), ("beta", "done"), ("gamma", "done"),
+                                                        ("verify", "missing")]
+    beta = {o.artifact: o.seal for o in rep.stages[1].outputs}
+    assert beta["beta.secret"] == beta["beta.hidden_labels"] == "sealed-labels"
+    assert rep.sealed_by == {"frozen": [], "external_results": []} and rep.metrics == {}
+    r.run("verify")
+    doc = r.status(metrics=True).as_json()
+    assert doc["sealed_by"]["external_results"] == ["verify"]
+    assert doc["metrics"]["beta"]["bins"] == 4 and doc["stages"][3]["outputs"][0]["seal"] == "external-results"
+    assert json.loads(json.dumps(doc)) == doc  # plain JSON types

@@ -126,8 +126,31 @@ def test_changed_parameter_marks_stage_and_descendants_stale(trained):
     assert "ingest.rtol" in st["ingest"].reason
     st = Runner(trained, preset="smoke", overrides=["solver.n_span=14"]).states()
     assert [st[n].state for n in ("generate", "ingest", "split")] == ["stale"] * 3
-    res = invoke("run", "split", "--workspace", trained, "--set", "ingest.rtol=1e-8")
-    assert res.exit_code == 2 and "stale" in res.output
+    res = invoke("run", "split", "--workspace", trained, "--set", "ingest.rtol=1e-8", "--no-deps")
+    assert res.exit_code == 2 and "input ingest.database is stale" in res.output and "wingopt run ingest" in res.output
+    before = content_hashes(trained)
+    res = invoke("run", "split", "--workspace", trained, "--set", "ingest.rtol=1e-8")  # brings ingest up to date
+    assert res.exit_code == 0, res.output
+    ran = [ln.split(":")[0] for ln in res.output.splitlines() if ": " in ln]
+    assert ran == ["generate", "ingest", "split"] and "generate: up to date" in res.output, res.output
+    st = Runner(trained).states()
+    assert [st[n].state for n in ("generate", "ingest", "split", "train")] == ["done", "done", "done", "done"]
+    after = content_hashes(trained)  # rtol only loosens a check: the same database and partitions
+    assert {a for a in before if after[a] != before[a]} == {"ingest.metrics"}  # which records rtol
+
+
+def test_run_stage_on_an_empty_workspace_runs_its_upstream(tmp_path):
+    ws = tmp_path / "ws"
+    res = invoke("run", "split", "--workspace", ws, "--preset", "smoke", *SMALL, "--no-deps")
+    assert res.exit_code == 2 and "input ingest.database does not exist yet: run `wingopt run ingest` first" in \
+        " ".join(res.output.split()), res.output
+    assert not (ws / "wingopt.lock").exists() and not (ws / "study.json").exists()
+    res = invoke("run", "split", "--workspace", ws, "--preset", "smoke", *SMALL)
+    assert res.exit_code == 0, res.output
+    done = [ln.split(":")[0] for ln in res.output.splitlines() if ": done in " in ln]
+    assert done == ["generate", "ingest", "split"], res.output
+    assert sorted(json.loads((ws / "wingopt.lock").read_text())["stages"]) == ["generate", "ingest", "split"]
+    assert invoke("lock", "check", "--workspace", ws).exit_code == 0
 
 
 def test_concurrent_run_is_refused(copy):

@@ -1,10 +1,12 @@
 """``wingopt run``, ``wingopt status`` and ``wingopt lock check``: argument parsing and
-display only; the runner (wingopt.pipeline) does the work."""
+display only; the runner (wingopt.pipeline) does the work. The runner is imported inside
+the commands, so ``wingopt --help`` does not load it."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import typer
 from rich.console import Console
@@ -12,10 +14,10 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingopt.pipeline import PipelineError, Runner, StageFailed
-from wingopt.pipeline import ledger as unseal_ledger
-from wingopt.pipeline import lockfile as lf
-from wingopt.pipeline.seals import EXTERNAL_RESULTS, FROZEN
+from wingopt.pipeline.errors import PipelineError, StageFailed
+
+if TYPE_CHECKING:
+    from wingopt.pipeline.status import StatusReport
 
 err = Console(stderr=True)
 out = Console()
@@ -75,7 +77,7 @@ def study_new_cmd(
 ):
     """Start a new study: a new lineage in a fresh workspace, which needs its own test
     evaluation, freeze and verification."""
-    from wingopt.pipeline.runner import start_study
+    from wingopt.pipeline.study import start_study
 
     try:
         record = start_study(workspace, preset, set_ or [], parent)
@@ -94,9 +96,15 @@ def run_cmd(
     preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper, or a .toml file (default: the study's, else quick)."),
     set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
     input_: list[str] = typer.Option(None, "--input", help="Hand a stage input by path: name=PATH (seals still apply)."),
-    force: bool = typer.Option(False, "--force", help="Run the stage even if it is up to date."),
+    force: bool = typer.Option(False, "--force", help="Run the stage even if it is up to date (not its upstream)."),
+    no_deps: bool = typer.Option(False, "--no-deps", help="Do not bring the upstream up to date: refuse a missing "
+                                                          "or stale input instead."),
+    until: str = typer.Option(None, "--until", help="With 'all': stop after this stage."),
 ):
-    """Run one stage (or all of them, skipping those that are up to date)."""
+    """Run one stage after bringing its upstream up to date (or all stages, skipping those
+    that are up to date)."""
+    from wingopt.pipeline.runner import Runner
+
     try:
         with _Bars() as bars:
             runner = Runner(workspace, preset=preset, overrides=set_ or None, progress=bars,
@@ -104,15 +112,17 @@ def run_cmd(
             if stage == "all":
                 if input_:
                     raise PipelineError("--input applies to a single stage, not 'all'")
-                results = runner.run_all()
+                results = runner.run_all(until=until)
             else:
+                if until:
+                    raise PipelineError(f"--until applies to 'all' (`wingopt run all --until {until}`)")
                 handed = {}
                 for item in input_ or []:
                     if "=" not in item:
                         raise PipelineError(f"--input {item}: expected name=PATH")
                     k, v = item.split("=", 1)
                     handed[k] = Path(v)
-                results = [runner.run(stage, handed, force=force)]
+                results = runner.make(stage, handed, force=force, deps=not no_deps)
     except PipelineError as exc:
         _fail(exc)
     except KeyboardInterrupt:
@@ -124,80 +134,58 @@ def run_cmd(
         out.print("everything is up to date")
 
 
-def _status_rows(runner: Runner):
-    states = runner.states()
-    rows = []
-    for s in runner.definitions.stages:
-        st = states[s.name]
-        outs = st.entry.outs if st.entry else []
-        rows.append({
-            "stage": s.name, "state": st.state, "reason": st.reason,
-            "params_hash": st.entry.params_hash if st.entry else None,
-            "finished": st.entry.finished if st.entry else None,
-            "outputs": [{"artifact": o.artifact, "path": o.path, "sha256": o.sha256, "content_hash": o.content_hash,
-                         "seal": o.seal, "labels": o.labels} for o in outs],
-        })
-    return rows
-
-
 def status_cmd(workspace: Path = WORKSPACE,
                as_json: bool = typer.Option(False, "--json", help="Print lock state and all metrics as JSON.")):
     """Table of stages: done / stale / missing / tampered, short hashes and seals."""
+    from wingopt.pipeline.runner import Runner
+
     try:
-        runner = Runner(workspace)
-        rows = _status_rows(runner)
-        metrics = runner.metrics() if as_json else {}
+        report = Runner(workspace).status(metrics=as_json)
     except PipelineError as exc:
         _fail(exc)
-    try:  # status still shows the stages when the unseal ledger is damaged
-        unsealed, ledger_problem = [e.model_dump() for e in unseal_ledger.load(runner.workspace).unsealed], None
-        frozen = runner.test_label_readers()
-    except PipelineError as exc:
-        unsealed, ledger_problem, frozen = [], str(exc), []
-    sealed_by = {"frozen": runner.sealed_writers(FROZEN), "external_results": runner.sealed_writers(EXTERNAL_RESULTS)}
     if as_json:
-        doc = {"workspace": str(workspace), "preset": runner.preset_name, "overrides": runner.overrides,
-               "lineage": runner.lineage, "sealed_by": sealed_by,
-               "stages": rows, "metrics": metrics, "unsealed": unsealed, "frozen_by": frozen,
-               "ledger_problem": ledger_problem}
-        typer.echo(json.dumps(doc, indent=2, sort_keys=True))
-        return
+        typer.echo(json.dumps(report.as_json(), indent=2, sort_keys=True))
+    else:
+        _print_status(report)
+
+
+def _print_status(report: StatusReport) -> None:
     colour = {"done": "green", "stale": "yellow", "missing": "dim", "tampered": "bold red"}
-    t = Table(title=f"wingopt study in {workspace} (preset {runner.preset_name})")
+    t = Table(title=f"wingopt study in {report.workspace} (preset {report.preset})")
     for c in ("stage", "state", "params", "outputs (content hash)", "seals", "note"):
         t.add_column(c)
-    for r in rows:
-        seals = sorted({o["seal"] for o in r["outputs"]})
-        outs = "\n".join(f"{o['artifact'].split('.', 1)[1]} {o['content_hash'][:10]}" for o in r["outputs"])
-        t.add_row(r["stage"], f"[{colour[r['state']]}]{r['state']}[/]", (r["params_hash"] or "")[:10], outs,
-                  ", ".join(seals), escape(r["reason"]))
+    for r in report.stages:
+        seals = sorted({o.seal for o in r.outputs})
+        outs = "\n".join(f"{o.artifact.split('.', 1)[1]} {o.content_hash[:10]}" for o in r.outputs)
+        t.add_row(r.stage, f"[{colour[r.state]}]{r.state}[/]", (r.params_hash or "")[:10], outs,
+                  ", ".join(seals), escape(r.reason))
     out.print(t)
-    for e in unsealed:
-        model = ", ".join(f"{a} {h[:10]}" for a, h in e["after"].items())
-        out.print(f"sealed labels {', '.join(e['unsealed'])} read by {e['stage']} at {e['at']} (with {model})",
-                  highlight=False, soft_wrap=True)
-    for v in frozen:
-        out.print(f"stages upstream of {v} are frozen in this study (it has read sealed test labels)",
-                  highlight=False, soft_wrap=True)
-    for v in sealed_by["frozen"]:
-        out.print(f"stages upstream of {v} are frozen in this study (it has frozen the designs)",
-                  highlight=False, soft_wrap=True)
-    for v in sealed_by["external_results"]:
-        out.print(f"{v} and every stage upstream of it are frozen in this study (it has written external results); "
-                  "a new study starts with `wingopt study new`", highlight=False, soft_wrap=True)
-    lineage = runner.lineage
+    lines = [f"sealed labels {', '.join(e['unsealed'])} read by {e['stage']} at {e['at']} (with "
+             + ", ".join(f"{a} {h[:10]}" for a, h in e["after"].items()) + ")" for e in report.unsealed]
+    lines += [f"stages upstream of {v} are frozen in this study (it has read sealed test labels)"
+              for v in report.frozen_by]
+    lines += [f"stages upstream of {v} are frozen in this study (it has frozen the designs)"
+              for v in report.sealed_by["frozen"]]
+    lines += [f"{v} and every stage upstream of it are frozen in this study (it has written external results); "
+              "a new study starts with `wingopt study new`" for v in report.sealed_by["external_results"]]
+    lineage = report.lineage
     if lineage:
         parent = lineage.get("parent")
-        out.print(f"lineage {lineage.get('id')} (created {lineage.get('created')}"
-                  + (f", follows {parent.get('workspace')}" if parent else "") + ")", highlight=False, soft_wrap=True)
-    if ledger_problem:
-        err.print(f"[bold red]warning:[/] {escape(ledger_problem)}", highlight=False, soft_wrap=True)
+        lines.append(f"lineage {lineage.get('id')} (created {lineage.get('created')}"
+                     + (f", follows {parent.get('workspace')}" if parent else "") + ")")
+    for line in lines:
+        out.print(line, highlight=False, soft_wrap=True)
+    if report.ledger_problem:
+        err.print(f"[bold red]warning:[/] {escape(report.ledger_problem)}", highlight=False, soft_wrap=True)
 
 
 @lock_app.command("check")
 def lock_check_cmd(workspace: Path = WORKSPACE,
                    against: Path = typer.Option(None, "--against", help="Compare content hashes with this lockfile.")):
     """Re-hash every artifact against the lockfile (exit 1 naming each mismatch)."""
+    from wingopt.pipeline import lockfile as lf
+    from wingopt.pipeline.runner import Runner
+
     try:
         runner = Runner(workspace)
         problems = runner.check(against)

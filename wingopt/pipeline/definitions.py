@@ -27,10 +27,8 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 from wingopt.conventions import N_OOD_CATEGORIES, PAPER_CASES, PAPER_PARTITIONS
 from wingopt.pipeline.errors import ConfigError, first_error
 from wingopt.pipeline.hashing import params_hash
-from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, OPEN, SEALED_LABELS
-
-#: Sealed partitions whose labels no stage may ever declare it reads.
-NEVER_READ = ("hidden",)
+from wingopt.pipeline import policy
+from wingopt.pipeline.seals import OPEN
 
 
 def stages_dir() -> Path:
@@ -58,11 +56,7 @@ class OutputDef(_Strict):
 
     @model_validator(mode="after")
     def _unseal_only_when_sealed(self):
-        if self.seal == SEALED_LABELS:
-            if self.unseal is None or not (self.unseal == "never" or self.unseal.startswith("after:")):
-                raise ValueError(f"output '{self.name}': sealed labels need unseal = 'never' or 'after:<stage>.<output>'")
-        elif self.unseal is not None:
-            raise ValueError(f"output '{self.name}': only sealed-labels outputs take an unseal policy")
+        policy.check_output_policy(self)
         return self
 
 
@@ -87,12 +81,7 @@ class StageDef(_Strict):
         names = [o.name for o in self.outputs]
         if len(set(names)) != len(names):
             raise ValueError(f"stage '{self.name}': duplicate output names")
-        bad = sorted(set(self.reads_labels) & set(NEVER_READ))
-        if bad:
-            raise ValueError(f"stage '{self.name}': labels of {', '.join(bad)} are never read by any stage")
-        for u in self.unseals:
-            if u not in self.inputs:
-                raise ValueError(f"stage '{self.name}': unseals '{u}', which is not one of its inputs")
+        policy.check_stage_access(self)
         return self
 
     def artifact(self, output: str) -> str:
@@ -119,54 +108,19 @@ class Definitions(_Strict):
 
     @model_validator(mode="after")
     def _graph(self):
-        seen: dict[str, OutputDef] = {}
-        labels: dict[str, set[str]] = {}
+        """Stage names are unique and every input is an output of an earlier stage; the
+        seal rules of the graph are the policy's (``policy.check_graph``)."""
+        made: set[str] = set()
         names = set()
-        declassifier = None
         for s in self.stages:
             if s.name in names:
                 raise ValueError(f"duplicate stage '{s.name}'")
             names.add(s.name)
             for i in s.inputs:
-                if i not in seen:
+                if i not in made:
                     raise ValueError(f"stage '{s.name}': input '{i}' is not an output of an earlier stage")
-                if seen[i].seal == EXTERNAL_RESULTS:
-                    raise ValueError(f"stage '{s.name}': input '{i}' is external results, which no stage reads")
-            if s.declassifies and declassifier:
-                raise ValueError(f"stage '{s.name}': only one stage may declassify ('{declassifier}' does)")
-            if ALL_LABELS in s.reads_labels and declassifier:
-                raise ValueError(f"stage '{s.name}': only stages up to the partitioner '{declassifier}' may read "
-                                 "unpartitioned labels ('all')")
-            inherited = set().union(*(labels[i] for i in s.inputs)) if s.inputs else set()
-            for o in s.outputs:
-                declared = set(o.labels) if o.labels is not None else inherited
-                if not s.declassifies and not declared >= inherited:
-                    raise ValueError(f"stage '{s.name}': output '{o.name}' drops the labels "
-                                     f"{', '.join(sorted(inherited - declared))} of its inputs; only a "
-                                     "declassifying stage (split) may")
-                seen[s.artifact(o.name)] = o
-                labels[s.artifact(o.name)] = declared
-            if s.declassifies:
-                declassifier = s.name
-        # an unseal condition must name an artifact made after the sealed one (one that
-        # the stage defining it later adds is fine: until it exists, the labels stay sealed)
-        order = {st.name: k for k, st in enumerate(self.stages)}
-        for k, st in enumerate(self.stages):
-            for o in st.outputs:
-                if o.unseal and o.unseal.startswith("after:"):
-                    target = o.unseal.removeprefix("after:")
-                    producer = target.split(".", 1)[0]
-                    if producer in order and order[producer] <= k:
-                        raise ValueError(f"stage '{st.name}': output '{o.name}' unseals after {target}, which is "
-                                         "not made after it")
-        # a stage may unseal labels only once it is handed the artifact that unseals them:
-        # the model that made them readable must be fixed before they are read, so the
-        # stage that makes it (train) can never unseal them for itself
-        for st in self.stages:
-            for target in self.unsealed_after(st):
-                if target not in st.inputs:
-                    raise ValueError(f"stage '{st.name}': unseals labels after {target} but does not take "
-                                     f"{target}, which unseals them, as an input")
+            made.update(s.artifact(o.name) for o in s.outputs)
+        policy.check_graph(self)
         return self
 
     def get(self, name: str) -> StageDef:
@@ -175,20 +129,8 @@ class Definitions(_Strict):
                 return s
         raise ConfigError(f"unknown stage '{name}' (stages: {', '.join(s.name for s in self.stages)})")
 
-    def names(self) -> list[str]:
-        return [s.name for s in self.stages]
-
     def producer(self, artifact: str) -> StageDef:
         return self.get(artifact.split(".", 1)[0])
-
-    def unsealed_after(self, stage: StageDef) -> list[str]:
-        """The artifacts after whose locking ``stage`` unseals labels (``after:<artifact>``)."""
-        out = set()
-        for u in stage.unseals:
-            policy = self.producer(u).output(u.split(".", 1)[1]).unseal or ""
-            if policy.startswith("after:"):
-                out.add(policy.removeprefix("after:"))
-        return sorted(out)
 
     def ancestors(self, name: str) -> set[str]:
         """Stages whose outputs ``name`` reads, directly or through other stages."""

@@ -10,6 +10,7 @@ re-read.
 
 from __future__ import annotations
 
+import time
 from pathlib import Path
 from typing import Literal
 
@@ -100,6 +101,11 @@ class Lock(_Strict):
         stages = dict(self.stages)
         stages[entry.stage] = entry
         return Lock(stages=dict(sorted(stages.items())))
+
+
+def utc(t: float) -> str:
+    """A POSIX time as the lock records it: ``2027-01-15T08:00:00.000Z``."""
+    return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(t)) + f".{int(t * 1000) % 1000:03d}Z"
 
 
 def to_text(lock: Lock) -> str:

@@ -33,8 +33,6 @@ VOLATILE_SUFFIX = "_seconds"
 PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=False, version="2.6",
                        data_page_version="1.0", row_group_size=1 << 17, write_statistics=False)
 
-KINDS = ("table", "json")
-
 
 @dataclass(frozen=True)
 class Written:

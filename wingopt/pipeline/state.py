@@ -1,0 +1,213 @@
+"""Stage state: whether each stage's recorded result is ``done``, ``stale``, ``missing``
+or ``tampered``, judged from the lock, the files on disk, the definitions and the
+study's settings; and ``lock check``, which re-hashes every recorded artifact.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Iterable
+from dataclasses import dataclass
+from pathlib import Path
+
+from wingopt import __version__
+from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline import store
+from wingopt.pipeline.definitions import Definitions, Preset, StageDef
+from wingopt.pipeline.errors import LockfileError
+from wingopt.pipeline.hashing import params_hash, sha256_file
+
+#: Why a recorded output no longer matches the lock, as ``states`` and ``check`` say it.
+_STATE_REASONS = {"missing": "output {} is missing", "modified": "output {} was modified after it was recorded",
+                  "seal": "the lock's seal of {} differs from the file's"}
+_CHECK_REASONS = {"missing": "missing (recorded by stage '{}')",
+                  "modified": "sha256 differs from the lock (stage '{}')",
+                  "seal": "the seal recorded in the lock differs from the file's (stage '{}')"}
+
+
+@dataclass
+class StageState:
+    name: str
+    state: str  # done | stale | missing | tampered
+    reason: str = ""
+    entry: lf.Entry | None = None
+
+
+class StageStates:
+    """Judges the stages of one workspace under one preset. File hashes are memoised on
+    (inode, size, mtime) for the life of the object (one command)."""
+
+    def __init__(self, workspace: Path, definitions: Definitions, preset: Preset):
+        self.workspace = Path(workspace)
+        self.definitions = definitions
+        self.preset = preset
+        self._memo: dict[tuple, object] = {}
+
+    # ---------------------------------------------------------------- settings
+
+    def params(self, stage: StageDef) -> dict:
+        """The hashed parameter sections of ``stage``."""
+        return {s: self.preset.section(s) for s in stage.params}
+
+    def resources(self, stage: StageDef) -> dict:
+        """The execution sections of ``stage`` (recorded, not hashed)."""
+        return {s: self.preset.section(s) for s in stage.resources}
+
+    def external_dir(self, stage: StageDef) -> Path | None:
+        """The external source folder ``stage`` reads instead of its inputs, if one is set."""
+        if not stage.external_source:
+            return None
+        section, key = stage.external_source.split(".")
+        value = self.preset.section(section).get(key)
+        return Path(value).expanduser().resolve() if value else None
+
+    def input_ids(self, stage: StageDef) -> list[str]:
+        """Declared inputs, or ``source:`` ids when the stage reads an external folder."""
+        if self.external_dir(stage) is not None:
+            return [f"source:{i.split('.', 1)[1]}" for i in stage.inputs]
+        return list(stage.inputs)
+
+    def needed(self) -> list[StageDef]:
+        """Stages ``run all`` runs: all of them, except a stage whose every consumer reads
+        an external source instead (``generate`` when ``ingest.source`` is set)."""
+        stages = self.definitions.stages
+        need: set[str] = set()
+        for s in reversed(stages):
+            prefix = s.name + "."
+            consumers = [t for t in stages if any(i.startswith(prefix) for i in t.inputs)]
+            if not consumers or any(t.name in need and any(i.startswith(prefix) for i in self.input_ids(t))
+                                    for t in consumers):
+                need.add(s.name)
+        return [s for s in stages if s.name in need]
+
+    def upstream(self, stage: StageDef, handed: Iterable[str] = ()) -> list[StageDef]:
+        """The stages whose outputs ``stage`` reads, directly or through others, in order;
+        inputs ``handed`` by path and external sources need no stage."""
+        handed = set(handed)
+        todo = [a for a in self.input_ids(stage) if not a.startswith("source:") and a.split(".", 1)[1] not in handed]
+        want: set[str] = set()
+        while todo:
+            producer = todo.pop().split(".", 1)[0]
+            if producer not in want:
+                want.add(producer)
+                todo += [a for a in self.input_ids(self.definitions.get(producer)) if not a.startswith("source:")]
+        return [s for s in self.definitions.stages if s.name in want]
+
+    # ------------------------------------------------------------------- files
+
+    def sha(self, path: Path) -> str:
+        """sha256 of a file, memoised on (inode, size, mtime)."""
+        st = path.stat()
+        key = (str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+        if key not in self._memo:
+            self._memo[key] = sha256_file(path)
+        return self._memo[key]
+
+    def _seal_matches(self, path: Path, o: lf.Out) -> bool:
+        key = ("seal", o.sha256, json.dumps(o.as_seal().as_meta(), sort_keys=True))
+        if key not in self._memo:
+            embedded = store.read_seal(path, o.kind)
+            self._memo[key] = embedded is not None and embedded.as_meta() == o.as_seal().as_meta()
+        return self._memo[key]
+
+    def out_problem(self, o: lf.Out) -> str | None:
+        """``missing``, ``modified`` or ``seal`` when a recorded output no longer matches
+        the lock (its file, its bytes, its embedded seal); None when it does."""
+        p = self.workspace / o.path
+        if not p.is_file():
+            return "missing"
+        if p.stat().st_size != o.size or self.sha(p) != o.sha256:
+            return "modified"
+        if not self._seal_matches(p, o):
+            return "seal"
+        return None
+
+    # ------------------------------------------------------------------ states
+
+    def states(self, lock: lf.Lock | None = None) -> dict[str, StageState]:
+        """Every stage's state, in definition order (a stage is done only if its upstream is)."""
+        lock = lock if lock is not None else lf.load(self.workspace)
+        out: dict[str, StageState] = {}
+        records = lock.outputs()
+        for s in self.definitions.stages:
+            out[s.name] = self._state(s, lock, records, out)
+        return out
+
+    def _state(self, s: StageDef, lock: lf.Lock, records, known: dict[str, StageState]) -> StageState:
+        e = lock.stages.get(s.name)
+        if e is None:
+            return StageState(s.name, "missing", "never run")
+        for o in e.outs:
+            problem = self.out_problem(o)
+            if problem:
+                return StageState(s.name, "tampered", _STATE_REASONS[problem].format(o.path), e)
+        if e.definition_hash != s.definition_hash():
+            return StageState(s.name, "stale", "its definition in stages.toml changed", e)
+        if e.package_version != __version__:
+            return StageState(s.name, "stale", f"wingopt {e.package_version} made it; this is {__version__}", e)
+        params = self.params(s)
+        if params_hash(params) != e.params_hash:
+            changed = sorted(f"{sec}.{k}" for sec, vals in params.items() for k, v in vals.items()
+                             if e.params.get(sec, {}).get(k, object()) != v)
+            return StageState(s.name, "stale", "parameters changed: " + (", ".join(changed) or "sections"), e)
+        wanted = self.input_ids(s)
+        deps = {d.artifact: d for d in e.deps}
+        if sorted(deps) != sorted(wanted):
+            return StageState(s.name, "stale", "its inputs changed: " + ", ".join(sorted(set(wanted) ^ set(deps))), e)
+        return self._deps_state(s, e, wanted, deps, records, known)
+
+    def _deps_state(self, s: StageDef, e: lf.Entry, wanted, deps, records, known) -> StageState:
+        ext = self.external_dir(s)
+        for a in wanted:
+            d = deps[a]
+            if a.startswith("source:"):
+                p = Path(d.path)
+                if not p.is_file() or self.sha(p) != d.sha256:
+                    return StageState(s.name, "stale", f"source file {d.path} changed", e)
+                if ext is not None and p.parent != ext:
+                    return StageState(s.name, "stale", f"source folder changed to {ext}", e)
+                continue
+            producer = a.split(".", 1)[0]
+            up = known.get(producer)
+            if up is None or up.state != "done":
+                return StageState(s.name, "stale", f"upstream stage '{producer}' is "
+                                  f"{up.state if up else 'missing'}", e)
+            rec = records.get(a)
+            if rec is None or rec[1].content_hash != d.content_hash:
+                return StageState(s.name, "stale", f"input {a} changed since this stage ran", e)
+        return StageState(s.name, "done", "", e)
+
+    # ------------------------------------------------------------------ checks
+
+    def check(self, against: Path | None = None) -> list[str]:
+        """Problems found re-hashing every recorded artifact (and comparing content hashes
+        with another lockfile ``against``); empty when all is well."""
+        if not (self.workspace / lf.LOCK_NAME).is_file():
+            raise LockfileError(f"nothing to check: no lockfile in {self.workspace}")
+        lock = lf.load(self.workspace)
+        problems = []
+        for name, e in lock.stages.items():
+            for o in e.outs:
+                problem = self.out_problem(o)
+                if problem:
+                    problems.append(f"{o.path}: " + _CHECK_REASONS[problem].format(name))
+        if against is not None:
+            other = lf.load_file(Path(against))
+            mine = lock.outputs()
+            for a, (_, o) in sorted(other.outputs().items()):
+                if a not in mine:
+                    problems.append(f"{a}: in {against} but not in this workspace")
+                elif mine[a][1].content_hash != o.content_hash:
+                    problems.append(f"{a}: content hash {mine[a][1].content_hash[:12]} differs from "
+                                    f"{o.content_hash[:12]} in {against}")
+        return problems
+
+    def metrics(self) -> dict:
+        """Every recorded stage's ``metrics`` JSON, by stage."""
+        lock = lf.load(self.workspace)
+        out = {}
+        for name, e in lock.stages.items():
+            for o in e.outs:
+                if o.kind == "json" and o.artifact.endswith(".metrics") and (self.workspace / o.path).is_file():
+                    out[name], _, _ = store.read_json(self.workspace / o.path)
+        return out

@@ -1,0 +1,130 @@
+"""The study record (``study.json``): the preset, the ``--set`` overrides and the lineage
+of the study in a workspace.
+
+A lineage record is an id, the time of creation and, for a study started with
+``wingopt study new --from OLD``, the parent study (its folder, lineage id, lockfile
+sha256, seed, and the stages that spent its sealed labels or designs).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterable
+from pathlib import Path
+
+from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline import policy
+from wingopt.pipeline import store
+from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, is_preset_file, load_definitions, load_preset,
+                                          merge_overrides)
+from wingopt.pipeline.errors import ConfigError
+from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
+
+STUDY_NAME = "study.json"
+
+
+def read_study(workspace: Path) -> dict:
+    """``study.json`` of a workspace (``{}`` when there is none); a damaged one is refused."""
+    path = Path(workspace) / STUDY_NAME
+    if Path(workspace).exists() and not Path(workspace).is_dir():
+        raise ConfigError(f"workspace {workspace} is a file, not a folder")
+    if not path.is_file():
+        return {}
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except ValueError:
+        data = None
+    ok = isinstance(data, dict) and isinstance(data.get("preset", ""), str) and \
+        isinstance(data.get("overrides", []), list) and all(isinstance(x, str) for x in data.get("overrides", [])) \
+        and isinstance(data.get("lineage") or {}, dict)
+    if not ok:
+        raise ConfigError(f"{path} is not a valid study record; delete it or pass --preset")
+    return data
+
+
+def absolute_preset(preset: str | None) -> str | None:
+    """A preset file given by path is recorded by its absolute path (the study does not
+    depend on the directory it is run from); shipped presets by name."""
+    if preset and is_preset_file(preset):
+        return str(Path(preset).expanduser().resolve())
+    return preset
+
+
+def absolute_source(definitions: Definitions, item: str) -> str:
+    """``--set`` of an external-source folder, made absolute so the study does not depend
+    on the directory it is run from; other overrides as given."""
+    key, _, value = item.partition("=")
+    sources = {s.external_source for s in definitions.stages if s.external_source}
+    if key.strip() in sources and value:
+        return f"{key.strip()}={Path(value).expanduser().resolve()}"
+    return item
+
+
+def settings(workspace: Path, definitions: Definitions, preset: str | None,
+             overrides: Iterable[str] | None) -> tuple[str, list[str]]:
+    """The preset name and overrides a command runs with: None uses the recorded study's
+    (the default preset for a new workspace); ``--preset`` starts again from that preset
+    alone; new overrides are merged into the recorded ones, the later value of a key winning."""
+    recorded = read_study(workspace)
+    name = absolute_preset(preset) or recorded.get("preset", DEFAULT_PRESET)
+    base = [] if preset is not None else list(recorded.get("overrides", []))
+    return name, merge_overrides(base, [absolute_source(definitions, o) for o in overrides or []])
+
+
+def new_lineage(preset: str, overrides: list[str], parent: dict | None, now: float) -> dict:
+    """A lineage record: an id from the settings, the parent and the time of creation."""
+    created = lf.utc(now)
+    ident = params_hash({"preset": preset, "overrides": overrides, "parent": parent, "created": created})[:16]
+    return {"id": ident, "created": created, "parent": parent}
+
+
+def record_study(workspace: Path, preset: str, overrides: list[str], now: float) -> None:
+    """Write the study's settings (only if they changed); its lineage is kept, or begun on
+    a first record."""
+    lineage = read_study(workspace).get("lineage") or new_lineage(preset, overrides, None, now)
+    text = canonical_json({"preset": preset, "overrides": overrides, "lineage": lineage})
+    path = Path(workspace) / STUDY_NAME
+    if not path.is_file() or path.read_text(encoding="utf-8") != text:
+        store.write_text_atomic(path, text)
+
+
+def _parent_record(parent: Path) -> tuple[dict, str, list[str]]:
+    """What a new study records of its parent, and the parent's preset and overrides."""
+    if not (Path(parent) / lf.LOCK_NAME).is_file():
+        raise ConfigError(f"--from {parent}: no study there (no {lf.LOCK_NAME})")
+    old = read_study(parent)
+    preset, overrides = old.get("preset", DEFAULT_PRESET), list(old.get("overrides", []))
+    record = {"workspace": str(Path(parent).resolve()), "lineage": (old.get("lineage") or {}).get("id"),
+              "lock_sha256": sha256_file(Path(parent) / lf.LOCK_NAME),
+              "seed": load_preset(preset, overrides).study.seed,
+              "spent_by": policy.spent_by(load_definitions(), parent)}
+    return record, preset, overrides
+
+
+def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[str] | None = None,
+                parent: Path | None = None, clock: Callable[[], float] = time.time) -> dict:
+    """Begin a new study (a new lineage) in an empty ``workspace``; returns its record.
+
+    With ``parent``, the new study starts from the parent's preset and overrides (those
+    given here win) and records where it came from. If the parent has spent its sealed
+    test labels or frozen or verified designs, the new study must use another
+    ``study.seed``: the same seed would reproduce the same, already-seen test labels.
+    """
+    ws = Path(workspace)
+    if ws.exists() and (not ws.is_dir() or any(ws.iterdir())):
+        raise ConfigError(f"{ws} is not an empty folder: a new study needs a fresh workspace")
+    parent_record, base = None, []
+    if parent is not None:
+        parent_record, old_preset, old_overrides = _parent_record(Path(parent))
+        preset = preset or old_preset
+        base = old_overrides if preset == old_preset else []
+    preset = absolute_preset(preset) or DEFAULT_PRESET
+    merged = merge_overrides(base, overrides or [])
+    chosen = load_preset(preset, merged)  # refuses bad settings before anything is written
+    if parent_record:
+        policy.refuse_same_seed(parent, parent_record, chosen.study.seed)
+    record = {"preset": preset, "overrides": merged, "lineage": new_lineage(preset, merged, parent_record, clock())}
+    ws.mkdir(parents=True, exist_ok=True)
+    store.write_text_atomic(ws / STUDY_NAME, canonical_json(record))
+    return record
