@@ -291,10 +291,10 @@ def test_test_labels_cannot_stand_in_for_calibration_labels(calibrated):
 
 
 def test_test_labels_stay_sealed_until_the_trained_models_are_locked(calibrated):
-    """With train stale (a changed parameter, not yet re-run), its model is not a locked
-    artifact, so evaluate may not unseal the test labels; nothing is written."""
+    """With train stale (a changed parameter, not yet re-run: ``--no-deps``), its model is
+    not a locked artifact, so evaluate may not unseal the test labels; nothing is written."""
     before = (calibrated / "wingopt.lock").read_bytes()
-    res = invoke("run", "evaluate", "--workspace", calibrated, "--set", "train.epochs=3")
+    res = invoke("run", "evaluate", "--no-deps", "--workspace", calibrated, "--set", "train.epochs=3")
     assert res.exit_code == 2 and seals.RULE_UNSEAL in res.output, res.output
     assert (calibrated / "wingopt.lock").read_bytes() == before
     assert not (calibrated / "artifacts/evaluate").exists() and not (calibrated / UNSEAL_LEDGER).exists()

@@ -706,21 +706,14 @@ def test_check_contract_refuses_a_contract_that_differs_from_the_declaration(tmp
     assert "late" not in json.loads((tmp_path / "wingopt.lock").read_text())["stages"]
 
 
-def test_every_converted_real_stage_matches_its_declaration():
-    import typing
-
+def test_every_real_stage_matches_its_declaration():
+    """Every stage function is annotated with its contract, and the contract's fields are
+    the stage's declared inputs, parameter sections and outputs."""
     from wingopt.pipeline import load_definitions
     from wingopt.pipeline.contract import check_contract, contract_of
 
-    checked = []
     for s in load_definitions().stages:
-        fn = s.load_function()
-        if not typing.get_type_hints(fn):  # TRANSITION: unconverted stages take dicts (to be made strict)
-            continue
-        check_contract(s, contract_of(fn))
-        checked.append(s.name)
-    if not checked:
-        pytest.skip("no stage has its typed contract yet")
+        check_contract(s, contract_of(s.load_function()))
 
 
 # ----------------------------------------------------------------------------- status

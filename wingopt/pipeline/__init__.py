@@ -10,8 +10,9 @@ runner, pyarrow or the settings models.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from wingopt.lazy import lazy_exports
 
 #: public name -> the submodule that defines it
 _EXPORTS = {
@@ -32,15 +33,4 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
                                          StaleError, TamperError, WorkspaceBusy)
     from wingopt.pipeline.runner import RunResult, Runner, StageState
 
-
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:  # also the path by which `from wingopt.pipeline import store` finds a submodule
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value  # later look-ups skip __getattr__
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

@@ -132,8 +132,6 @@ def call_stage(stage: StageDef, inputs: dict, preset: Preset, ctx: Context) -> d
     """Build the typed inputs and parameters, run the stage function, and return its
     outputs by name (checked against the declaration)."""
     fn = stage.load_function()
-    if not typing.get_type_hints(fn):  # TRANSITION: an unconverted stage takes dicts (to be removed)
-        return fn(inputs, {s: preset.section(s) for s in stage.params}, _LegacyContext(ctx, preset, stage))
     contract = contract_of(fn)
     check_contract(stage, contract)
     try:
@@ -152,9 +150,3 @@ def call_stage(stage: StageDef, inputs: dict, preset: Preset, ctx: Context) -> d
                                 f"declared {o.kind}")
     return out
 
-
-class _LegacyContext:  # TRANSITION: to be removed once every stage has its contract
-    def __init__(self, ctx: Context, preset: Preset, stage: StageDef):
-        self.__dict__.update(ctx.__dict__)
-        self.params = {s: preset.section(s) for s in stage.params}
-        self.resources = {s: preset.section(s) for s in stage.resources}

@@ -10,8 +10,9 @@ solver name is actually used.
 
 from __future__ import annotations
 
-import importlib
 from typing import TYPE_CHECKING
+
+from wingopt.lazy import lazy_exports
 
 #: public name -> the submodule that defines it
 _EXPORTS = {
@@ -28,15 +29,4 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from wingopt.solver.table import CaseError, solve, solve_batch, validate_cases
     from wingopt.solver.vlm import Analysis, SolverConfig, analyse
 
-
-def __getattr__(name: str):
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{module}"), name)
-    globals()[name] = value  # later look-ups skip __getattr__
-    return value
-
-
-def __dir__():
-    return sorted(set(globals()) | set(__all__))
+__getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())
