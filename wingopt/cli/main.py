@@ -14,10 +14,14 @@ import typer
 from rich.console import Console
 from rich.markup import escape
 
+from wingopt.cli.render import Boundary, error_line, shown
+
 if TYPE_CHECKING:
     import pyarrow as pa
 
-app = typer.Typer(add_completion=False, no_args_is_help=True,
+#: Help texts are rich markup (units such as ``[m]`` are escaped); Boundary turns OS and
+#: memory failures of any command into one-line errors.
+app = typer.Typer(cls=Boundary, add_completion=False, no_args_is_help=True, rich_markup_mode="rich",
                   help="wingopt: surrogate-driven, conformally certified glider-wing design study.")
 err = Console(stderr=True)
 out = Console()
@@ -40,7 +44,7 @@ def _root(version: bool = typer.Option(False, "--version", callback=_version, is
 
 
 def _fail(message: str, code: int = 2):
-    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
+    error_line(message, err)
     raise typer.Exit(code)
 
 
@@ -77,17 +81,17 @@ def write_table_atomic(table: pa.Table, path: Path) -> None:
 def solve_cmd(
     input: Path = typer.Option(None, "--input", "-i", help="CSV or Parquet with the eight input columns."),
     output: Path = typer.Option(None, "--output", "-o", help="Where to write results (.csv or .parquet)."),
-    c_r: float = typer.Option(None, "--c-r", help="Root chord [m]."),
-    alpha: float = typer.Option(None, "--alpha", help="Angle of attack [deg]."),
-    sweep: float = typer.Option(None, "--sweep", help="Quarter-chord sweep [deg]."),
-    b: float = typer.Option(None, "--b", help="Semi-span along the dihedral line [m]."),
-    twist: float = typer.Option(None, "--twist", help="Washout: tip incidence below the root [deg]."),
-    taper: float = typer.Option(None, "--taper", help="Taper ratio c_t/c_r [-]."),
-    dihedral: float = typer.Option(None, "--dihedral", help="Dihedral [deg]."),
-    V: float = typer.Option(None, "--V", help="Freestream speed [m/s]."),
+    c_r: float = typer.Option(None, "--c-r", help=escape("Root chord [m].")),
+    alpha: float = typer.Option(None, "--alpha", help=escape("Angle of attack [deg].")),
+    sweep: float = typer.Option(None, "--sweep", help=escape("Quarter-chord sweep [deg].")),
+    b: float = typer.Option(None, "--b", help=escape("Semi-span along the dihedral line [m].")),
+    twist: float = typer.Option(None, "--twist", help=escape("Washout: tip incidence below the root [deg].")),
+    taper: float = typer.Option(None, "--taper", help=escape("Taper ratio c_t/c_r [-].")),
+    dihedral: float = typer.Option(None, "--dihedral", help=escape("Dihedral [deg].")),
+    V: float = typer.Option(None, "--V", help=escape("Freestream speed [m/s].")),
     n_chord: int = typer.Option(20, help="Chordwise panels."),
     n_span: int = typer.Option(40, help="Spanwise panels per semi-span."),
-    batch_size: int = typer.Option(8, help="Cases per solver batch (memory ~60 MB per case)."),
+    batch_size: int = typer.Option(8, help="Cases per solver batch (memory ~20 MB per case at 20 x 40)."),
     allow_outside_bounds: bool = typer.Option(False, help="Accept cases outside the design box of paper Table 1."),
 ):
     """Run the vortex-lattice solver on one wing (flags) or a table of wings (--input)."""
@@ -101,6 +105,9 @@ def solve_cmd(
     given = {k: v for k, v in flags.items() if v is not None}
     if input is not None and given:
         _fail("give either --input or the wing flags, not both")
+    for flag, count in (("--n-chord", n_chord), ("--n-span", n_span), ("--batch-size", batch_size)):
+        if count < 1:
+            _fail(f"{flag} must be at least 1 (got {count})")
     if input is None:
         missing = [k for k in INPUT_COLUMNS if k not in given]
         if missing:
@@ -131,7 +138,7 @@ def solve_cmd(
             write_table_atomic(result, output)
         except OSError as exc:
             _fail(f"output {output}: cannot be written ({exc.strerror or exc})")
-        err.print(f"wrote {result.num_rows} case(s) x {result.num_columns} columns to {output}")
+        err.print(f"wrote {result.num_rows} case(s) x {result.num_columns} columns to {shown(output)}", highlight=False)
     if output is None or table.num_rows == 1:
         _print_cases(result)
 

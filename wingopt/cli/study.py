@@ -10,10 +10,10 @@ from typing import TYPE_CHECKING
 
 import typer
 from rich.console import Console
-from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
+from wingopt.cli.render import error_line, shown
 from wingopt.pipeline.errors import PipelineError, StageFailed
 
 if TYPE_CHECKING:
@@ -30,10 +30,10 @@ study_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Study 
 
 
 def _fail(exc: PipelineError):
-    err.print(f"[bold red]error:[/] {escape(str(exc))}", highlight=False, soft_wrap=True)
+    error_line(exc, err)
     if isinstance(exc, StageFailed) and len(exc.report) > 1:
         for line in exc.report[:REPORT_LINES]:
-            err.print(f"  {escape(line)}", highlight=False, soft_wrap=True)
+            err.print(f"  {shown(line)}", highlight=False, soft_wrap=True)
         if len(exc.report) > REPORT_LINES:
             err.print(f"  ... and {len(exc.report) - REPORT_LINES} more")
     raise typer.Exit(exc.exit_code)
@@ -49,7 +49,7 @@ class _Bars:
 
     def __call__(self, task: str, done: int, total: int):
         if task not in self.tasks:
-            self.tasks[task] = self.bar.add_task(task, total=total)
+            self.tasks[task] = self.bar.add_task(shown(task), total=total)
         self.bar.update(self.tasks[task], completed=done, total=total)
 
     def __enter__(self):
@@ -85,9 +85,10 @@ def study_new_cmd(
         _fail(exc)
     lineage = record["lineage"]
     src = f" from {lineage['parent']['workspace']}" if lineage["parent"] else ""
-    out.print(f"new study {lineage['id']} in {workspace}{src} (preset {record['preset']}"
-              + (f", {' '.join(record['overrides'])}" if record["overrides"] else "") + ")", highlight=False)
-    out.print(f"run it with: wingopt run all --workspace {workspace}", highlight=False)
+    out.print(shown(f"new study {lineage['id']} in {workspace}{src} (preset {record['preset']}"
+                    + (f", {' '.join(record['overrides'])}" if record["overrides"] else "") + ")"), highlight=False,
+              soft_wrap=True)
+    out.print(shown(f"run it with: wingopt run all --workspace {workspace}"), highlight=False, soft_wrap=True)
 
 
 def run_cmd(
@@ -108,7 +109,7 @@ def run_cmd(
     try:
         with _Bars() as bars:
             runner = Runner(workspace, preset=preset, overrides=set_ or None, progress=bars,
-                            log=lambda m: err.print(escape(m), highlight=False))
+                            log=lambda m: err.print(shown(m), highlight=False))
             if stage == "all":
                 if input_:
                     raise PipelineError("--input applies to a single stage, not 'all'")
@@ -129,7 +130,7 @@ def run_cmd(
         err.print("[bold red]interrupted:[/] nothing was recorded; finished chunks are kept and a rerun resumes")
         raise typer.Exit(130) from None
     for r in results:
-        out.print(f"[bold]{r.stage}[/]: {escape(r.message)}", highlight=False)
+        out.print(f"[bold]{shown(r.stage)}[/]: {shown(r.message)}", highlight=False)
     if results and not any(r.ran for r in results):
         out.print("everything is up to date")
 
@@ -151,14 +152,16 @@ def status_cmd(workspace: Path = WORKSPACE,
 
 def _print_status(report: StatusReport) -> None:
     colour = {"done": "green", "stale": "yellow", "missing": "dim", "tampered": "bold red"}
-    t = Table(title=f"wingopt study in {report.workspace} (preset {report.preset})")
+    # the heading is a line of its own, not the table's title: a long path is wrapped, never cut
+    out.print(shown(f"wingopt study in {report.workspace} (preset {report.preset})"), highlight=False, soft_wrap=True)
+    t = Table()
     for c in ("stage", "state", "params", "outputs (content hash)", "seals", "note"):
         t.add_column(c)
     for r in report.stages:
         seals = sorted({o.seal for o in r.outputs})
-        outs = "\n".join(f"{o.artifact.split('.', 1)[1]} {o.content_hash[:10]}" for o in r.outputs)
-        t.add_row(r.stage, f"[{colour[r.state]}]{r.state}[/]", (r.params_hash or "")[:10], outs,
-                  ", ".join(seals), escape(r.reason))
+        outs = "\n".join(shown(f"{o.artifact.split('.', 1)[1]} {o.content_hash[:10]}") for o in r.outputs)
+        t.add_row(shown(r.stage), f"[{colour[r.state]}]{r.state}[/]", shown((r.params_hash or "")[:10]), outs,
+                  shown(", ".join(seals)), shown(r.reason))
     out.print(t)
     lines = [f"sealed labels {', '.join(e['unsealed'])} read by {e['stage']} at {e['at']} (with "
              + ", ".join(f"{a} {h[:10]}" for a, h in e["after"].items()) + ")" for e in report.unsealed]
@@ -174,9 +177,9 @@ def _print_status(report: StatusReport) -> None:
         lines.append(f"lineage {lineage.get('id')} (created {lineage.get('created')}"
                      + (f", follows {parent.get('workspace')}" if parent else "") + ")")
     for line in lines:
-        out.print(line, highlight=False, soft_wrap=True)
+        out.print(shown(line), highlight=False, soft_wrap=True)
     if report.ledger_problem:
-        err.print(f"[bold red]warning:[/] {escape(report.ledger_problem)}", highlight=False, soft_wrap=True)
+        err.print(f"[bold red]warning:[/] {shown(report.ledger_problem)}", highlight=False, soft_wrap=True)
 
 
 @lock_app.command("check")
@@ -194,10 +197,10 @@ def lock_check_cmd(workspace: Path = WORKSPACE,
         _fail(exc)
     if problems:
         for p in problems:
-            err.print(f"[bold red]lock check failed:[/] {escape(p)}", highlight=False, soft_wrap=True)
+            err.print(f"[bold red]lock check failed:[/] {shown(p)}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
-    out.print(f"lock check passed: all {n} recorded artifact(s) match their hashes"
-              + (f" and the content hashes of {against}" if against else ""))
+    out.print(shown(f"lock check passed: all {n} recorded artifact(s) match their hashes"
+                    + (f" and the content hashes of {against}" if against else "")), highlight=False)
 
 
 def report_cmd(workspace: Path = WORKSPACE):
@@ -210,11 +213,11 @@ def report_cmd(workspace: Path = WORKSPACE):
         _fail(exc)
     missing = rep.study.missing
     if missing:
-        err.print(f"[yellow]incomplete study:[/] stage(s) {', '.join(missing)} have not run; "
+        err.print(f"[yellow]incomplete study:[/] stage(s) {shown(', '.join(missing))} have not run; "
                   f"{len(rep.unavailable)} table(s)/figure(s) are listed as missing", highlight=False, soft_wrap=True)
     broken = [k for k, why in rep.unavailable.items() if not why.startswith("needs stage")]
     if broken:
-        err.print(f"[yellow]warning:[/] {len(broken)} item(s) could not be built, e.g. {broken[0]}: "
-                  f"{escape(rep.unavailable[broken[0]])}", highlight=False, soft_wrap=True)
-    out.print(f"report: {page} ({len(rep.tables)} tables, {rep.figure_count} figures) and {summary}",
+        err.print(f"[yellow]warning:[/] {len(broken)} item(s) could not be built, e.g. {shown(broken[0])}: "
+                  f"{shown(rep.unavailable[broken[0]])}", highlight=False, soft_wrap=True)
+    out.print(shown(f"report: {page} ({len(rep.tables)} tables, {rep.figure_count} figures) and {summary}"),
               highlight=False, soft_wrap=True)

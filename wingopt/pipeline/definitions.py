@@ -17,15 +17,16 @@ import importlib
 from importlib import resources
 import json
 import os
+import re
 import tomllib
 from collections.abc import Iterable
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from wingopt.conventions import N_OOD_CATEGORIES, PAPER_CASES, PAPER_PARTITIONS
-from wingopt.pipeline.errors import ConfigError, first_error
+from wingopt.pipeline.errors import ConfigError, first_error, printable
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline import policy
 from wingopt.pipeline.seals import OPEN
@@ -187,12 +188,31 @@ class GenerateSettings(_Strict):
     sampler: Literal["sobol", "lhs"] = "sobol"
 
 
+#: ``[scheme://]host:port`` of a Dask scheduler: a host name, an IPv4 address or an IPv6
+#: address in brackets, and a port (what ``distributed`` can connect to).
+_DASK_ADDRESS = re.compile(r"^(?:(?:tcp|tls|ucx|ws|wss)://)?(?:[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?"
+                           r"|\[[0-9A-Fa-f:.]+\]):(\d{1,5})$")
+
+
 class ExecutionSettings(_Strict):
     executor: Literal["local", "inline", "dask"] = "local"
     workers: int = Field(2, ge=1, le=256)
     batch_size: int = Field(16, ge=1, le=4096)
     chunk_size: int = Field(250, ge=1, le=100_000)
+    #: empty: a local Dask cluster; else ``[tcp://]host:port`` of an existing scheduler
     dask_scheduler: str = ""
+
+    @field_validator("dask_scheduler")
+    @classmethod
+    def _scheduler_address(cls, value: str) -> str:
+        """A malformed address is refused when the settings are read, not when a stage runs."""
+        if value == "":
+            return value
+        m = _DASK_ADDRESS.match(value)
+        if m is None or not 0 < int(m.group(1)) < 65536:
+            raise ValueError(f"not a Dask scheduler address: {printable(value)!r} (expected [tcp://]host:port, "
+                             "e.g. tcp://10.0.0.5:8786, or empty for a local cluster)")
+        return value
 
 
 class IngestSettings(_Strict):

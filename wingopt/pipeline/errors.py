@@ -53,3 +53,32 @@ def first_error(exc) -> str:
     e = exc.errors()[0]
     where = ".".join(str(p) for p in e["loc"])
     return f"'{where}': {e['msg']}" if where else e["msg"]
+
+
+#: Unicode categories shown escaped: controls (C0, C1, DEL), format characters (bidi
+#: overrides, zero-width joiners), surrogates, private-use and unassigned code points,
+#: line and paragraph separators.
+_HIDDEN_CATEGORIES = frozenset({"Cc", "Cf", "Cs", "Co", "Cn", "Zl", "Zp"})
+_NAMED_ESCAPES = {"\n": "\\n", "\r": "\\r", "\t": "\\t"}
+
+
+def printable(text: object) -> str:
+    """``text`` with every character that could move the cursor, recolour the terminal or
+    hide text shown as an escape (``\\x1b``, ``\\n``, ``\\u202e``), everything else as
+    is. Any text from a user's file or argument that appears in a message goes through it,
+    so a message is one line and shows what the file holds."""
+    import unicodedata
+
+    text = str(text)
+    if text.isprintable():
+        return text
+    out = []
+    for ch in text:
+        if ch in _NAMED_ESCAPES:
+            out.append(_NAMED_ESCAPES[ch])
+        elif unicodedata.category(ch) in _HIDDEN_CATEGORIES:
+            code = ord(ch)
+            out.append(f"\\x{code:02x}" if code < 0x100 else f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
+        else:
+            out.append(ch)
+    return "".join(out)

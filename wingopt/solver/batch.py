@@ -53,22 +53,40 @@ def chunk_tasks(ids: np.ndarray, x: np.ndarray, size: int, solver, batch_size: i
             for i, s in enumerate(range(0, len(x), size))]
 
 
+def check_memory(solver, execution) -> None:
+    """Refuse, before any work, solver settings whose batches (one per worker) would not
+    fit in this machine's memory (``solver``: a ``SolverSettings``, ``execution``: an
+    ``ExecutionSettings``); a one-line ``PipelineError`` that says how much is needed."""
+    from wingopt.pipeline.errors import ConfigError
+    from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft
+    from wingopt.solver.memory import MemoryLimitError, check_fits
+
+    try:
+        check_fits(execution.batch_size, LatticeSettings(n_chord=solver.n_chord, n_span=solver.n_span),
+                   ReferenceAircraft(), copies=1 if execution.executor == "inline" else execution.workers,
+                   what=f"execution.batch_size = {execution.batch_size} with the solver lattice")
+    except MemoryLimitError as exc:
+        raise ConfigError(f"{exc} (execution.batch_size, execution.workers, solver.n_chord, solver.n_span)") from None
+
+
 def solve_inputs(x: np.ndarray, n_chord: int, n_span: int, batch_size: int, backend: str = "numpy",
-                 device: str = "cpu") -> dict[str, np.ndarray]:
+                 device: str = "cpu", ids: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Every solver output ``[n]`` (name -> column, units of ``OUTPUT_UNITS``) of the cases
-    ``x[n, 8]`` (``INPUT_COLUMNS`` order), which must lie in the design box."""
+    ``x[n, 8]`` (``INPUT_COLUMNS`` order), which must lie in the design box; ``ids[n]``
+    name the cases in a refusal (a non-finite output)."""
     from threadpoolctl import threadpool_limits
 
     from wingopt.solver.geometry import LatticeSettings
     from wingopt.solver.table import solve_batch, validate_cases
     from wingopt.solver.vlm import SolverConfig
 
-    wing = validate_cases({c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}, check_bounds=True)
+    wing = validate_cases({**({"id": ids} if ids is not None else {}),
+                           **{c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}}, check_bounds=True)
     config = SolverConfig(lattice=LatticeSettings(n_chord=n_chord, n_span=n_span), backend=backend, device=device)
     # Multi-threaded BLAS changes the last bits of the LU solves with the thread count;
     # one thread makes the tables identical whatever the executor or workers.
     with threadpool_limits(limits=1, user_api="blas"), _torch_threads(1 if backend == "torch" else None):
-        return solve_batch(wing, config, batch_size=batch_size)
+        return solve_batch(wing, config, batch_size=batch_size, ids=ids)
 
 
 @contextmanager
@@ -90,7 +108,15 @@ def _torch_threads(n: int | None):
 def solve_chunk(task: ChunkTask) -> tuple[int, pa.Table]:
     """Solve one chunk; returns the solving process's id and a table of ``case_id`` and
     the task's solver output columns."""
-    out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size, task.backend, task.device)
+    from wingopt.pipeline.errors import PipelineError
+    from wingopt.solver.geometry import GeometryError
+    from wingopt.solver.table import CaseError
+
+    try:
+        out = solve_inputs(task.x, task.n_chord, task.n_span, task.batch_size, task.backend, task.device,
+                           ids=task.case_id)
+    except (CaseError, GeometryError) as exc:  # a refusal, never a non-finite table, reaches the stage
+        raise PipelineError(f"solver, chunk {task.index}: {exc}") from None
     cols = {ID_COLUMN: task.case_id}
     cols.update({k: out[k] for k in task.columns})
     return os.getpid(), pa.table(cols)
@@ -105,6 +131,7 @@ def solve_on_executor(executor, x: np.ndarray, solver, execution,
     ``workers`` and ``batch_size`` (an ``ExecutionSettings``); each case's result does not
     depend on either.
     """
+    check_memory(solver, execution)
     n = len(x)
     size = -(-n // max(1, execution.workers))
     tasks = chunk_tasks(np.arange(n), x, size, solver, execution.batch_size, columns)

@@ -13,6 +13,43 @@ class GeometryError(ValueError):
     """A wing or setting that the solver cannot represent (names the field and case)."""
 
 
+#: The wings and speeds the solver can represent, whatever the design box (docs/solver.md,
+#: "Representable cases"): lengths [m], taper [-] and speed [m/s] within these ranges keep
+#: every intermediate far inside float64 and the lattice non-degenerate. Generous by
+#: orders of magnitude against paper Table 1; ``wingopt solve --allow-outside-bounds``
+#: may go anywhere inside them.
+LIMITS: dict[str, tuple[float, float]] = {"c_r": (1e-2, 1e2), "b": (1e-2, 1e3), "taper": (1e-2, 10.0),
+                                          "V": (1e-3, 1e3)}
+#: Aspect ratio ``(2b)^2 / S`` [-] of a representable wing.
+ASPECT_RATIO_LIMITS = (0.1, 1000.0)
+#: Largest warp ``|twist| c_r / b`` [-]: how far the root's trailing edge is lifted per unit
+#: span by the twist; beyond ~1 the twisted strips fold onto each other and the panels degenerate.
+MAX_WARP = 1.0
+#: Angles [deg] stay below this magnitude (the small-angle lattice of docs/solver.md).
+MAX_ABS_DEG = 60.0
+
+
+def limit_rules(column: str, v: np.ndarray) -> list[tuple[np.ndarray, str]]:
+    """``(bad[B], why)`` of the rules of one column of :data:`LIMITS` (none for another column)."""
+    if column not in LIMITS:
+        return []
+    lo, hi = LIMITS[column]
+    return [(v <= 0, "must be positive"),
+            ((v < lo) | (v > hi), f"outside what the solver can represent [{lo:g}, {hi:g}]")]
+
+
+def shape_rules(c_r: np.ndarray, b: np.ndarray, taper: np.ndarray,
+                twist: np.ndarray) -> list[tuple[str, np.ndarray, str]]:
+    """``(column, bad[B], why)`` of the rules on the wing's shape (aspect ratio, warp;
+    ``twist`` in radians), for lengths that pass :func:`limit_rules`."""
+    aspect = 4.0 * b / (c_r * (1.0 + taper))
+    lo, hi = ASPECT_RATIO_LIMITS
+    return [("b", (aspect < lo) | (aspect > hi),
+             f"aspect ratio 4b/(c_r (1 + taper)) outside what the solver can represent [{lo:g}, {hi:g}]"),
+            ("twist", np.abs(twist) * c_r / b > MAX_WARP,
+             f"warp |twist| c_r / b above {MAX_WARP:g} (the twisted panels degenerate)")]
+
+
 def _as_batch(name: str, value, n: int | None = None) -> np.ndarray:
     arr = np.atleast_1d(np.asarray(value, dtype=float))
     if arr.ndim != 1:
@@ -58,15 +95,15 @@ class WingBatch:
             object.__setattr__(self, k, _as_batch(k, getattr(self, k), n))
             if getattr(self, k).size != n:
                 raise GeometryError(f"{k}: {getattr(self, k).size} values for a batch of {n}")
-        for k in ("c_r", "b", "taper", "V"):
-            bad = getattr(self, k) <= 0
-            if bad.any():
-                raise GeometryError(f"{k}: must be positive, case {int(np.argmax(bad))} has "
-                                    f"{getattr(self, k)[bad][0]:g}")
         for k in ("sweep", "dihedral", "alpha", "twist"):
-            bad = np.abs(getattr(self, k)) >= np.deg2rad(60.0)
+            bad = np.abs(getattr(self, k)) >= np.deg2rad(MAX_ABS_DEG)
             if bad.any():
-                raise GeometryError(f"{k}: |angle| must be below 60 deg, case {int(np.argmax(bad))}")
+                raise GeometryError(f"{k}: |angle| must be below {MAX_ABS_DEG:g} deg, case {int(np.argmax(bad))}")
+        rules = [(k, bad, why) for k in LIMITS for bad, why in limit_rules(k, getattr(self, k))]
+        for k, bad, why in rules + shape_rules(self.c_r, self.b, self.taper, self.twist):
+            if bad.any():
+                i = int(np.argmax(bad))
+                raise GeometryError(f"{k}: {why}, case {i} has {getattr(self, k)[i]:g}")
 
     @staticmethod
     def _fields() -> tuple[str, ...]:

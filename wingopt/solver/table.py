@@ -8,7 +8,9 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import BOUNDS, INPUT_COLUMNS, OUTPUT_COLUMNS
-from wingopt.solver.geometry import WingBatch
+from wingopt.pipeline.errors import printable
+from wingopt.solver.geometry import MAX_ABS_DEG, WingBatch, limit_rules, shape_rules
+from wingopt.solver.memory import MemoryLimitError, check_fits
 from wingopt.solver.vlm import SolverConfig, analyse
 
 
@@ -16,9 +18,6 @@ class CaseError(ValueError):
     """Invalid solver input; the message names the row and column."""
 
 
-#: Physical limits that hold even when the design box is not enforced.
-_POSITIVE = ("c_r", "b", "taper", "V")
-_MAX_ABS_DEG = 60.0
 _ANGLES = ("alpha", "sweep", "twist", "dihedral")
 
 
@@ -35,7 +34,7 @@ def _columns_of(cases) -> dict[str, np.ndarray]:
         cols = {str(k): np.atleast_1d(np.asarray(v)) for k, v in cases.items()}
         for k, v in cols.items():
             if v.ndim != 1:
-                raise CaseError(f"column '{k}': expected one value per row, got an array of shape {v.shape}")
+                raise CaseError(f"column '{printable(k)}': expected one value per row, got an array of shape {v.shape}")
         return cols
     raise CaseError("cases must be a pyarrow Table, a pandas DataFrame or a mapping of columns, "
                     f"not {type(cases).__name__}")
@@ -44,7 +43,7 @@ def _columns_of(cases) -> dict[str, np.ndarray]:
 def _no_duplicates(names: list[str]) -> None:
     dup = sorted({n for n in names if names.count(n) > 1})
     if dup:
-        raise CaseError(f"duplicate column name(s): {', '.join(dup)}")
+        raise CaseError(f"duplicate column name(s): {printable(', '.join(dup))}")
 
 
 def _as_real(raw: np.ndarray, column: str, ids) -> np.ndarray:
@@ -62,7 +61,7 @@ def _as_real(raw: np.ndarray, column: str, ids) -> np.ndarray:
 
 
 def _row_label(i: int, ids) -> str:
-    return f"row {i}" + (f" (id {ids[i]})" if ids is not None else "")
+    return f"row {i}" + (f" (id {printable(ids[i])})" if ids is not None else "")
 
 
 def validate_cases(cases, check_bounds: bool = True) -> WingBatch:
@@ -89,34 +88,64 @@ def validate_cases(cases, check_bounds: bool = True) -> WingBatch:
             raise CaseError(f"column '{c}': {len(raw)} values, expected {n}")
         v = _as_real(np.asarray(raw), c, ids)
         checks = [(~np.isfinite(v), "not finite")]
-        if c in _POSITIVE:
-            checks.append((v <= 0, "must be positive"))
         if c in _ANGLES:
-            checks.append((np.abs(v) >= _MAX_ABS_DEG, f"|angle| must be below {_MAX_ABS_DEG:g} deg"))
+            checks.append((np.abs(v) >= MAX_ABS_DEG, f"|angle| must be below {MAX_ABS_DEG:g} deg"))
+        # what the solver can represent holds with or without the design box
+        box = limit_rules(c, v)
+        checks += box[:1]
         if check_bounds:
             lo, hi = BOUNDS[c]
             checks.append(((v < lo) | (v > hi), f"outside the design box [{lo:g}, {hi:g}]"))
-        for mask, why in checks:  # NaN compares False, so only the first check sees it
-            if mask.any():
-                i = int(np.argmax(mask))
-                raise CaseError(f"{_row_label(i, ids)}, column '{c}': {why} (got {v[i]:g})")
+        _refuse_first(checks + box[1:], c, v, ids)
         values[c] = v
+    for c, mask, why in shape_rules(values["c_r"], values["b"], values["taper"], np.deg2rad(values["twist"])):
+        _refuse_first([(mask, why)], c, values[c], ids)
     return WingBatch.from_degrees(**values)
 
 
+def _refuse_first(checks, column: str, v: np.ndarray, ids) -> None:
+    """A :class:`CaseError` naming the first row of the first failed ``(mask, why)`` check."""
+    for mask, why in checks:  # NaN compares False, so only the first check sees it
+        if mask.any():
+            i = int(np.argmax(mask))
+            raise CaseError(f"{_row_label(i, ids)}, column '{column}': {why} (got {v[i]:g})")
+
+
 def solve_batch(wing: WingBatch, config: SolverConfig = SolverConfig(), batch_size: int = 8,
-                progress: Callable[[int, int], None] | None = None) -> dict[str, np.ndarray]:
-    """All output columns for a validated batch, solved ``batch_size`` cases at a time."""
+                progress: Callable[[int, int], None] | None = None, ids=None) -> dict[str, np.ndarray]:
+    """All output columns for a validated batch, solved ``batch_size`` cases at a time.
+
+    Refuses (:class:`CaseError`, one line) a batch whose influence matrices would not fit
+    in memory, before anything is allocated, and any case with a non-finite output (naming
+    the row, ``ids[row]`` where given, and the column): no NaN or inf ever leaves the solver.
+    """
     if batch_size < 1:
-        raise CaseError("batch_size must be at least 1")
+        raise CaseError(f"batch_size must be at least 1 (got {batch_size})")
     n = len(wing)
+    try:
+        check_fits(min(n, batch_size), config.lattice, config.aircraft)
+    except MemoryLimitError as exc:
+        raise CaseError(str(exc)) from None
     parts = []
     for start in range(0, n, batch_size):
         idx = np.arange(start, min(n, start + batch_size))
-        parts.append(analyse(wing.take(idx), config).outputs())
+        with np.errstate(all="ignore"):  # an overflow is refused below, by its case and column
+            part = analyse(wing.take(idx), config).outputs()
+        _check_finite(part, start, ids)
+        parts.append(part)
         if progress is not None:
             progress(int(idx[-1]) + 1, n)
     return {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+
+
+def _check_finite(outputs: dict[str, np.ndarray], start: int, ids) -> None:
+    """A :class:`CaseError` naming the first case (row ``start + i``) and column of ``outputs`` that is not finite."""
+    for name, v in outputs.items():
+        bad = ~np.isfinite(v)
+        if bad.any():
+            i = start + int(np.argmax(bad))
+            raise CaseError(f"{_row_label(i, ids)}: the solver's output '{name}' is not finite ({v[i - start]:g}); "
+                            "the case lies outside what the solver can represent")
 
 
 def solve(cases, *, config: SolverConfig = SolverConfig(), batch_size: int = 8, check_bounds: bool = True,
@@ -140,7 +169,7 @@ def solve(cases, *, config: SolverConfig = SolverConfig(), batch_size: int = 8, 
     """
     cols = _columns_of(cases)
     wing = validate_cases(cases, check_bounds=check_bounds)
-    out = solve_batch(wing, config, batch_size, progress)
+    out = solve_batch(wing, config, batch_size, progress, ids=cols.get("id", cols.get("case_id")))
     merged = dict(cols)
     merged.update({k: out[k] for k in OUTPUT_COLUMNS if k in out})
     if isinstance(cases, pa.Table):

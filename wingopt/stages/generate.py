@@ -21,7 +21,7 @@ from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageP
 from wingopt.pipeline.definitions import GenerateSettings, SolverSettings, StudySettings
 from wingopt.pipeline.errors import ConfigError
 from wingopt.sampling import design_box_sample
-from wingopt.solver.batch import ChunkTask, chunk_tasks, solve_chunk
+from wingopt.solver.batch import ChunkTask, check_memory, chunk_tasks, solve_chunk
 from wingopt.solver.devices import resolve_device
 
 AERO_COLUMNS = AERO_TARGETS + DIMENSIONAL_COLUMNS
@@ -95,6 +95,7 @@ def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -
 def run(inputs: GenerateInputs, params: GenerateParams, ctx: Context) -> GenerateOutputs:
     study, solver = params.study, params.solver
     check_backend("generate", solver)
+    check_memory(solver, ctx.execution)
     n, chunk = study.n_cases, ctx.execution.chunk_size
     x = sample_box(n, study.seed, params.generate.sampler)
     ids = np.arange(n, dtype=np.int64)

@@ -72,10 +72,32 @@ def _load(inputs: SearchInputs, s: SearchSettings):
     return ci, bundle, y_train, support
 
 
+#: float64 values held per operating point and ensemble member at the peak of the search
+#: (the members' predictions of 16 targets, and their concatenation), and per point besides
+#: (features, means, spreads, bounds and screens of 16 targets)
+_VALUES_PER_MEMBER, _VALUES_PER_POINT = 2 * 16, 20 * 16
+
+
+def check_memory(s: SearchSettings, members: int) -> None:
+    """Refuse, before any work, a search whose operating points (``2**log2_geometries`` x
+    speeds) would not fit in this machine's memory; one line that says how much it needs."""
+    from wingopt.solver.memory import available_bytes, size
+
+    points = 2**s.log2_geometries * len(s.speeds)
+    need = 8 * points * (members * _VALUES_PER_MEMBER + _VALUES_PER_POINT)
+    have = available_bytes()
+    if have is not None and need > 0.8 * have:
+        raise PipelineError(f"search: {points:,} operating points (2**search.log2_geometries = "
+                            f"2**{s.log2_geometries} geometries x {len(s.speeds)} speeds) with {members} ensemble "
+                            f"members need about {size(need)}, more than the {size(have)} of memory available: "
+                            "lower search.log2_geometries")
+
+
 def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutputs:
     s = params.search
     mission = Mission.from_settings(s)
     ci, bundle, y_train, support = _load(inputs, s)
+    check_memory(s, bundle.ensemble.members)
     scales = training_scales(y_train, load_percentiles(s))
     try:
         base = base_limits(s, ci, scales)
