@@ -35,6 +35,11 @@ def make_numbers(inputs: NoInputs, params: NumbersParams, ctx: Context) -> Numbe
     return NumbersOutputs(numbers=table, metrics={"rows": n, "timing": {"note": "volatile"}})
 
 
+def interrupted(inputs: NoInputs, params: NumbersParams, ctx: Context) -> NumbersOutputs:
+    """Stands for a run killed in the middle of a stage (Ctrl-C; SIGKILL leaves the same state)."""
+    raise KeyboardInterrupt
+
+
 class PartitionInputs(StageInputs):
     numbers: pa.Table
 

@@ -179,7 +179,8 @@ def test_changed_parameter_makes_stage_and_descendants_stale(tmp_path):
     st = runner(tmp_path, overrides=["study.seed=4"]).states()
     assert [st[n].state for n in ("alpha", "beta", "gamma")] == ["stale"] * 3
     r = runner(tmp_path, overrides=["study.seed=3", "split.strata_bins=3"])
-    with pytest.raises(StaleError, match="input beta.train_labels is stale .*run `wingopt run beta` first"):
+    with pytest.raises(StaleError, match=f"input beta.train_labels is stale .*run `wingopt run beta -w {tmp_path}` "
+                                         "first"):
         r.run("gamma", deps=False)
     # run gamma brings beta up to date first; beta's rerun rewrites train_labels with the
     # same bytes, so gamma is up to date again
@@ -572,19 +573,22 @@ def test_a_crash_while_writing_outputs_leaves_the_stage_missing_and_a_rerun_reco
     real = store.write_table
     calls = []
 
-    def crash_on_second(table, path, seal):
+    def crash_on_second(table, path, seal, **kw):
         calls.append(path)
         if len(calls) == 2:
             raise KeyboardInterrupt  # as Ctrl-C between two outputs
-        return real(table, path, seal)
+        return real(table, path, seal, **kw)
 
     monkeypatch.setattr(store, "write_table", crash_on_second)
     with pytest.raises(KeyboardInterrupt):
         runner(tmp_path).run("beta", force=True)
     monkeypatch.setattr(store, "write_table", real)
-    st = runner(tmp_path).states()
-    assert st["beta"].state == "missing" and st["gamma"].state == "stale"
-    assert [x.ran for x in runner(tmp_path).run_all()] == [False, True, False]
+    st = runner(tmp_path).states()  # no entry, but its files (one new, the others old) are there
+    assert st["beta"].state == "unrecorded" and st["gamma"].state == "stale"
+    assert "4 artifact file(s) on disk but no lock entry (a run killed while writing" in st["beta"].reason
+    logs = []
+    assert [x.ran for x in runner(tmp_path, log=logs.append).run_all()] == [False, True, False]
+    assert logs == ["beta: replacing 4 artifact file(s) that no lock entry records"]
     assert {x.state for x in runner(tmp_path).states().values()} == {"done"}
 
 
@@ -601,7 +605,8 @@ def test_bad_study_record_or_workspace_path_is_refused(tmp_path):
 # ------------------------------------------------ run <stage> brings its upstream up to date
 
 def test_run_on_an_empty_workspace_runs_the_upstream_first(tmp_path):
-    with pytest.raises(StaleError, match=r"input beta.train_labels does not exist yet: run `wingopt run beta` first"):
+    with pytest.raises(StaleError, match=f"input beta.train_labels does not exist yet: run `wingopt run beta -w "
+                                         f"{tmp_path / 'a'}` first"):
         runner(tmp_path / "a").run("gamma", deps=False)
     assert not (tmp_path / "a" / "wingopt.lock").exists() and not (tmp_path / "a" / "study.json").exists()
     results = runner(tmp_path / "a").make("gamma")
@@ -662,8 +667,8 @@ def test_run_cli_brings_the_upstream_up_to_date_with_run_all_progress(tmp_path, 
 
     args = ("--workspace", ws, "--preset", "smoke", "--set", "study.seed=3")
     res = invoke("run", "gamma", *args, "--no-deps")
-    assert res.exit_code == 2 and "input beta.train_labels does not exist yet: run `wingopt run beta` first" in \
-        " ".join(res.output.split()), res.output
+    assert res.exit_code == 2 and f"input beta.train_labels does not exist yet: run `wingopt run beta -w {ws}` " \
+        "first" in " ".join(res.output.split()), res.output
     res = invoke("run", "all", *args, "--until", "beta")
     assert res.exit_code == 0, res.output
     assert [ln.split(":")[0] for ln in lines(res)] == ["alpha", "beta"]

@@ -68,9 +68,9 @@ def write_table_atomic(table: pa.Table, path: Path) -> None:
     from wingopt.pipeline.store import atomic_write
 
     if path.suffix.lower() == ".csv":
-        atomic_write(path, lambda tmp: pacsv.write_csv(table, tmp))
+        atomic_write(path, lambda tmp: pacsv.write_csv(table, tmp), workspace=None)
     else:
-        atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"))
+        atomic_write(path, lambda tmp: pq.write_table(table, tmp, compression="zstd"), workspace=None)
 
 
 @app.command("solve")

@@ -14,7 +14,7 @@ from rich.markup import escape
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn, TimeRemainingColumn
 from rich.table import Table
 
-from wingopt.pipeline.errors import PipelineError, StageFailed
+from wingopt.pipeline.errors import PipelineError, StageFailed, command, new_study_command
 
 if TYPE_CHECKING:
     from wingopt.pipeline.status import StatusReport
@@ -87,7 +87,7 @@ def study_new_cmd(
     src = f" from {lineage['parent']['workspace']}" if lineage["parent"] else ""
     out.print(f"new study {lineage['id']} in {workspace}{src} (preset {record['preset']}"
               + (f", {' '.join(record['overrides'])}" if record["overrides"] else "") + ")", highlight=False)
-    out.print(f"run it with: wingopt run all --workspace {workspace}", highlight=False)
+    out.print(f"run it with: {escape(command('run all', workspace))}", highlight=False)
 
 
 def run_cmd(
@@ -115,7 +115,8 @@ def run_cmd(
                 results = runner.run_all(until=until)
             else:
                 if until:
-                    raise PipelineError(f"--until applies to 'all' (`wingopt run all --until {until}`)")
+                    hint = command(f"run all --until {until}", workspace)
+                    raise PipelineError(f"--until applies to 'all' (`{hint}`)")
                 handed = {}
                 for item in input_ or []:
                     if "=" not in item:
@@ -150,7 +151,7 @@ def status_cmd(workspace: Path = WORKSPACE,
 
 
 def _print_status(report: StatusReport) -> None:
-    colour = {"done": "green", "stale": "yellow", "missing": "dim", "tampered": "bold red"}
+    colour = {"done": "green", "stale": "yellow", "missing": "dim", "unrecorded": "yellow", "tampered": "bold red"}
     t = Table(title=f"wingopt study in {report.workspace} (preset {report.preset})")
     for c in ("stage", "state", "params", "outputs (content hash)", "seals", "note"):
         t.add_column(c)
@@ -167,7 +168,8 @@ def _print_status(report: StatusReport) -> None:
     lines += [f"stages upstream of {v} are frozen in this study (it has frozen the designs)"
               for v in report.sealed_by["frozen"]]
     lines += [f"{v} and every stage upstream of it are frozen in this study (it has written external results); "
-              "a new study starts with `wingopt study new`" for v in report.sealed_by["external_results"]]
+              f"a new study starts with `{escape(new_study_command(report.workspace))}`"
+              for v in report.sealed_by["external_results"]]
     lineage = report.lineage
     if lineage:
         parent = lineage.get("parent")
@@ -175,6 +177,8 @@ def _print_status(report: StatusReport) -> None:
                      + (f", follows {parent.get('workspace')}" if parent else "") + ")")
     for line in lines:
         out.print(line, highlight=False, soft_wrap=True)
+    if report.lock_problem:
+        err.print(f"[bold red]warning:[/] {escape(report.lock_problem)}", highlight=False, soft_wrap=True)
     if report.ledger_problem:
         err.print(f"[bold red]warning:[/] {escape(report.ledger_problem)}", highlight=False, soft_wrap=True)
 

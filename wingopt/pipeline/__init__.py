@@ -20,6 +20,7 @@ _EXPORTS = {
     "load_preset": "definitions", "partition_sizes": "definitions",
     "ConfigError": "errors", "LockfileError": "errors", "PipelineError": "errors", "SealError": "errors",
     "StageFailed": "errors", "StaleError": "errors", "TamperError": "errors", "WorkspaceBusy": "errors",
+    "WorkspacePathError": "errors",
     "Context": "contract",
     "RunResult": "runner", "Runner": "runner", "StageState": "runner",
 }
@@ -30,7 +31,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time the names load lazi
     from wingopt.pipeline.contract import Context
     from wingopt.pipeline.definitions import Definitions, Preset, load_definitions, load_preset, partition_sizes
     from wingopt.pipeline.errors import (ConfigError, LockfileError, PipelineError, SealError, StageFailed,
-                                         StaleError, TamperError, WorkspaceBusy)
+                                         StaleError, TamperError, WorkspaceBusy, WorkspacePathError)
     from wingopt.pipeline.runner import RunResult, Runner, StageState
 
 __getattr__, __dir__ = lazy_exports(__name__, _EXPORTS, globals())

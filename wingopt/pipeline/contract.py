@@ -61,10 +61,14 @@ class StageOutputs(BaseModel):
 
 
 class ChunkCache:
-    """Resumable scratch space of one stage run: finished chunks survive an interruption."""
+    """Resumable scratch space of one stage run: finished chunks survive an interruption.
 
-    def __init__(self, folder: Path):
-        self.folder = folder
+    ``workspace``: the workspace the folder lies in; its writes are path-checked
+    (``store.safe_path``), and so is the folder when the cache is made."""
+
+    def __init__(self, folder: Path, workspace: Path | None = None):
+        self.workspace = workspace
+        self.folder = folder if workspace is None else store.safe_path(workspace, folder)
 
     def get(self, key: str) -> pa.Table | None:
         path = self.folder / f"{key}.parquet"
@@ -76,7 +80,10 @@ class ChunkCache:
             return None  # unreadable scratch is recomputed, never trusted
 
     def put(self, key: str, table: pa.Table) -> None:
-        store.atomic_write(self.folder / f"{key}.parquet", lambda tmp: pq.write_table(table, tmp, **store.PARQUET_OPTIONS))
+        def write(tmp: Path):
+            pq.write_table(table, tmp, **store.PARQUET_OPTIONS)
+
+        store.atomic_write(self.folder / f"{key}.parquet", write, workspace=self.workspace or self.folder)
 
 
 @dataclass

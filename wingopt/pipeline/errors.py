@@ -2,6 +2,11 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+#: The workspace the CLI uses when ``--workspace``/``-w`` is not given.
+DEFAULT_WORKSPACE = "workspace"
+
 
 class PipelineError(Exception):
     """A refusal or failure the CLI reports as a one-line error (exit code 2)."""
@@ -40,6 +45,10 @@ class WorkspaceBusy(PipelineError):
     """Another wingopt process holds the workspace."""
 
 
+class WorkspacePathError(PipelineError):
+    """A write or removal would follow a symbolic link inside the workspace, or leave it."""
+
+
 class StageFailed(PipelineError):
     """A stage function refused its inputs; ``report`` lists every reason (one per line)."""
 
@@ -53,3 +62,22 @@ def first_error(exc) -> str:
     e = exc.errors()[0]
     where = ".".join(str(p) for p in e["loc"])
     return f"'{where}': {e['msg']}" if where else e["msg"]
+
+
+def command(args: str, workspace: Path | str | None = None) -> str:
+    """A wingopt command line for a hint, as the user can type it: ``wingopt <args>``, with
+    ``-w <workspace>`` when the workspace is not the default one (quoted for the shell)."""
+    import shlex
+
+    line = f"wingopt {args}"
+    if workspace is not None and Path(workspace).absolute() != Path(DEFAULT_WORKSPACE).absolute():
+        line += f" -w {shlex.quote(str(workspace))}"
+    return line
+
+
+def new_study_command(parent: Path | str) -> str:
+    """The command that starts a new study after the one in ``parent`` (a fresh folder,
+    the parent's settings, a new seed: ``new-study-needs-new-seed``)."""
+    import shlex
+
+    return f"wingopt study new NEW_FOLDER --from {shlex.quote(str(parent))} --set study.seed=<new>"

@@ -20,7 +20,7 @@ from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import policy
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, StageDef
-from wingopt.pipeline.errors import ConfigError, StaleError, TamperError
+from wingopt.pipeline.errors import ConfigError, StaleError, TamperError, command
 from wingopt.pipeline.seals import Seal
 from wingopt.pipeline.sources import read_source
 
@@ -76,12 +76,15 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
 def _read_recorded(src: Sources, a: str, kind: str, records, states):
     producer = a.split(".", 1)[0]
     st = states[producer]
+    first = f"run `{command('run ' + producer, src.workspace)}` first"
     if st.state == "missing":
-        raise StaleError(f"input {a} does not exist yet: run `wingopt run {producer}` first")
+        raise StaleError(f"input {a} does not exist yet: {first}")
+    if st.state == "unrecorded":
+        raise StaleError(f"input {a} is not recorded in the lock ({st.reason}): {first}")
     if st.state == "tampered":
         raise TamperError(f"input {a} cannot be used: stage '{producer}' {st.reason}")
     if st.state == "stale":
-        raise StaleError(f"input {a} is stale ({st.reason}): run `wingopt run {producer}` first")
+        raise StaleError(f"input {a} is stale ({st.reason}): {first}")
     _, rec = records[a]
     path = src.workspace / rec.path
     obj, embedded, content = store.read_artifact(path, kind)

@@ -54,4 +54,4 @@ def append(workspace: Path, entry: Entry) -> None:
     """Add ``entry`` (atomic rewrite; the caller holds the workspace lock)."""
     ledger = load(workspace)
     doc = Ledger(unsealed=[*ledger.unsealed, entry]).model_dump(mode="json")
-    write_text_atomic(Path(workspace) / FILENAME, canonical_json(doc) + "\n")
+    write_text_atomic(Path(workspace) / FILENAME, canonical_json(doc) + "\n", workspace=workspace)

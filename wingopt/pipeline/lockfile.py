@@ -138,5 +138,5 @@ def save(workspace: Path, lock: Lock) -> bool:
     text = to_text(lock)
     if path.exists() and path.read_text(encoding="utf-8") == text:
         return False
-    write_text_atomic(path, text)
+    write_text_atomic(path, text, workspace=workspace)
     return True

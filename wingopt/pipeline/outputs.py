@@ -22,6 +22,11 @@ def artifact_path(workspace: Path, stage: str, output) -> Path:
     return Path(workspace) / "artifacts" / stage / f"{output.name}{EXTENSION[output.kind]}"
 
 
+def on_disk(workspace: Path, stage) -> list[Path]:
+    """The files of ``stage``'s declared outputs that exist in ``workspace``."""
+    return [p for p in (artifact_path(workspace, stage.name, o) for o in stage.outputs) if p.exists()]
+
+
 def write_outputs(workspace: Path, stage, outputs: Mapping[str, object], seals: Mapping[str, Seal],
                   started: float, seconds: float) -> list[lf.Out]:
     """Write every declared output of ``stage`` (a ``StageDef``) with its seal and return
@@ -33,12 +38,12 @@ def write_outputs(workspace: Path, stage, outputs: Mapping[str, object], seals: 
         path = artifact_path(workspace, stage.name, o)
         obj = outputs[o.name]
         if o.kind == "table":
-            content = store.write_table(obj, path, seal)
+            content = store.write_table(obj, path, seal, workspace=workspace)
         else:
             if o.name == "metrics":
                 obj = dict(obj)
                 obj["timing"] = {**obj.get("timing", {}), "started": lf.utc(started), "seconds": round(seconds, 3)}
-            content = store.write_json(obj, path, seal)
+            content = store.write_json(obj, path, seal, workspace=workspace)
         w = store.describe(path, content, Path(workspace))
         outs.append(lf.Out(path=w.path, sha256=w.sha256, size=w.size, content_hash=w.content_hash,
                            artifact=seal.artifact, kind=o.kind, seal=seal.seal, labels=list(seal.labels),

@@ -6,9 +6,9 @@
 * **Reads** (:func:`check_read`, :func:`check_inputs`, :func:`refuse_unrecorded`,
   :func:`source_seals`): whether a stage may read an input, however it arrived.
 * **Outputs** (:func:`output_seals`): the labels and ancestry an output inherits.
-* **Re-runs** (:func:`refuse_rerun`, :func:`record_unseal`, :func:`spent_by`,
-  :func:`refuse_same_seed`): what may run again once test labels were read, designs
-  frozen or results verified.
+* **Re-runs** (:func:`refuse_rerun`, :func:`redo_hint`, :func:`record_unseal`,
+  :func:`spent_by`, :func:`refuse_same_seed`): what may run again once test labels were
+  read, designs frozen or results verified.
 
 Each refusal is a ``SealError`` whose message starts with its rule's name.
 """
@@ -23,7 +23,7 @@ from typing import TYPE_CHECKING
 
 from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
-from wingopt.pipeline.errors import SealError
+from wingopt.pipeline.errors import SealError, command, new_study_command
 from wingopt.pipeline.outputs import artifact_path
 from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, FROZEN, OPEN, SEALED_LABELS, Seal
 
@@ -320,13 +320,25 @@ def refuse_rerun(stage: StageDef, defs: Definitions, workspace: Path, lock: lf.L
                 what = ("external verification results" if seal == EXTERNAL_RESULTS else
                         "the frozen designs, bounds and certificate")
                 raise SealError(rule, f"stage '{stage.name}' may not run again: '{producer}' has written {what} "
-                                      "for this study; start a new study (`wingopt study new`) in a fresh workspace")
+                                      f"for this study; start a new study in a fresh folder "
+                                      f"(`{new_study_command(workspace)}`)")
     for v in test_label_readers(defs, workspace, lock):
         if stage.name in defs.ancestors(v):
             raise SealError(RULE_AFTER_TEST, f"stage '{stage.name}' may not run again: '{v}' has read the sealed "
                                              f"labels {', '.join(defs.get(v).unseals)} of this study, which judge "
                                              "its model and calibration once; a new model or calibration needs a "
-                                             "new study (a new study.seed) in a fresh workspace")
+                                             f"new study with a new seed (`{new_study_command(workspace)}`)")
+
+
+def redo_hint(stage: StageDef, defs: Definitions, workspace: Path, lock: lf.Lock) -> str:
+    """What a refusal over a tampered ``stage`` tells the user to do: the command that
+    redoes it, or, when a freeze covers it (that command would be refused), that it
+    cannot be redone in this study: restore the original file, or start a new study."""
+    try:
+        refuse_rerun(stage, defs, workspace, lock)
+    except SealError as exc:
+        return f"it cannot be redone in this study ({exc}); restore the original file from a backup instead"
+    return f"`{command('run ' + stage.name, workspace)}` redoes the stage"
 
 
 def record_unseal(workspace: Path, stage: StageDef, defs: Definitions, seals: Iterable[Seal], deps: Iterable[lf.Dep],

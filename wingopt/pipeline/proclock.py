@@ -4,6 +4,10 @@ An exclusive ``flock`` on ``.wingopt-process`` in the workspace, held for the wh
 The kernel drops it when the holder dies, so a lock left by a killed process is stale by
 construction; the file's pid record is only informative (it names the holder in the
 refusal, and a stale record is reported as such and replaced).
+
+The file is opened without following a link (``O_NOFOLLOW``, after ``store.safe_path``)
+and must be a plain file of its own (one hard link): the record is truncated and
+rewritten, which must never reach a file outside the workspace.
 """
 
 from __future__ import annotations
@@ -12,10 +16,12 @@ import fcntl
 import json
 import os
 import socket
+import stat
 import time
 from pathlib import Path
 
-from wingopt.pipeline.errors import WorkspaceBusy
+from wingopt.pipeline.errors import WorkspaceBusy, WorkspacePathError
+from wingopt.pipeline.store import safe_path
 
 PROCESS_LOCK_NAME = ".wingopt-process"
 
@@ -30,7 +36,7 @@ class WorkspaceLock:
 
     def __enter__(self):
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fh = open(self.path, "a+", encoding="utf-8")
+        fh = _open_plain(safe_path(self.path.parent, self.path.name))
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -60,6 +66,21 @@ class WorkspaceLock:
             fcntl.flock(fh.fileno(), fcntl.LOCK_UN)
             fh.close()
         return False
+
+
+def _open_plain(path: Path):
+    """``path`` opened for reading and appending, created if needed, refused if it is a
+    link, not a plain file, or a hard link shared with another name."""
+    try:
+        fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
+    except OSError as exc:
+        raise WorkspacePathError(f"refusing to open the process lock {path}: {exc.strerror}") from None
+    st = os.fstat(fd)
+    if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
+        os.close(fd)
+        what = "not a plain file" if not stat.S_ISREG(st.st_mode) else f"a hard link ({st.st_nlink} names)"
+        raise WorkspacePathError(f"refusing to write the process lock {path}: it is {what}; remove it")
+    return os.fdopen(fd, "a+", encoding="utf-8")
 
 
 def _parse(text: str) -> dict:

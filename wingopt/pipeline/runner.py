@@ -21,7 +21,6 @@ Workspace layout::
 
 from __future__ import annotations
 
-import shutil
 import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
@@ -30,19 +29,19 @@ from pathlib import Path
 from wingopt import __version__
 from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
-from wingopt.pipeline import policy
+from wingopt.pipeline import policy, store
 from wingopt.pipeline.contract import ChunkCache, Context, call_stage
 from wingopt.pipeline.definitions import Definitions, Preset, StageDef, load_definitions, load_preset
-from wingopt.pipeline.errors import PipelineError, TamperError
+from wingopt.pipeline.errors import PipelineError, TamperError, command
 from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.inputs import Sources, load_inputs
-from wingopt.pipeline.outputs import write_outputs
+from wingopt.pipeline.outputs import on_disk, write_outputs
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline.seals import EXTERNAL_RESULTS, FROZEN
 from wingopt.pipeline.state import StageState, StageStates
-from wingopt.pipeline.status import StatusReport, stage_statuses
-from wingopt.pipeline.study import STUDY_NAME, read_study, record_study, settings, start_study
+from wingopt.pipeline.status import StatusReport, lock_problem, stage_statuses
+from wingopt.pipeline.study import STUDY_NAME, read_study, record_settings, settings, start_study
 
 __all__ = ["RunResult", "Runner", "StageState", "STUDY_NAME", "UNSEAL_LEDGER", "read_study", "start_study"]
 
@@ -130,11 +129,12 @@ class Runner:
             frozen = self.test_label_readers()
         except PipelineError as exc:
             unsealed, problem, frozen = [], str(exc), []
+        sealed = {"frozen": self.sealed_writers(FROZEN), "external_results": self.sealed_writers(EXTERNAL_RESULTS)}
+        lock_note = lock_problem(str(self.workspace), stages, (self.workspace / lf.LOCK_NAME).is_file(),
+                                 bool(frozen or sealed["frozen"] or sealed["external_results"]))
         return StatusReport(workspace=str(self.workspace), preset=self.preset_name, overrides=list(self.overrides),
-                            lineage=self.lineage, stages=stages,
-                            sealed_by={"frozen": self.sealed_writers(FROZEN),
-                                       "external_results": self.sealed_writers(EXTERNAL_RESULTS)},
-                            unsealed=unsealed, frozen_by=frozen, ledger_problem=problem,
+                            lineage=self.lineage, stages=stages, sealed_by=sealed, unsealed=unsealed,
+                            frozen_by=frozen, ledger_problem=problem, lock_problem=lock_note,
                             metrics=self.metrics() if metrics else {})
 
     # --------------------------------------------------------------------- runs
@@ -183,11 +183,11 @@ class Runner:
         runs when one of them is tampered or frozen by the seal policy."""
         states = self.states()
         tampered = [states[s.name] for s in plan if states[s.name].state == "tampered"]
-        if tampered:
-            st = tampered[0]
-            raise TamperError(f"stage '{st.name}': {st.reason}; `wingopt lock check` lists every mismatch, "
-                              f"`wingopt run {st.name}` redoes the stage")
         lock = lf.load(self.workspace)
+        if tampered:
+            st, ws = tampered[0], self.workspace
+            raise TamperError(f"stage '{st.name}': {st.reason}; `{command('lock check', ws)}` lists every mismatch; "
+                              + policy.redo_hint(self.definitions.get(st.name), self.definitions, ws, lock))
         for s in plan:
             if states[s.name].state != "done":
                 policy.refuse_rerun(s, self.definitions, self.workspace, lock)
@@ -200,14 +200,12 @@ class Runner:
     def _begin(self, wl: WorkspaceLock) -> None:
         if wl.stale_record:
             self.log(f"removed a stale workspace lock of pid {wl.stale_record.get('pid', '?')} (its process is gone)")
-        # temporary files of writes that a kill interrupted (we hold the workspace)
-        for tmp in self.workspace.glob("**/.*.tmp"):
-            tmp.unlink(missing_ok=True)
+        store.prepare_workspace(self.workspace)  # no links where we write; leftovers of killed writes go
 
-    def _record_study(self) -> None:
-        """Record the settings when they were given, or when the workspace has no record yet."""
-        if self.explicit or not (self.workspace / STUDY_NAME).is_file():
-            record_study(self.workspace, self.preset_name, self.overrides, self.clock())
+    def _record_study(self, starting: lf.Lock | None = None) -> None:
+        """Record the settings in study.json (``study.record_settings``; ``starting``: the
+        lock as a stage starts)."""
+        record_settings(self.workspace, self.preset_name, self.overrides, self.clock(), self.explicit, starting)
 
     def _run(self, s: StageDef, input_paths: Mapping[str, Path] | None) -> RunResult:
         lock = lf.load(self.workspace)
@@ -220,14 +218,18 @@ class Runner:
                                           dict(input_paths or {}))
         policy.record_unseal(self.workspace, s, self.definitions, seals, deps, self.clock)
         # chunks of another wingopt version are not reused: the code that made them differs
-        cache = ChunkCache(self.workspace / "cache" / s.name / params_hash({"p": phash, "v": __version__})[:16])
+        cache = ChunkCache(self.workspace / "cache" / s.name / params_hash({"p": phash, "v": __version__})[:16],
+                           self.workspace)
         ex = self.preset.execution
         executor = Executor(ex.executor, ex.workers, ex.dask_scheduler)
         ctx = Context(stage=s.name, execution=ex, cache=cache, executor=executor, progress=self.progress, log=self.log)
+        self._record_study(starting=lock)  # a rerun after a kill resumes these settings
         outputs = call_stage(s, inputs, self.preset, ctx)
         seconds = self.clock() - started
         # The old entry goes first: a kill while outputs are replaced leaves the stage
-        # missing, never an entry that points at half-replaced files.
+        # without an entry (unrecorded), never an entry that points at half-replaced files.
+        if s.name not in lock.stages and (stray := on_disk(self.workspace, s)):
+            self.log(f"{s.name}: replacing {len(stray)} artifact file(s) that no lock entry records")
         if s.name in lock.stages:
             lock = lf.Lock(stages={k: v for k, v in lock.stages.items() if k != s.name})
             lf.save(self.workspace, lock)
@@ -238,5 +240,5 @@ class Runner:
                          finished=lf.utc(self.clock()))
         lf.save(self.workspace, lock.with_entry(entry))
         self._record_study()
-        shutil.rmtree(self.workspace / "cache" / s.name, ignore_errors=True)  # this run's and older chunks
+        store.remove_tree(self.workspace, f"cache/{s.name}")  # this run's and older chunks
         return RunResult(s.name, True, f"done in {seconds:.1f} s", seconds, [o.path for o in outs])

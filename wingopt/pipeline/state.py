@@ -1,6 +1,7 @@
-"""Stage state: whether each stage's recorded result is ``done``, ``stale``, ``missing``
-or ``tampered``, judged from the lock, the files on disk, the definitions and the
-study's settings; and ``lock check``, which re-hashes every recorded artifact.
+"""Stage state: whether each stage's recorded result is ``done``, ``stale``, ``missing``,
+``unrecorded`` (files on disk, no lock entry) or ``tampered``, judged from the lock, the
+files on disk, the definitions and the study's settings; and ``lock check``, which
+re-hashes every recorded artifact.
 """
 
 from __future__ import annotations
@@ -16,11 +17,14 @@ from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, Preset, StageDef
 from wingopt.pipeline.errors import LockfileError
 from wingopt.pipeline.hashing import params_hash, sha256_file
+from wingopt.pipeline.outputs import on_disk
 
 #: Why a recorded output no longer matches the lock, as ``states`` and ``check`` say it.
 _STATE_REASONS = {"missing": "output {} is missing", "modified": "output {} was modified after it was recorded",
-                  "seal": "the lock's seal of {} differs from the file's"}
+                  "seal": "the lock's seal of {} differs from the file's",
+                  "link": "output {} is reached through a symbolic link (or lies outside the workspace)"}
 _CHECK_REASONS = {"missing": "missing (recorded by stage '{}')",
+                  "link": "reached through a symbolic link or outside the workspace, not a file of it (stage '{}')",
                   "modified": "sha256 differs from the lock (stage '{}')",
                   "seal": "the seal recorded in the lock differs from the file's (stage '{}')"}
 
@@ -28,7 +32,7 @@ _CHECK_REASONS = {"missing": "missing (recorded by stage '{}')",
 @dataclass
 class StageState:
     name: str
-    state: str  # done | stale | missing | tampered
+    state: str  # done | stale | missing | unrecorded | tampered
     reason: str = ""
     entry: lf.Entry | None = None
 
@@ -111,11 +115,14 @@ class StageStates:
         return self._memo[key]
 
     def out_problem(self, o: lf.Out) -> str | None:
-        """``missing``, ``modified`` or ``seal`` when a recorded output no longer matches
-        the lock (its file, its bytes, its embedded seal); None when it does."""
+        """``missing``, ``link``, ``modified`` or ``seal`` when a recorded output no longer
+        matches the lock (its file, a file of this workspace, its bytes, its embedded seal);
+        None when it does."""
         p = self.workspace / o.path
         if not p.is_file():
             return "missing"
+        if store.linked(self.workspace, o.path):
+            return "link"
         if p.stat().st_size != o.size or self.sha(p) != o.sha256:
             return "modified"
         if not self._seal_matches(p, o):
@@ -136,7 +143,12 @@ class StageStates:
     def _state(self, s: StageDef, lock: lf.Lock, records, known: dict[str, StageState]) -> StageState:
         e = lock.stages.get(s.name)
         if e is None:
-            return StageState(s.name, "missing", "never run")
+            files = on_disk(self.workspace, s)
+            if not files:
+                return StageState(s.name, "missing", "never run")
+            why = ("the lockfile is missing" if not (self.workspace / lf.LOCK_NAME).is_file() else
+                   "a run killed while writing, or an edited lock")
+            return StageState(s.name, "unrecorded", f"{len(files)} artifact file(s) on disk but no lock entry ({why})")
         for o in e.outs:
             problem = self.out_problem(o)
             if problem:

@@ -6,6 +6,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 
+from wingopt.pipeline.errors import command
+
 
 @dataclass(frozen=True)
 class OutputStatus:
@@ -21,7 +23,9 @@ class OutputStatus:
 
 @dataclass(frozen=True)
 class StageStatus:
-    """One stage: its state (done | stale | missing | tampered), why, and its recorded outputs."""
+    """One stage: its state (done | stale | missing | unrecorded | tampered), why, and its
+    recorded outputs (``unrecorded``: its artifact files are on disk, but the lock has no
+    entry for them)."""
 
     stage: str
     state: str
@@ -39,6 +43,7 @@ class StatusReport:
     (keys ``frozen``, ``external_results``); ``unsealed``: the unseal ledger's entries;
     ``frozen_by``: the stages whose reading of sealed test labels freezes their upstream;
     ``ledger_problem``: why the ledger could not be read (status still shows the stages);
+    ``lock_problem``: set when the lockfile is missing although artifact files are on disk;
     ``metrics``: every stage's metrics, when asked for.
     """
 
@@ -51,6 +56,7 @@ class StatusReport:
     unsealed: list[dict]
     frozen_by: list[str]
     ledger_problem: str | None
+    lock_problem: str | None = None
     metrics: dict = field(default_factory=dict)
 
     def as_json(self) -> dict:
@@ -69,3 +75,16 @@ def stage_statuses(states: Iterable) -> list[StageStatus]:
                                 params_hash=e.params_hash if e else None, finished=e.finished if e else None,
                                 outputs=outs))
     return rows
+
+
+def lock_problem(workspace: str, rows: Iterable[StageStatus], lock_exists: bool, frozen: bool) -> str | None:
+    """What ``status`` says when the lockfile is missing but stages have artifact files
+    on disk (``unrecorded``): not "never run", and what to do (``frozen``: a freeze,
+    judged from the files, refuses to redo the stages)."""
+    unrecorded = [r.stage for r in rows if r.state == "unrecorded"]
+    if lock_exists or not unrecorded:
+        return None
+    redo = (f"this study is frozen (judged from the files), so `{command('run all', workspace)}` is refused"
+            if frozen else f"`{command('run all', workspace)}` redoes those stages and replaces their files")
+    return (f"the lockfile wingopt.lock is missing, but {len(unrecorded)} stage(s) ({', '.join(unrecorded)}) have "
+            f"artifact files on disk: restore the lockfile from a backup to use them; {redo}")

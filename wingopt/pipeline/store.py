@@ -5,12 +5,18 @@ its seal (class, label tags, unseal policy, ancestry) — in the Parquet schema 
 under the ``_wingopt`` key of a JSON file — so a copied file keeps its seal. Writes go to
 a temporary file in the same folder, are re-read and checked, then renamed into place:
 an interrupted write leaves no file at the artifact's path.
+
+Path safety: everything wingopt writes or removes in a workspace goes through
+:func:`safe_path` (``workspace=`` of the writers, :func:`remove_tree`,
+:func:`prepare_workspace`). The workspace folder itself may be a link the user named; a
+symbolic link *inside* it, or a path that leads out of it, is refused in one line.
 """
 
 from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,7 +24,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from wingopt.pipeline.errors import PipelineError
+from wingopt.pipeline.errors import PipelineError, WorkspacePathError
 from wingopt.pipeline.hashing import canonical_json, finite_json, json_content_hash, sha256_file, table_content_hash
 from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 
@@ -34,6 +40,91 @@ PARQUET_OPTIONS = dict(compression="zstd", compression_level=3, use_dictionary=F
                        data_page_version="1.0", row_group_size=1 << 17, write_statistics=False)
 
 
+#: What wingopt writes at the workspace root: the lockfile, the study record, the unseal
+#: ledger, the process lock (files); artifacts, chunk caches and the report (folders).
+#: (The names are those of lockfile.LOCK_NAME, study.STUDY_NAME, ledger.FILENAME,
+#: proclock.PROCESS_LOCK_NAME and report.render.REPORT_DIR; a test keeps them equal.)
+MANAGED_FILES = ("wingopt.lock", "study.json", "unsealed.json", ".wingopt-process")
+MANAGED_DIRS = ("artifacts", "cache", "report")
+
+
+def safe_path(workspace: Path, target: Path | str, action: str = "write") -> Path:
+    """``target`` (inside ``workspace``, given relative to it or as a path under it) as a
+    path wingopt may ``action`` (write, remove): the workspace root resolved once (it may
+    be a link the user named), then every component below it checked without following
+    links. A symbolic link on the way, or a path that leads out of the workspace (``..``
+    included), is a :class:`WorkspacePathError`. Returns the checked path."""
+    root = Path(os.path.abspath(workspace))
+    real = root.resolve()
+    full = Path(os.path.abspath(Path(workspace) / target))
+    for base in (root, real):
+        if full == base or base in full.parents:
+            rel = full.relative_to(base)
+            break
+    else:
+        raise WorkspacePathError(f"refusing to {action} {target}: it is outside the workspace {workspace}")
+    here = real
+    for part in rel.parts:
+        here = here / part
+        if here.is_symlink():
+            raise WorkspacePathError(f"refusing to {action} {root / rel}: {root / here.relative_to(real)} is a "
+                                     "symbolic link (wingopt does not follow links inside a workspace; remove it)")
+    return real / rel
+
+
+def linked(workspace: Path, target: Path | str) -> bool:
+    """Whether ``target`` is reached through a symbolic link inside the workspace (or lies
+    outside it): such a file is not the workspace's own, whatever its bytes."""
+    try:
+        safe_path(workspace, target, "read")
+    except WorkspacePathError:
+        return True
+    return False
+
+
+def _mkdirs(workspace: Path, folder: Path) -> None:
+    """Create ``folder`` (a path :func:`safe_path` returned) and the folders above it up
+    to the workspace root, which is created as named."""
+    real = Path(os.path.abspath(workspace)).resolve()
+    real.mkdir(parents=True, exist_ok=True)
+    here = real
+    for part in folder.relative_to(real).parts:
+        here = here / part
+        if not here.is_dir():
+            here.mkdir()
+
+
+def remove_tree(workspace: Path, target: Path | str) -> None:
+    """Remove a file or folder inside the workspace; a link on the way is refused, and
+    links inside the folder are removed, never followed."""
+    path = safe_path(workspace, target, "remove")
+    if path.is_dir():
+        shutil.rmtree(path, ignore_errors=True)  # rmtree removes links, never what they point to
+    else:
+        path.unlink(missing_ok=True)
+
+
+def prepare_workspace(workspace: Path) -> None:
+    """Before a run (the caller holds the workspace): refuse a symbolic link among the
+    paths wingopt writes (``MANAGED_FILES``, ``MANAGED_DIRS`` and everything in those
+    folders), before any stage computes; remove the temporary files that writes
+    interrupted by a kill left there. Nothing else in the workspace is touched."""
+    root = safe_path(workspace, ".")
+    for name in MANAGED_FILES:
+        safe_path(workspace, name)
+    for tmp in root.glob(".*.tmp"):
+        if any(tmp.name.startswith(f".{n}.") for n in MANAGED_FILES) and not tmp.is_dir():
+            tmp.unlink(missing_ok=True)  # a link is removed, not what it points to
+    for name in MANAGED_DIRS:
+        top = safe_path(workspace, name)
+        for folder, dirs, files in os.walk(top, followlinks=False):
+            for entry in dirs + files:
+                safe_path(workspace, Path(folder) / entry)
+            for f in files:
+                if f.startswith(".") and f.endswith(".tmp"):
+                    (Path(folder) / f).unlink(missing_ok=True)
+
+
 @dataclass(frozen=True)
 class Written:
     """Record of an artifact on disk."""
@@ -44,8 +135,14 @@ class Written:
     content_hash: str
 
 
-def atomic_write(path: Path, write) -> None:
-    """Call ``write(tmp)`` on a temporary file next to ``path``, fsync, rename onto ``path``."""
+def atomic_write(path: Path, write, *, workspace: Path | None) -> None:
+    """Call ``write(tmp)`` on a temporary file next to ``path``, fsync, rename onto ``path``.
+
+    ``workspace``: the workspace ``path`` lies in (checked by :func:`safe_path`); None
+    only for a file the user named outside any workspace (``wingopt solve --output``)."""
+    if workspace is not None:
+        path = safe_path(workspace, path)
+        _mkdirs(workspace, path.parent)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     os.close(fd)
@@ -67,11 +164,12 @@ def atomic_write(path: Path, write) -> None:
             os.unlink(tmp)
 
 
-def write_text_atomic(path: Path, text: str) -> None:
-    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
+def write_text_atomic(path: Path, text: str, *, workspace: Path) -> None:
+    """Write ``text`` at ``path`` inside ``workspace`` (atomic, path-checked)."""
+    atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), workspace=workspace)
 
 
-def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
+def write_table(table: pa.Table, path: Path, seal: Seal, *, workspace: Path) -> str:
     """Write ``table`` as Parquet with ``seal`` embedded; returns its content hash."""
     content = table_content_hash(table)
     meta = dict(table.schema.metadata or {})
@@ -85,11 +183,11 @@ def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
         if table_content_hash(back) != content:
             raise PipelineError(f"artifact {path}: re-read content differs from what was written")
 
-    atomic_write(path, write)
+    atomic_write(path, write, workspace=workspace)
     return content
 
 
-def write_json(obj: dict, path: Path, seal: Seal) -> str:
+def write_json(obj: dict, path: Path, seal: Seal, *, workspace: Path) -> str:
     """Write ``obj`` as canonical JSON with ``seal`` under ``_wingopt``; returns its content hash."""
     obj = finite_json(dict(obj))
     content = json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX)
@@ -102,7 +200,7 @@ def write_json(obj: dict, path: Path, seal: Seal) -> str:
         if back_content != content:
             raise PipelineError(f"artifact {path}: re-read content differs from what was written")
 
-    atomic_write(path, write)
+    atomic_write(path, write, workspace=workspace)
     return content
 
 

@@ -86,7 +86,27 @@ def record_study(workspace: Path, preset: str, overrides: list[str], now: float)
     text = canonical_json({"preset": preset, "overrides": overrides, "lineage": lineage})
     path = Path(workspace) / STUDY_NAME
     if not path.is_file() or path.read_text(encoding="utf-8") != text:
-        store.write_text_atomic(path, text)
+        store.write_text_atomic(path, text, workspace=workspace)
+
+
+def record_settings(workspace: Path, preset: str, overrides: list[str], now: float, explicit: bool,
+                    starting: lf.Lock | None = None) -> None:
+    """Record the settings a run uses in ``study.json``:
+
+    * as a stage starts (``starting``: the lock then) in a study with no locked stage yet,
+      whatever was given: a first run killed before any stage completed is resumed by a
+      rerun without ``--preset``; a rerun with another preset is recorded (nothing is
+      locked yet, so nothing contradicts it);
+    * once a stage has completed, or everything is up to date, when the settings were
+      given (``explicit``: ``--preset`` or ``--set``) or the workspace has no record yet.
+      A run refused or failed in a study with locked stages records nothing.
+    """
+    if starting is not None:
+        if starting.stages:
+            return
+    elif not explicit and (Path(workspace) / STUDY_NAME).is_file():
+        return
+    record_study(workspace, preset, overrides, now)
 
 
 def _parent_record(parent: Path) -> tuple[dict, str, list[str]]:
@@ -126,5 +146,5 @@ def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[
         policy.refuse_same_seed(parent, parent_record, chosen.study.seed)
     record = {"preset": preset, "overrides": merged, "lineage": new_lineage(preset, merged, parent_record, clock())}
     ws.mkdir(parents=True, exist_ok=True)
-    store.write_text_atomic(ws / STUDY_NAME, canonical_json(record))
+    store.write_text_atomic(ws / STUDY_NAME, canonical_json(record), workspace=ws)
     return record

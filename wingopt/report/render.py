@@ -17,6 +17,7 @@ from pathlib import Path
 
 from wingopt import __version__
 from wingopt.conventions import method_key
+from wingopt.pipeline.errors import command
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline.store import write_text_atomic
 from wingopt.report import figures as F
@@ -105,9 +106,8 @@ def write_report(workspace: Path) -> tuple[Path, Path, Report]:
         rep = build(Study.load(workspace))
         page, summary = to_html(rep), to_markdown(rep)
         folder = workspace / REPORT_DIR
-        folder.mkdir(exist_ok=True)
-        write_text_atomic(folder / "summary.md", summary)
-        write_text_atomic(folder / "index.html", page)
+        write_text_atomic(folder / "summary.md", summary, workspace=workspace)
+        write_text_atomic(folder / "index.html", page, workspace=workspace)
     return folder / "index.html", folder / "summary.md", rep
 
 
@@ -151,7 +151,7 @@ def _status_note(rep: Report) -> str:
                      "figures that need them are listed as missing.")
     if s.stale:
         parts.append("Stale stage(s) " + ", ".join(s.stale) + ": their locked results are shown, but the current "
-                     "settings or inputs would change them (see `wingopt status`).")
+                     f"settings or inputs would change them (see `{command('status', s.workspace)}`).")
     return " ".join(parts)
 
 

@@ -16,7 +16,7 @@ import pyarrow as pa
 from wingopt.pipeline import Runner
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
-from wingopt.pipeline.errors import PipelineError
+from wingopt.pipeline.errors import PipelineError, command
 from wingopt.pipeline.seals import SEALED_LABELS
 
 
@@ -46,8 +46,12 @@ class Study:
     def require(workspace: Path) -> None:
         """Refuse a folder that holds no study (before anything is created in it)."""
         if not (Path(workspace) / lf.LOCK_NAME).is_file():
+            if any(p.is_file() for p in (Path(workspace) / "artifacts").glob("*/*")):
+                raise ReportError(f"no report of {workspace}: its {lf.LOCK_NAME} is missing, although artifacts are "
+                                  f"on disk; restore the lockfile from a backup (`{command('status', workspace)}` "
+                                  "says what a rerun would do)")
             raise ReportError(f"no study to report in {workspace}: it has no {lf.LOCK_NAME} "
-                              "(run `wingopt run all` first)")
+                              f"(run `{command('run all', workspace)}` first)")
 
     @classmethod
     def load(cls, workspace: Path) -> "Study":
@@ -58,7 +62,7 @@ class Study:
         if problems:
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
             raise ReportError(f"lock check failed, so no report is written: {problems[0]}{more}; "
-                              f"see `wingopt lock check --workspace {workspace}`")
+                              f"see `{command('lock check', workspace)}`")
         states = runner.states()
         return cls(workspace=workspace, lock=lf.load(workspace), preset=runner.preset_name,
                    overrides=list(runner.overrides), lineage=runner.lineage,
