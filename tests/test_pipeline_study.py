@@ -142,8 +142,8 @@ def test_changed_parameter_marks_stage_and_descendants_stale(trained):
 def test_run_stage_on_an_empty_workspace_runs_its_upstream(tmp_path):
     ws = tmp_path / "ws"
     res = invoke("run", "split", "--workspace", ws, "--preset", "smoke", *SMALL, "--no-deps")
-    assert res.exit_code == 2 and "input ingest.database does not exist yet: run `wingopt run ingest` first" in \
-        " ".join(res.output.split()), res.output
+    assert res.exit_code == 2 and f"input ingest.database does not exist yet: run `wingopt run ingest -w {ws}` " \
+        "first" in " ".join(res.output.split()), res.output
     assert not (ws / "wingopt.lock").exists() and not (ws / "study.json").exists()
     res = invoke("run", "split", "--workspace", ws, "--preset", "smoke", *SMALL)
     assert res.exit_code == 0, res.output

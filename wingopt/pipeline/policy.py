@@ -327,7 +327,8 @@ def refuse_rerun(stage: StageDef, defs: Definitions, workspace: Path, lock: lf.L
             raise SealError(RULE_AFTER_TEST, f"stage '{stage.name}' may not run again: '{v}' has read the sealed "
                                              f"labels {', '.join(defs.get(v).unseals)} of this study, which judge "
                                              "its model and calibration once; a new model or calibration needs a "
-                                             f"new study with a new seed (`{new_study_command(workspace)}`)")
+                                             "new study with a new seed in a fresh workspace "
+                                             f"(`{new_study_command(workspace)}`)")
 
 
 def redo_hint(stage: StageDef, defs: Definitions, workspace: Path, lock: lf.Lock) -> str:
