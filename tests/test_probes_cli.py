@@ -4,6 +4,7 @@ correctly, and the neighbours of each hole."""
 
 import errno
 import os
+import shlex
 import subprocess
 import sys
 
@@ -75,7 +76,7 @@ def test_paths_with_rich_markup_are_printed_as_they_are(tmp_path, name):
     assert str(ws) in one_line_error(res)
     res = runner.invoke(app, ["study", "new", str(ws)])
     assert res.exit_code == 0, res.output
-    assert f"in {ws} (preset quick)" in res.output and f"--workspace {ws}" in res.output
+    assert f"in {ws} (preset quick)" in res.output and f"wingopt run all -w {shlex.quote(str(ws))}" in res.output
 
 
 def test_solve_help_shows_the_units():
@@ -123,8 +124,8 @@ def test_a_really_read_only_mount_is_a_one_line_error(tmp_path):
         res = subprocess.run([sys.executable, "-m", "wingopt", "run", "generate", "-w", str(mnt), "--preset", "smoke"],
                              capture_output=True, text=True, timeout=120)
         assert res.returncode == 2 and "Traceback" not in res.stderr, res.stderr
-        assert [ln for ln in res.stderr.splitlines() if ln.startswith("error:")] == \
-            [f"error: {mnt}/.wingopt-process: Read-only file system"]
+        errors = [ln for ln in res.stderr.splitlines() if ln.startswith("error:")]
+        assert len(errors) == 1 and errors[0].endswith(f"{mnt}/.wingopt-process: Read-only file system"), errors
     finally:
         subprocess.run(["umount", str(mnt)], check=False)
 

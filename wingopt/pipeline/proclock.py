@@ -36,7 +36,7 @@ class WorkspaceLock:
 
     def __enter__(self):
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fh = _open_plain(safe_path(self.path.parent, self.path.name))
+        fh = _open_plain(safe_path(self.path.parent, self.path.name), shown=self.path)
         try:
             fcntl.flock(fh.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
@@ -68,13 +68,14 @@ class WorkspaceLock:
         return False
 
 
-def _open_plain(path: Path):
+def _open_plain(path: Path, shown: Path | None = None):
     """``path`` opened for reading and appending, created if needed, refused if it is a
-    link, not a plain file, or a hard link shared with another name."""
+    link, not a plain file, or a hard link shared with another name; errors name it as
+    ``shown`` (the path as the user gave the workspace)."""
     try:
         fd = os.open(path, os.O_RDWR | os.O_CREAT | os.O_APPEND | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666)
     except OSError as exc:
-        raise WorkspacePathError(f"refusing to open the process lock {path}: {exc.strerror}") from None
+        raise WorkspacePathError(f"refusing to open the process lock {shown or path}: {exc.strerror}") from None
     st = os.fstat(fd)
     if not stat.S_ISREG(st.st_mode) or st.st_nlink != 1:
         os.close(fd)
