@@ -309,7 +309,8 @@ def test_test_labels_stay_sealed_until_the_trained_models_are_locked(calibrated)
 
 def test_nothing_upstream_reruns_after_the_test_labels_were_read(evaluated):
     """Test labels judge one model and one calibration, once: after evaluate, calibrate,
-    train and everything upstream are frozen in this workspace; evaluate itself may re-run."""
+    train and everything upstream are frozen in this workspace, and evaluate itself is not
+    handed them again."""
     before = (evaluated / "wingopt.lock").read_bytes()
     for args in (("run", "train", "--force"), ("run", "calibrate", "--set", "calibrate.floor_fraction=0.02"),
                  ("run", "split", "--force"), ("run", "ingest", "--force"), ("run", "generate", "--force"),
@@ -319,7 +320,8 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(evaluated):
         assert "fresh workspace" in res.output
     assert (evaluated / "wingopt.lock").read_bytes() == before
     res = invoke("run", "evaluate", "--force", "--workspace", evaluated)
-    assert res.exit_code == 0, res.output
+    assert res.exit_code == 2 and seals.RULE_READ_ONCE in res.output, res.output
+    assert (evaluated / "wingopt.lock").read_bytes() == before
     # the unseal ledger alone keeps the freeze: deleting evaluate's entry and files does not lift it
     drop_lock_entries(evaluated, "evaluate")
     import shutil
@@ -327,7 +329,7 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(evaluated):
     res = invoke("run", "calibrate", "--force", "--workspace", evaluated)
     assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
     ledger = json.loads((evaluated / UNSEAL_LEDGER).read_text())["unsealed"]
-    assert [e["stage"] for e in ledger] == ["evaluate", "evaluate"]
+    assert [e["stage"] for e in ledger] == ["evaluate"]
     assert set(ledger[0]["unsealed"]) == {"split.id_test_labels", "split.ood_labels"}
     assert ledger[0]["after"]["train.model"] == stage_hashes(evaluated, "train")["train.model"]
     assert ledger[0]["inputs"]["calibrate.intervals"] == stage_hashes(evaluated, "calibrate")["calibrate.intervals"]

@@ -38,8 +38,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                                 'labels': [],
                                                 'path': 'artifacts/alpha/metrics.json',
                                                 'seal': 'open',
-                                                'sha256': 'ddaf760bca4433b597cbcf760eed9b61003e28e3551b629cb2d3f61d671c2c58',
-                                                'size': 252,
+                                                'sha256': '4c54294f4e7a8c8eca5e1da4300c01a8eea74e0aee4863b784482019974ca36b',
+                                                'size': 338,
                                                 'unseal': None},
                                                {'ancestry': [],
                                                 'artifact': 'alpha.numbers',
@@ -81,8 +81,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                                'labels': [],
                                                'path': 'artifacts/beta/metrics.json',
                                                'seal': 'open',
-                                               'sha256': '7a7d89e8fb10ef6aca450a701e6bc113221a8274e1bab55764a214584f4218d7',
-                                               'size': 268,
+                                               'sha256': '5d8f6635243403a3f1f878e9ddd9703c1d7ded00745a15a6cb49fb43bdaef99e',
+                                               'size': 354,
                                                'unseal': None},
                                               {'ancestry': ['alpha.numbers'],
                                                'artifact': 'beta.secret',
@@ -124,8 +124,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                                 'labels': ['train'],
                                                 'path': 'artifacts/gamma/model.json',
                                                 'seal': 'open',
-                                                'sha256': '1ee54f07da53230a0c7bf7fc45215cf7dd4819872cff4bc1cbfc2197daaf50cd',
-                                                'size': 254,
+                                                'sha256': 'd350f1efac319fcefe5be3d4e1366000d35d3c55e7658b0f07ebfae09bf997b4',
+                                                'size': 340,
                                                 'unseal': None}],
                                       'package_version': '0.1.0',
                                       'params': {},
@@ -572,11 +572,11 @@ def test_a_crash_while_writing_outputs_leaves_the_stage_missing_and_a_rerun_reco
     real = store.write_table
     calls = []
 
-    def crash_on_second(table, path, seal):
+    def crash_on_second(table, path, seal, run=None):
         calls.append(path)
         if len(calls) == 2:
             raise KeyboardInterrupt  # as Ctrl-C between two outputs
-        return real(table, path, seal)
+        return real(table, path, seal, run)
 
     monkeypatch.setattr(store, "write_table", crash_on_second)
     with pytest.raises(KeyboardInterrupt):

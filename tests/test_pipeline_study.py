@@ -232,7 +232,9 @@ BAD_TABLES = {
 def test_bad_external_tables_are_refused_with_ids_and_nothing_written(smoke, tmp_path, case):
     ws = tmp_path / "ws"
     shutil.copytree(smoke, ws)
-    drop_stages(ws, *AFTER_TRAIN)  # ingest may run again only before test labels are read
+    # ingest may run again only before test labels are read, and a source holding sealed
+    # cases must be the whole database: this study is taken back to before its split
+    drop_stages(ws, "split", *AFTER_TRAIN)
     before = {p: p.read_bytes() for p in ws.rglob("*") if p.is_file()}
     mutate, expected = BAD_TABLES[case]
     src = _ingest_dir(smoke, tmp_path, mutate)
@@ -316,7 +318,9 @@ CSV_CASES = {
 def test_external_csv_edge_cases(smoke, tmp_path, case):
     ws = tmp_path / "ws"
     shutil.copytree(smoke, ws)
-    drop_stages(ws, *AFTER_TRAIN)  # ingest may run again only before test labels are read
+    # ingest may run again only before test labels are read, and a source holding sealed
+    # cases must be the whole database: this study is taken back to before its split
+    drop_stages(ws, "split", *AFTER_TRAIN)
     edit, code, message = CSV_CASES[case]
     src = _csv_dir(smoke, tmp_path, edit)
     res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")

@@ -4,7 +4,9 @@ policy, :mod:`wingopt.pipeline.policy`, judges them).
 An input arrives in one of three ways: recorded in the lock (the file's embedded seal
 must equal the record), handed by path (every lock record with its sha256 or content
 hash, and its embedded seal, speak for it, and it must be the declared artifact), or from
-an external source folder (open solver output unless it matches something sealed).
+an external source folder (open solver output unless it matches something sealed; its
+cases are judged against the sealed and verified cases of the whole lineage,
+:mod:`wingopt.pipeline.rows`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ import pyarrow as pa
 
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import policy
+from wingopt.pipeline import rows
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, StageDef
 from wingopt.pipeline.errors import ConfigError, StaleError, TamperError
@@ -42,6 +45,13 @@ class Sources:
         however many source tables are checked)."""
         return policy.sealed_fingerprints(self.workspace, self.lock)
 
+    @cached_property
+    def lineage_rows(self) -> list[rows.StudyRows]:
+        """The sealed, verified and partitioned cases of this study and of every study up
+        its lineage (read once per stage run, only when a source or a partition needs them)."""
+        declassifier = next((x.name for x in self.definitions.stages if x.declassifies), None)
+        return rows.lineage_rows(self.workspace, declassifier)
+
 
 def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
     """Inputs, deps and seals of stage ``s``; every seal found for a file is checked."""
@@ -62,6 +72,8 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
         else:
             obj, found, dep = _read_recorded(src, a, kind, records, states)
         policy.check_inputs(s, found, src.lock, states, handed=local in overrides)
+        if ext is not None and local not in overrides and isinstance(obj, pa.Table):
+            policy.check_source_cases(local, obj, src.lineage_rows)
         if not isinstance(obj, pa.Table if kind == "table" else dict):
             raise ConfigError(f"input '{local}' of stage '{s.name}' must be a {kind}")
         inputs[local] = obj

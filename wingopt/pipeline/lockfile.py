@@ -103,6 +103,20 @@ class Lock(_Strict):
         return Lock(stages=dict(sorted(stages.items())))
 
 
+def run_digest(stage: str, params_hash_: str, deps: list[Dep]) -> str:
+    """What binds a lock entry to its outputs: a hash of the stage, its parameter hash and
+    every dep record (artifact, path, sha256, size, content hash), in path order. Each
+    output embeds it (``store.RUN_KEY``), so an entry whose deps or parameters were edited
+    no longer matches its own files."""
+    deps = sorted((d.model_dump(mode="json") for d in deps), key=lambda d: d["path"])
+    return params_hash({"stage": stage, "params_hash": params_hash_, "deps": deps})
+
+
+def entry_digest(entry: Entry) -> str:
+    """:func:`run_digest` of a recorded entry."""
+    return run_digest(entry.stage, entry.params_hash, list(entry.deps))
+
+
 def utc(t: float) -> str:
     """A POSIX time as the lock records it: ``2027-01-15T08:00:00.000Z``."""
     return time.strftime("%Y-%m-%dT%H:%M:%S", time.gmtime(t)) + f".{int(t * 1000) % 1000:03d}Z"

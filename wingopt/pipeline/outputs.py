@@ -23,22 +23,23 @@ def artifact_path(workspace: Path, stage: str, output) -> Path:
 
 
 def write_outputs(workspace: Path, stage, outputs: Mapping[str, object], seals: Mapping[str, Seal],
-                  started: float, seconds: float) -> list[lf.Out]:
-    """Write every declared output of ``stage`` (a ``StageDef``) with its seal and return
-    the lock records. A ``metrics`` JSON gets the run's start time and wall time in its
-    ``timing`` block (excluded from the content hash)."""
+                  started: float, seconds: float, run: str | None = None) -> list[lf.Out]:
+    """Write every declared output of ``stage`` (a ``StageDef``) with its seal and ``run``
+    digest (``lockfile.run_digest``) and return the lock records. A ``metrics`` JSON gets
+    the run's start time and wall time in its ``timing`` block (excluded from the content
+    hash)."""
     outs = []
     for o in stage.outputs:
         seal = seals[o.name]
         path = artifact_path(workspace, stage.name, o)
         obj = outputs[o.name]
         if o.kind == "table":
-            content = store.write_table(obj, path, seal)
+            content = store.write_table(obj, path, seal, run)
         else:
             if o.name == "metrics":
                 obj = dict(obj)
                 obj["timing"] = {**obj.get("timing", {}), "started": lf.utc(started), "seconds": round(seconds, 3)}
-            content = store.write_json(obj, path, seal)
+            content = store.write_json(obj, path, seal, run)
         w = store.describe(path, content, Path(workspace))
         outs.append(lf.Out(path=w.path, sha256=w.sha256, size=w.size, content_hash=w.content_hash,
                            artifact=seal.artifact, kind=o.kind, seal=seal.seal, labels=list(seal.labels),

@@ -4,11 +4,13 @@
 * **Definitions** (:func:`check_output_policy`, :func:`check_stage_access`,
   :func:`check_graph`): what ``stages.toml`` may declare; the definition models call them.
 * **Reads** (:func:`check_read`, :func:`check_inputs`, :func:`refuse_unrecorded`,
-  :func:`source_seals`): whether a stage may read an input, however it arrived.
-* **Outputs** (:func:`output_seals`): the labels and ancestry an output inherits.
+  :func:`source_seals`, :func:`check_source_cases`): whether a stage may read an input,
+  however it arrived.
+* **Outputs** (:func:`output_seals`, :func:`check_partition_cases`): the labels and
+  ancestry an output inherits; sealed cases keep their role in a new partition.
 * **Re-runs** (:func:`refuse_rerun`, :func:`record_unseal`, :func:`spent_by`,
   :func:`refuse_same_seed`): what may run again once test labels were read, designs
-  frozen or results verified.
+  frozen or results verified; test labels are handed over once.
 
 Each refusal is a ``SealError`` whose message starts with its rule's name.
 """
@@ -23,6 +25,7 @@ from typing import TYPE_CHECKING
 
 from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline import rows
 from wingopt.pipeline.errors import SealError
 from wingopt.pipeline.outputs import artifact_path
 from wingopt.pipeline.seals import ALL_LABELS, EXTERNAL_RESULTS, FROZEN, OPEN, SEALED_LABELS, Seal
@@ -43,6 +46,8 @@ RULE_HIDDEN = "hidden-labels-never-read"
 RULE_UNSEAL = "unseal-after-model-lock"
 RULE_UNDECLARED = "sealed-input-undeclared"
 RULE_UNRECORDED = "unrecorded-input"
+RULE_SEALED_CASES = "sealed-cases-keep-their-role"
+RULE_READ_ONCE = "test-labels-read-once"
 
 #: Sealed partitions whose labels no stage may ever declare it reads.
 NEVER_READ = ("hidden",)
@@ -239,7 +244,65 @@ def source_seals(local: str, table: pa.Table, matches: Iterable[lf.Out], embedde
     return found + [sealed[fp] for fp in column_fingerprints(table).values() if fp in sealed]
 
 
+def check_source_cases(local: str, table: pa.Table, studies: Iterable[rows.StudyRows]) -> None:
+    """An external source table is judged by its cases (their eight inputs), against every
+    study of the lineage (``studies``: this workspace's first). A case of any study's
+    external results is refused; so is a sealed case (hidden, ID-test or OOD labels),
+    unless the table holds exactly that study's database: then the partitioner must give
+    every sealed case its sealed role again (:func:`check_partition_cases`)."""
+    keys = rows.case_keys(table)
+    if not keys:
+        return
+    mine = set(keys)
+    for st in studies:
+        verified = len(mine & st.external)
+        if verified:
+            raise SealError(RULE_EXTERNAL, f"source table '{local}' holds {verified} case(s) of the external "
+                                           f"verification results of the study in {st.workspace}; external results "
+                                           "never become training data")
+        sealed = [st.roles[k] for k in mine if k in st.roles]
+        if sealed and mine != st.database:
+            counts = ", ".join(f"{sealed.count(r)} {r}" for r in sorted(set(sealed)))
+            raise SealError(RULE_SEALED_CASES, f"source table '{local}' holds {len(sealed)} sealed case(s) "
+                                               f"({counts}) of the study in {st.workspace}, and not exactly that "
+                                               "study's database: a sealed case never becomes a training, "
+                                               "validation or calibration row (only the whole database, split "
+                                               "with the same seed and settings, may be read again)")
+
+
 # ---------------------------------------------------------------------- outputs
+
+def check_partition_cases(stage: StageDef, inputs: Mapping, outputs: Mapping, in_seals: Iterable[Seal],
+                          studies: Callable[[], Iterable[rows.StudyRows]]) -> None:
+    """When the partitioner splits data from an external source, every case some study of
+    the lineage has sealed must land in a partition of its sealed role (hidden in hidden,
+    ID test in ID test, OOD in OOD): the reuse of a whole database is allowed only when
+    the split is reproduced, and that is checked here, not trusted. ``studies`` is called
+    only then (reading the lineage's tables)."""
+    import pyarrow as pa
+
+    if not stage.declassifies or not any(a.startswith("source:") for x in in_seals for a in x.ancestry):
+        return
+    studies = [st for st in studies() if st.roles]
+    by_id: dict = {}
+    for t in inputs.values():
+        keys = rows.case_keys(t) if isinstance(t, pa.Table) and rows.ID_COLUMN in t.column_names else None
+        if keys:
+            by_id.update(zip(t.column(rows.ID_COLUMN).to_pylist(), keys))
+    for o in stage.outputs:
+        table = outputs.get(o.name)
+        if not studies or not o.labels or len(o.labels) != 1 or not isinstance(table, pa.Table) \
+                or rows.ID_COLUMN not in table.column_names:
+            continue
+        for i in table.column(rows.ID_COLUMN).to_pylist():
+            for st in studies:
+                want = st.roles.get(by_id.get(i))
+                if want is not None and want != o.labels[0]:
+                    raise SealError(RULE_SEALED_CASES, f"stage '{stage.name}' would put case {i}, sealed as "
+                                                       f"{want} ({st.sealed_by[want]}) in the study in "
+                                                       f"{st.workspace}, into {stage.artifact(o.name)}: its "
+                                                       "split of that database does not reproduce the sealed "
+                                                       "roles (same seed and split settings needed)")
 
 def output_seals(stage: StageDef, in_seals: Iterable[Seal]) -> dict[str, Seal]:
     """Each output's seal: its declared class and unseal policy, the union of its inputs'
@@ -330,13 +393,24 @@ def refuse_rerun(stage: StageDef, defs: Definitions, workspace: Path, lock: lf.L
 
 
 def record_unseal(workspace: Path, stage: StageDef, defs: Definitions, seals: Iterable[Seal], deps: Iterable[lf.Dep],
-                  clock: Callable[[], float]) -> None:
+                  clock: Callable[[], float], lock: lf.Lock) -> None:
     """Before a stage is handed sealed labels, append to the ledger what it unseals and
-    with which inputs: even a run that then fails has read them."""
+    with which inputs: even a run that then fails has read them.
+
+    Labels are handed over once. A second time is refused, except to finish a run of the
+    same stage that never recorded its outputs in the lock (interrupted or failed) with
+    the very inputs the ledger names: it can only write what the first run would have."""
     read = sorted({x.artifact for x in seals if x.seal == SEALED_LABELS and x.artifact in stage.unseals})
     if not read:
         return
     hashes = {d.artifact: d.content_hash for d in deps}
+    for e in unseal_ledger.load(workspace).unsealed:
+        if set(e.unsealed) & set(read) and (e.stage != stage.name or stage.name in lock.stages
+                                            or e.inputs != dict(sorted(hashes.items()))):
+            raise SealError(RULE_READ_ONCE, f"stage '{stage.name}' may not read {', '.join(sorted(e.unsealed))} "
+                                            f"again: '{e.stage}' was handed them at {e.at} ({unseal_ledger.FILENAME}),"
+                                            " and test labels judge one model once; a new evaluation needs a new "
+                                            "study (a new study.seed) in a fresh workspace")
     unseal_ledger.append(workspace, unseal_ledger.Entry(
         stage=stage.name, at=lf.utc(clock()), unsealed={a: hashes[a] for a in read},
         after={a: hashes[a] for a in unsealed_after(defs, stage)}, inputs=dict(sorted(hashes.items()))))

@@ -6,8 +6,9 @@ never touches files.
 
 Module layout of ``wingopt.pipeline``: ``study`` (study.json: settings and lineage),
 ``state`` (done / stale / missing / tampered, ``lock check``), ``policy`` (every seal
-rule), ``inputs``, ``outputs``, ``contract``, ``lockfile``, ``ledger``, ``store``,
-``proclock``, ``status`` (the typed report of ``wingopt status``).
+rule; ``rows``, the case identities it judges sources by), ``inputs``, ``outputs``,
+``contract``, ``lockfile``, ``ledger``, ``store``, ``proclock``, ``status`` (the typed
+report of ``wingopt status``).
 
 Workspace layout::
 
@@ -215,25 +216,28 @@ class Runner:
         params, resources = self.params(s), self.resources(s)
         phash = params_hash(params)
         started = self.clock()
-        inputs, deps, seals = load_inputs(s, Sources(self.workspace, self.definitions, lock, self.states(lock),
-                                                     self._judge.external_dir(s), self._judge.sha),
-                                          dict(input_paths or {}))
-        policy.record_unseal(self.workspace, s, self.definitions, seals, deps, self.clock)
+        src = Sources(self.workspace, self.definitions, lock, self.states(lock), self._judge.external_dir(s),
+                      self._judge.sha)
+        inputs, deps, seals = load_inputs(s, src, dict(input_paths or {}))
+        policy.record_unseal(self.workspace, s, self.definitions, seals, deps, self.clock, lock)
         # chunks of another wingopt version are not reused: the code that made them differs
         cache = ChunkCache(self.workspace / "cache" / s.name / params_hash({"p": phash, "v": __version__})[:16])
         ex = self.preset.execution
         executor = Executor(ex.executor, ex.workers, ex.dask_scheduler)
         ctx = Context(stage=s.name, execution=ex, cache=cache, executor=executor, progress=self.progress, log=self.log)
         outputs = call_stage(s, inputs, self.preset, ctx)
+        policy.check_partition_cases(s, inputs, outputs, seals, lambda: src.lineage_rows)
         seconds = self.clock() - started
         # The old entry goes first: a kill while outputs are replaced leaves the stage
         # missing, never an entry that points at half-replaced files.
         if s.name in lock.stages:
             lock = lf.Lock(stages={k: v for k, v in lock.stages.items() if k != s.name})
             lf.save(self.workspace, lock)
-        outs = write_outputs(self.workspace, s, outputs, policy.output_seals(s, seals), started, seconds)
+        deps = sorted(deps, key=lambda d: d.path)
+        outs = write_outputs(self.workspace, s, outputs, policy.output_seals(s, seals), started, seconds,
+                             lf.run_digest(s.name, phash, deps))
         entry = lf.Entry(stage=s.name, definition_hash=s.definition_hash(), params=params, params_hash=phash,
-                         resources=resources, package_version=__version__, deps=sorted(deps, key=lambda d: d.path),
+                         resources=resources, package_version=__version__, deps=deps,
                          outs=sorted(outs, key=lambda o: o.path), started=lf.utc(started),
                          finished=lf.utc(self.clock()))
         lf.save(self.workspace, lock.with_entry(entry))

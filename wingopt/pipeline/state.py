@@ -1,6 +1,12 @@
 """Stage state: whether each stage's recorded result is ``done``, ``stale``, ``missing``
 or ``tampered``, judged from the lock, the files on disk, the definitions and the
 study's settings; and ``lock check``, which re-hashes every recorded artifact.
+
+The lock is an index, not evidence: every judgement recomputes from the files. A recorded
+output is good only if its bytes (sha256), its content hash (recomputed from the file),
+its embedded seal and its embedded run digest (``lockfile.run_digest``: the entry's
+parameters and deps) all match the lock; a dep on a recorded output must name that
+output's content. Editing any field of an entry therefore shows as ``tampered``.
 """
 
 from __future__ import annotations
@@ -14,15 +20,19 @@ from wingopt import __version__
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, Preset, StageDef
-from wingopt.pipeline.errors import LockfileError
+from wingopt.pipeline.errors import LockfileError, PipelineError
 from wingopt.pipeline.hashing import params_hash, sha256_file
 
 #: Why a recorded output no longer matches the lock, as ``states`` and ``check`` say it.
 _STATE_REASONS = {"missing": "output {} is missing", "modified": "output {} was modified after it was recorded",
-                  "seal": "the lock's seal of {} differs from the file's"}
+                  "seal": "the lock's seal of {} differs from the file's",
+                  "content": "the lock's content hash of {} is not the file's",
+                  "run": "the lock entry's parameters or inputs are not those {} was made from"}
 _CHECK_REASONS = {"missing": "missing (recorded by stage '{}')",
                   "modified": "sha256 differs from the lock (stage '{}')",
-                  "seal": "the seal recorded in the lock differs from the file's (stage '{}')"}
+                  "seal": "the seal recorded in the lock differs from the file's (stage '{}')",
+                  "content": "the content hash recorded in the lock differs from the file's (stage '{}')",
+                  "run": "made from other parameters or inputs than the lock entry of stage '{}' records"}
 
 
 @dataclass
@@ -110,9 +120,22 @@ class StageStates:
             self._memo[key] = embedded is not None and embedded.as_meta() == o.as_seal().as_meta()
         return self._memo[key]
 
-    def out_problem(self, o: lf.Out) -> str | None:
-        """``missing``, ``modified`` or ``seal`` when a recorded output no longer matches
-        the lock (its file, its bytes, its embedded seal); None when it does."""
+    def content(self, path: Path, kind: str) -> str | None:
+        """The content hash recomputed from the file (None if it cannot be read), memoised
+        on (inode, size, mtime)."""
+        st = path.stat()
+        key = ("content", str(path), st.st_ino, st.st_size, st.st_mtime_ns)
+        if key not in self._memo:
+            try:
+                self._memo[key] = store.read_artifact(path, kind)[2]
+            except PipelineError:
+                self._memo[key] = None
+        return self._memo[key]
+
+    def out_problem(self, o: lf.Out, entry: lf.Entry | None = None) -> str | None:
+        """``missing``, ``modified``, ``seal``, ``content`` or ``run`` when a recorded output
+        no longer matches the lock (its file, its bytes, its embedded seal, its recomputed
+        content hash, the run digest of its ``entry``); None when it does."""
         p = self.workspace / o.path
         if not p.is_file():
             return "missing"
@@ -120,6 +143,11 @@ class StageStates:
             return "modified"
         if not self._seal_matches(p, o):
             return "seal"
+        if self.content(p, o.kind) != o.content_hash:
+            return "content"
+        run = store.read_run(p, o.kind)
+        if entry is not None and run is not None and run != lf.entry_digest(entry):
+            return "run"  # (an artifact of an older wingopt has no digest)
         return None
 
     # ------------------------------------------------------------------ states
@@ -138,7 +166,7 @@ class StageStates:
         if e is None:
             return StageState(s.name, "missing", "never run")
         for o in e.outs:
-            problem = self.out_problem(o)
+            problem = self.out_problem(o, e)
             if problem:
                 return StageState(s.name, "tampered", _STATE_REASONS[problem].format(o.path), e)
         if e.definition_hash != s.definition_hash():
@@ -173,6 +201,9 @@ class StageStates:
                 return StageState(s.name, "stale", f"upstream stage '{producer}' is "
                                   f"{up.state if up else 'missing'}", e)
             rec = records.get(a)
+            if rec is not None and rec[1].sha256 == d.sha256 and rec[1].content_hash != d.content_hash:
+                return StageState(s.name, "tampered", f"its lock entry records input {a} with the bytes of "
+                                  f"{rec[1].path} but another content hash", e)
             if rec is None or rec[1].content_hash != d.content_hash:
                 return StageState(s.name, "stale", f"input {a} changed since this stage ran", e)
         return StageState(s.name, "done", "", e)
@@ -180,25 +211,35 @@ class StageStates:
     # ------------------------------------------------------------------ checks
 
     def check(self, against: Path | None = None) -> list[str]:
-        """Problems found re-hashing every recorded artifact (and comparing content hashes
-        with another lockfile ``against``); empty when all is well."""
+        """Problems found re-hashing every recorded artifact: its bytes, its recomputed
+        content hash, its embedded seal and run digest, and every dep that names the bytes
+        of a recorded output with another content; with ``against`` (another lockfile),
+        the recomputed content hashes compared with its records. Empty when all is well."""
         if not (self.workspace / lf.LOCK_NAME).is_file():
             raise LockfileError(f"nothing to check: no lockfile in {self.workspace}")
         lock = lf.load(self.workspace)
-        problems = []
+        problems, actual = [], {}
         for name, e in lock.stages.items():
             for o in e.outs:
-                problem = self.out_problem(o)
+                problem = self.out_problem(o, e)
                 if problem:
                     problems.append(f"{o.path}: " + _CHECK_REASONS[problem].format(name))
+                p = self.workspace / o.path
+                actual[o.artifact] = (o, self.content(p, o.kind) if p.is_file() else None)
+        for name, e in lock.stages.items():
+            for d in e.deps:
+                o = actual.get(d.artifact, (None,))[0]
+                if o is not None and d.sha256 == o.sha256 and d.content_hash != o.content_hash:
+                    problems.append(f"{name}: its dep {d.artifact} records the bytes of {o.path} with another "
+                                    "content hash")
         if against is not None:
             other = lf.load_file(Path(against))
-            mine = lock.outputs()
             for a, (_, o) in sorted(other.outputs().items()):
-                if a not in mine:
+                if a not in actual:
                     problems.append(f"{a}: in {against} but not in this workspace")
-                elif mine[a][1].content_hash != o.content_hash:
-                    problems.append(f"{a}: content hash {mine[a][1].content_hash[:12]} differs from "
+                elif actual[a][1] != o.content_hash:
+                    mine = (actual[a][1] or "unreadable")[:12]
+                    problems.append(f"{a}: content hash {mine} (recomputed from {actual[a][0].path}) differs from "
                                     f"{o.content_hash[:12]} in {against}")
         return problems
 

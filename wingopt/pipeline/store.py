@@ -24,6 +24,10 @@ from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 
 META_KEY = b"wingopt"
 JSON_META_KEY = "_wingopt"
+#: The run digest (``lockfile.run_digest``: the stage's parameters and inputs) that binds
+#: an artifact to its lock entry; like the seal, outside the content hash.
+RUN_KEY = b"wingopt-run"
+JSON_RUN_KEY = "_wingopt_run"
 #: Top-level JSON keys excluded from the content hash, because they differ between
 #: identical runs: ``timing`` and any key ending in ``_seconds`` (wall times).
 VOLATILE_KEYS = ("timing",)
@@ -71,12 +75,16 @@ def write_text_atomic(path: Path, text: str) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
-def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
-    """Write ``table`` as Parquet with ``seal`` embedded; returns its content hash."""
+def write_table(table: pa.Table, path: Path, seal: Seal, run: str | None = None) -> str:
+    """Write ``table`` as Parquet with ``seal`` (and the ``run`` digest) embedded; returns
+    its content hash."""
     content = table_content_hash(table)
     meta = dict(table.schema.metadata or {})
     meta.pop(b"pandas", None)
+    meta.pop(RUN_KEY, None)
     meta[META_KEY] = json.dumps(seal.as_meta(), sort_keys=True).encode()
+    if run is not None:
+        meta[RUN_KEY] = run.encode()
     table = table.replace_schema_metadata(meta)
 
     def write(tmp: Path):
@@ -89,12 +97,16 @@ def write_table(table: pa.Table, path: Path, seal: Seal) -> str:
     return content
 
 
-def write_json(obj: dict, path: Path, seal: Seal) -> str:
-    """Write ``obj`` as canonical JSON with ``seal`` under ``_wingopt``; returns its content hash."""
+def write_json(obj: dict, path: Path, seal: Seal, run: str | None = None) -> str:
+    """Write ``obj`` as canonical JSON with ``seal`` under ``_wingopt`` (and the ``run``
+    digest under ``_wingopt_run``); returns its content hash."""
     obj = finite_json(dict(obj))
+    obj.pop(JSON_RUN_KEY, None)
     content = json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX)
     doc = dict(obj)
     doc[JSON_META_KEY] = seal.as_meta()
+    if run is not None:
+        doc[JSON_RUN_KEY] = run
 
     def write(tmp: Path):
         tmp.write_text(canonical_json(doc), encoding="utf-8")
@@ -156,11 +168,24 @@ def read_json(path: Path) -> tuple[dict, Seal | None, str]:
     if not isinstance(doc, dict):
         raise PipelineError(f"artifact {path}: expected a JSON object")
     seal = seal_from_meta(doc.pop(JSON_META_KEY, None), path)
+    doc.pop(JSON_RUN_KEY, None)
     return doc, seal, json_content_hash(doc, VOLATILE_KEYS, VOLATILE_SUFFIX)
 
 
 def read_artifact(path: Path, kind: str):
     return read_table(path) if kind == "table" else read_json(path)
+
+
+def read_run(path: Path, kind: str) -> str | None:
+    """The run digest embedded in an artifact (None if it has none or cannot be read)."""
+    try:
+        if kind == "table":
+            value = (pq.read_schema(path).metadata or {}).get(RUN_KEY)
+            return value.decode() if value is not None else None
+        value = json.loads(path.read_text(encoding="utf-8")).get(JSON_RUN_KEY)
+    except (pa.ArrowInvalid, OSError, ValueError, AttributeError):
+        return None
+    return value if isinstance(value, str) else None
 
 
 def read_seal(path: Path, kind: str) -> Seal | None:

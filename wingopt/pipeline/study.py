@@ -18,7 +18,7 @@ from wingopt.pipeline import policy
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, is_preset_file, load_definitions, load_preset,
                                           merge_overrides)
-from wingopt.pipeline.errors import ConfigError
+from wingopt.pipeline.errors import ConfigError, TamperError
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 
 STUDY_NAME = "study.json"
@@ -95,6 +95,13 @@ def _parent_record(parent: Path) -> tuple[dict, str, list[str]]:
         raise ConfigError(f"--from {parent}: no study there (no {lf.LOCK_NAME})")
     old = read_study(parent)
     preset, overrides = old.get("preset", DEFAULT_PRESET), list(old.get("overrides", []))
+    from wingopt.pipeline.state import StageStates
+
+    # what the new study records of its parent (seed, spent labels) is only as good as the lock
+    problems = StageStates(Path(parent), load_definitions(), load_preset(preset, overrides)).check()
+    if problems:
+        raise TamperError(f"--from {parent}: its lock does not match its artifacts ({problems[0]}); "
+                          f"`wingopt lock check --workspace {parent}` lists every mismatch")
     record = {"workspace": str(Path(parent).resolve()), "lineage": (old.get("lineage") or {}).get("id"),
               "lock_sha256": sha256_file(Path(parent) / lf.LOCK_NAME),
               "seed": load_preset(preset, overrides).study.seed,
