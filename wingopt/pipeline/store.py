@@ -1,8 +1,9 @@
 """Artifact store: atomic, deterministic writes and verified reads of tables and JSON.
 
 Tables are Parquet written with pinned options; JSON is canonical. Each artifact embeds
-its seal (class, label tags, unseal policy, ancestry) — in the Parquet schema metadata or
-under the ``_wingopt`` key of a JSON file — so a copied file keeps its seal. Writes go to
+its seal (class, label tags, unseal policy, ancestry) and the digest of the run that
+wrote it (``lockfile.run_digest``) — in the Parquet schema metadata or under the
+``_wingopt`` key of a JSON file — so a copied file keeps its seal. Writes go to
 a temporary file in the same folder, are re-read and checked, then renamed into place:
 an interrupted write leaves no file at the artifact's path.
 """
@@ -24,10 +25,10 @@ from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 
 META_KEY = b"wingopt"
 JSON_META_KEY = "_wingopt"
-#: The run digest (``lockfile.run_digest``: the stage's parameters and inputs) that binds
-#: an artifact to its lock entry; like the seal, outside the content hash.
-RUN_KEY = b"wingopt-run"
-JSON_RUN_KEY = "_wingopt_run"
+#: Key of the run digest (``lockfile.run_digest``: the stage's parameters and inputs) in the
+#: embedded record, next to the seal: it binds an artifact to its lock entry and, like the
+#: seal, lies outside the content hash.
+RUN_KEY = "run"
 #: Top-level JSON keys excluded from the content hash, because they differ between
 #: identical runs: ``timing`` and any key ending in ``_seconds`` (wall times).
 VOLATILE_KEYS = ("timing",)
@@ -75,16 +76,18 @@ def write_text_atomic(path: Path, text: str) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"))
 
 
+def _record(seal: Seal, run: str | None) -> dict:
+    """The record an artifact embeds: its seal, and the run digest when one is given."""
+    return {**seal.as_meta(), RUN_KEY: run} if run is not None else seal.as_meta()
+
+
 def write_table(table: pa.Table, path: Path, seal: Seal, run: str | None = None) -> str:
     """Write ``table`` as Parquet with ``seal`` (and the ``run`` digest) embedded; returns
     its content hash."""
     content = table_content_hash(table)
     meta = dict(table.schema.metadata or {})
     meta.pop(b"pandas", None)
-    meta.pop(RUN_KEY, None)
-    meta[META_KEY] = json.dumps(seal.as_meta(), sort_keys=True).encode()
-    if run is not None:
-        meta[RUN_KEY] = run.encode()
+    meta[META_KEY] = json.dumps(_record(seal, run), sort_keys=True).encode()
     table = table.replace_schema_metadata(meta)
 
     def write(tmp: Path):
@@ -98,15 +101,12 @@ def write_table(table: pa.Table, path: Path, seal: Seal, run: str | None = None)
 
 
 def write_json(obj: dict, path: Path, seal: Seal, run: str | None = None) -> str:
-    """Write ``obj`` as canonical JSON with ``seal`` under ``_wingopt`` (and the ``run``
-    digest under ``_wingopt_run``); returns its content hash."""
+    """Write ``obj`` as canonical JSON with ``seal`` (and the ``run`` digest) under
+    ``_wingopt``; returns its content hash."""
     obj = finite_json(dict(obj))
-    obj.pop(JSON_RUN_KEY, None)
     content = json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX)
     doc = dict(obj)
-    doc[JSON_META_KEY] = seal.as_meta()
-    if run is not None:
-        doc[JSON_RUN_KEY] = run
+    doc[JSON_META_KEY] = _record(seal, run)
 
     def write(tmp: Path):
         tmp.write_text(canonical_json(doc), encoding="utf-8")
@@ -168,7 +168,6 @@ def read_json(path: Path) -> tuple[dict, Seal | None, str]:
     if not isinstance(doc, dict):
         raise PipelineError(f"artifact {path}: expected a JSON object")
     seal = seal_from_meta(doc.pop(JSON_META_KEY, None), path)
-    doc.pop(JSON_RUN_KEY, None)
     return doc, seal, json_content_hash(doc, VOLATILE_KEYS, VOLATILE_SUFFIX)
 
 
@@ -180,9 +179,10 @@ def read_run(path: Path, kind: str) -> str | None:
     """The run digest embedded in an artifact (None if it has none or cannot be read)."""
     try:
         if kind == "table":
-            value = (pq.read_schema(path).metadata or {}).get(RUN_KEY)
-            return value.decode() if value is not None else None
-        value = json.loads(path.read_text(encoding="utf-8")).get(JSON_RUN_KEY)
+            record = json.loads((pq.read_schema(path).metadata or {}).get(META_KEY) or b"{}")
+        else:
+            record = json.loads(path.read_text(encoding="utf-8")).get(JSON_META_KEY)
+        value = record.get(RUN_KEY)
     except (pa.ArrowInvalid, OSError, ValueError, AttributeError):
         return None
     return value if isinstance(value, str) else None
