@@ -358,8 +358,11 @@ def test_a_damaged_ledger_is_a_one_line_refusal_and_status_warns(evaluated, text
 
 
 def test_a_failed_evaluation_still_counts_as_reading_the_labels(calibrated, monkeypatch):
+    import functools
+
     import wingopt.stages.evaluate as ev
 
+    @functools.wraps(ev.run)  # the real stage's contract annotations (stage functions are typed)
     def boom(inputs, params, ctx):
         raise PipelineError("evaluate: failed after reading its inputs")
 
