@@ -38,8 +38,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                                 'labels': [],
                                                 'path': 'artifacts/alpha/metrics.json',
                                                 'seal': 'open',
-                                                'sha256': 'ddaf760bca4433b597cbcf760eed9b61003e28e3551b629cb2d3f61d671c2c58',
-                                                'size': 252,
+                                                'sha256': 'af5f838a0323555ade2d9df8d1859ba864bfdf5fb0b075b6382046f805ce232d',
+                                                'size': 331,
                                                 'unseal': None},
                                                {'ancestry': [],
                                                 'artifact': 'alpha.numbers',
@@ -81,8 +81,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                                'labels': [],
                                                'path': 'artifacts/beta/metrics.json',
                                                'seal': 'open',
-                                               'sha256': '7a7d89e8fb10ef6aca450a701e6bc113221a8274e1bab55764a214584f4218d7',
-                                               'size': 268,
+                                               'sha256': '0c27d9f8c9ba742d615b32a725e7c24603733e20e15fc9e50b57f75af21cbe85',
+                                               'size': 347,
                                                'unseal': None},
                                               {'ancestry': ['alpha.numbers'],
                                                'artifact': 'beta.secret',
@@ -124,8 +124,8 @@ EXPECTED_LOCK = {'schema_version': 1,
                                                 'labels': ['train'],
                                                 'path': 'artifacts/gamma/model.json',
                                                 'seal': 'open',
-                                                'sha256': '1ee54f07da53230a0c7bf7fc45215cf7dd4819872cff4bc1cbfc2197daaf50cd',
-                                                'size': 254,
+                                                'sha256': '8d623d9a2266ee7167a9d8c790ea988bf7b1ef5e7914e061a7e5ea312c566687',
+                                                'size': 333,
                                                 'unseal': None}],
                                       'package_version': '0.1.0',
                                       'params': {},
@@ -573,11 +573,11 @@ def test_a_crash_while_writing_outputs_leaves_the_stage_missing_and_a_rerun_reco
     real = store.write_table
     calls = []
 
-    def crash_on_second(table, path, seal, **kw):
+    def crash_on_second(table, path, seal, run=None, **kw):
         calls.append(path)
         if len(calls) == 2:
             raise KeyboardInterrupt  # as Ctrl-C between two outputs
-        return real(table, path, seal, **kw)
+        return real(table, path, seal, run, **kw)
 
     monkeypatch.setattr(store, "write_table", crash_on_second)
     with pytest.raises(KeyboardInterrupt):

@@ -1,8 +1,9 @@
 """Artifact store: atomic, deterministic writes and verified reads of tables and JSON.
 
 Tables are Parquet written with pinned options; JSON is canonical. Each artifact embeds
-its seal (class, label tags, unseal policy, ancestry) — in the Parquet schema metadata or
-under the ``_wingopt`` key of a JSON file — so a copied file keeps its seal. Writes go to
+its seal (class, label tags, unseal policy, ancestry) and the digest of the run that
+wrote it (``lockfile.run_digest``) — in the Parquet schema metadata or under the
+``_wingopt`` key of a JSON file — so a copied file keeps its seal. Writes go to
 a temporary file in the same folder, are re-read and checked, then renamed into place:
 an interrupted write leaves no file at the artifact's path.
 
@@ -30,6 +31,10 @@ from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 
 META_KEY = b"wingopt"
 JSON_META_KEY = "_wingopt"
+#: Key of the run digest (``lockfile.run_digest``: the stage's parameters and inputs) in the
+#: embedded record, next to the seal: it binds an artifact to its lock entry and, like the
+#: seal, lies outside the content hash.
+RUN_KEY = "run"
 #: Top-level JSON keys excluded from the content hash, because they differ between
 #: identical runs: ``timing`` and any key ending in ``_seconds`` (wall times).
 VOLATILE_KEYS = ("timing",)
@@ -169,12 +174,18 @@ def write_text_atomic(path: Path, text: str, *, workspace: Path) -> None:
     atomic_write(path, lambda tmp: tmp.write_text(text, encoding="utf-8"), workspace=workspace)
 
 
-def write_table(table: pa.Table, path: Path, seal: Seal, *, workspace: Path) -> str:
-    """Write ``table`` as Parquet with ``seal`` embedded; returns its content hash."""
+def _record(seal: Seal, run: str | None) -> dict:
+    """The record an artifact embeds: its seal, and the run digest when one is given."""
+    return {**seal.as_meta(), RUN_KEY: run} if run is not None else seal.as_meta()
+
+
+def write_table(table: pa.Table, path: Path, seal: Seal, run: str | None = None, *, workspace: Path) -> str:
+    """Write ``table`` as Parquet with ``seal`` (and the ``run`` digest) embedded; returns
+    its content hash."""
     content = table_content_hash(table)
     meta = dict(table.schema.metadata or {})
     meta.pop(b"pandas", None)
-    meta[META_KEY] = json.dumps(seal.as_meta(), sort_keys=True).encode()
+    meta[META_KEY] = json.dumps(_record(seal, run), sort_keys=True).encode()
     table = table.replace_schema_metadata(meta)
 
     def write(tmp: Path):
@@ -187,12 +198,13 @@ def write_table(table: pa.Table, path: Path, seal: Seal, *, workspace: Path) -> 
     return content
 
 
-def write_json(obj: dict, path: Path, seal: Seal, *, workspace: Path) -> str:
-    """Write ``obj`` as canonical JSON with ``seal`` under ``_wingopt``; returns its content hash."""
+def write_json(obj: dict, path: Path, seal: Seal, run: str | None = None, *, workspace: Path) -> str:
+    """Write ``obj`` as canonical JSON with ``seal`` (and the ``run`` digest) under
+    ``_wingopt``; returns its content hash."""
     obj = finite_json(dict(obj))
     content = json_content_hash(obj, VOLATILE_KEYS, VOLATILE_SUFFIX)
     doc = dict(obj)
-    doc[JSON_META_KEY] = seal.as_meta()
+    doc[JSON_META_KEY] = _record(seal, run)
 
     def write(tmp: Path):
         tmp.write_text(canonical_json(doc), encoding="utf-8")
@@ -259,6 +271,19 @@ def read_json(path: Path) -> tuple[dict, Seal | None, str]:
 
 def read_artifact(path: Path, kind: str):
     return read_table(path) if kind == "table" else read_json(path)
+
+
+def read_run(path: Path, kind: str) -> str | None:
+    """The run digest embedded in an artifact (None if it has none or cannot be read)."""
+    try:
+        if kind == "table":
+            record = json.loads((pq.read_schema(path).metadata or {}).get(META_KEY) or b"{}")
+        else:
+            record = json.loads(path.read_text(encoding="utf-8")).get(JSON_META_KEY)
+        value = record.get(RUN_KEY)
+    except (pa.ArrowInvalid, OSError, ValueError, AttributeError):
+        return None
+    return value if isinstance(value, str) else None
 
 
 def read_seal(path: Path, kind: str) -> Seal | None:
