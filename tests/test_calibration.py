@@ -442,3 +442,15 @@ def test_calibration_summaries_and_settings():
     assert set(q) == {"global_80", "global_90", "support_80", "support_90", "capped"}
     assert len(q["support_90"]) == 3 and q["capped"]["support_90"] == [False, False, False]
     assert list(floor_metrics(ci)) == list(TARGET_COLUMNS)
+
+
+def test_spread_error_correlation_by_hand():
+    from wingopt.calibration.evaluation import spread_error_correlation
+
+    y = np.zeros((4, 2))
+    mu = np.array([[1.0, 0.0], [2.0, 0.0], [3.0, 0.0], [4.0, 0.0]])  # |error| = 1..4 in column 0, 0 in column 1
+    sigma = np.array([[1.0, 1.0], [2.0, 2.0], [3.0, 3.0], [5.0, 4.0]])
+    c = spread_error_correlation(y, mu, sigma)
+    assert c["pearson"][0] == pytest.approx(np.corrcoef(sigma[:, 0], [1, 2, 3, 4])[0, 1])
+    assert c["spearman"][0] == pytest.approx(1.0)  # the same order
+    assert np.isnan(c["pearson"][1])  # a constant error has no correlation

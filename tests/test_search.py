@@ -11,8 +11,8 @@ from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, TARGET_COLUMNS, dynamic
 from wingopt.conventions import GEOMETRY_COLUMNS
 from wingopt.pipeline.definitions import SearchSettings
 from wingopt.search.mission import Mission, features, sobol_geometries
-from wingopt.search.pareto import nondominated, normalise, representatives
-from wingopt.search.robust import Limits, lift_error, magnitude_bound, objectives, screens
+from wingopt.search.pareto import nondominated, normalise, representatives, ties
+from wingopt.search.robust import Directional, Limits, lift_error, magnitude_bound, objectives, screens
 from wingopt.search.trim import bisect_trim
 
 T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
@@ -75,6 +75,19 @@ def hand_front():
         [4.0, 4.5, 0.8],   # 17
     ])
     return ids, J
+
+
+def test_a_constant_objective_is_a_tie_with_no_minimum_design():
+    ids, J = hand_front()
+    J[:, 2] = 0.0  # J_dir constant on the front
+    reps = dict(representatives(J, ids, k=6))
+    assert not any("min_directional" in r for r in reps.values())  # nobody is named its minimum
+    assert reps[10][0] == "min_drag" and reps[11][0] == "min_bending"
+    t = ties(J)
+    assert t[2] == {"at_minimum": 8, "tie": True, "constant": True}
+    assert t[0] == {"at_minimum": 1, "tie": False, "constant": False}
+    ids, J = hand_front()
+    assert ties(J)[2] == {"at_minimum": 4, "tie": True, "constant": False}  # 10-13 share J_dir = 0: a partial tie
 
 
 def test_normalisation_maps_each_objective_to_unit_range():
@@ -271,12 +284,44 @@ def test_objectives_follow_the_stated_formulas():
     hi[0, :, T["CD"]] = [0.02, 0.018, 0.017]
     lo[0, :, T["C_bend"]], hi[0, :, T["C_bend"]] = [-0.09, 0.01, 0.02], [0.05, 0.06, 0.05]
     lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = [-10.0, 5.0, 1.0], [-1.0, 3.0, -2.0]
-    J = objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), 100.0, 20.0)  # 2b = 16 m
+    paper = Directional(100.0, 20.0, 0.0, 0.0)  # tau = 0: paper Eq. E7, max(0, -N_beta^L/s, N_r^U/s)
+    J = objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), paper)  # 2b = 16 m
     assert J[0, 0] == pytest.approx(0.25 * 20 + 0.5 * 21.6 + 0.25 * 25.5)
     assert J[0, 1] == pytest.approx(max(1000 * 16 * 0.09, 1200 * 16 * 0.06, 1500 * 16 * 0.05))
-    assert J[0, 2] == pytest.approx(max(0.1, 3.0 / 20.0))
-    lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = 1.0, -1.0  # every sign certified: no deficit
-    assert objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), 100.0, 20.0)[0, 2] == 0.0
+    assert J[0, 2] == pytest.approx(max(10.0 / 100.0, 3.0 / 20.0))  # speed 1: N_beta^L = -10; speed 2: N_r^U = 3
+    # margins tau_beta = 0.2, tau_r = 0.5: per speed max(0, 0.2 - N_beta^L/100, 0.5 + N_r^U/20)
+    margin = Directional(100.0, 20.0, 0.2, 0.5)
+    by_speed = [max(0.0, 0.2 + 0.1, 0.5 - 0.05), max(0.0, 0.2 - 0.05, 0.5 + 0.15), max(0.0, 0.2 - 0.01, 0.5 - 0.1)]
+    assert objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), margin)[0, 2] == pytest.approx(max(by_speed))
+    lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = 1.0, -1.0  # every sign certified: no deficit at tau = 0
+    assert objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), paper)[0, 2] == 0.0
+    # ... but short of the margins: max(0.2 - 0.01, 0.5 - 0.05) = 0.45
+    assert objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), margin)[0, 2] == pytest.approx(0.45)
+    lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = 20.0, -10.0  # both margins met with room: 0
+    assert objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), margin)[0, 2] == 0.0
+
+
+def test_directional_margins_at_training_shares():
+    from wingopt.search.screening import directional_margins
+
+    rng = np.random.default_rng(3)
+    n = 4000
+    y = np.zeros((n, 16))
+    y[:, T["N_beta"]], y[:, T["N_r"]] = rng.uniform(100, 500, n), rng.uniform(-90, -10, n)
+    x = np.ones((n, len(FEATURE_COLUMNS)))
+    x[:, FEATURE_COLUMNS.index("b")] = 5.0
+    d = directional_margins(y, x, SearchSettings(), 300.0, 50.0)
+    # 24.63% of the rows reach the required N_beta, 73.66% stay below the required N_r
+    assert d["train_share_beta"] == pytest.approx(0.2463, abs=1e-3)
+    assert d["train_share_r"] == pytest.approx(0.7366, abs=1e-3)
+    assert d["tau_beta"] * 300.0 == pytest.approx(np.quantile(y[:, T["N_beta"]], 1 - 0.2463))
+    assert -d["tau_r"] * 50.0 == pytest.approx(np.quantile(y[:, T["N_r"]], 0.7366))
+    assert d["train_share_beta_sign"] == 1.0 and d["train_share_both_sign"] == 1.0
+    # coefficient forms: q = S = V = 1, B = 10 m: Cn_beta = N_beta / 10, Cn_r = N_r 2 / 100
+    assert d["train_cn_beta_median"] == pytest.approx(np.median(y[:, T["N_beta"]]) / 10.0)
+    assert d["train_cn_r_median"] == pytest.approx(np.median(y[:, T["N_r"]]) * 2.0 / 100.0)
+    fixed = directional_margins(y, x, SearchSettings(directional_margin="fixed"), 300.0, 50.0)
+    assert (fixed["tau_beta"], fixed["tau_r"]) == (0.0, 0.0) and fixed["train_share_both"] == 1.0
 
 
 # ------------------------------------------- screening (no workspace, fake surrogate)
@@ -327,14 +372,14 @@ def test_one_certificate_screens_objectives_and_front_by_hand():
     mu[..., T["N_r"]] = -1.0
     ops = _points(mu, [True] * 6, [1.0] * 6, [1000.0] * 6)
     lim = Limits(1000.0, 0.05, 0.4, 0.1, 1.5)
-    scr = ops.screen(None, "mean", None, lim, mission, {"s_n_beta": 1.0, "s_n_r": 1.0})
+    scr = ops.screen(None, "mean", None, lim, mission, {"s_n_beta": 1.0, "s_n_r": 1.0, "tau_beta": 0.0, "tau_r": 0.0})
     assert scr.passed["all"].all()
     # J_D = 0.5 (20 + 20), 0.5 (10 + 30), 0.5 (30 + 30) N; J_B = max_k qS 2b |C_bend| with 2b = 10 m
     assert np.allclose(scr.J, [[20.0, 200.0, 0.0], [20.0, 100.0, 0.0], [30.0, 100.0, 0.0]])
     assert scr.front.tolist() == [False, True, False]  # geometry 1 dominates both others
     # an untrimmed geometry passes nothing and has no objectives
     ops = _points(mu, [True, True, True, False, True, True], [1.0] * 6, [1000.0] * 6)
-    scr = ops.screen(None, "mean", None, lim, mission, {"s_n_beta": 1.0, "s_n_r": 1.0})
+    scr = ops.screen(None, "mean", None, lim, mission, {"s_n_beta": 1.0, "s_n_r": 1.0, "tau_beta": 0.0, "tau_r": 0.0})
     assert scr.passed["all"].tolist() == [True, False, True] and np.isnan(scr.J[1]).all()
     assert scr.front.tolist() == [True, False, True]  # (20 N, 200 N m) and (30 N, 100 N m) trade
     err = ops.lift_error(scr, 1000.0)
@@ -369,7 +414,8 @@ def test_the_sensitivity_scenarios_of_table_f3():
     scales = {"load_limits": {"q90": {"shear": 0.3, "twist": 0.08}, "q95": {"shear": 0.4, "twist": 0.1},
                               "q99": {"shear": 0.5, "twist": 0.2}}}
     cases = {c[0]: c[1:] for c in scenarios(SimpleNamespace(levels=(0.9, 0.95)), SearchSettings(), base, scales)}
-    assert list(cases) == ["mean_only", "global_joint_90", "global_joint_95", "no_support_limit", "lift_tolerance_3",
+    assert list(cases) == ["mean_only", "directional_margin_0", "global_joint_90", "global_joint_95",
+                           "no_support_limit", "lift_tolerance_3",
                            "lift_tolerance_5", "lift_tolerance_7", "load_q90", "load_q95", "load_q99"]
     assert cases["mean_only"] == ("mean", None, base) and cases["global_joint_90"] == ("global_joint", 0.9, base)
     assert cases["no_support_limit"][2].support is None
@@ -382,7 +428,7 @@ def test_the_search_certificate_is_validated_on_read():
 
     good = {"method": "global_joint", "level": 0.95,
             "limits": {"weight": 5886.0, "lift_tolerance": 0.05, "shear": 0.4, "twist": 0.1, "support": None},
-            "scales": {"s_n_beta": 10.0, "s_n_r": 2.0},
+            "scales": {"s_n_beta": 10.0, "s_n_r": 2.0, "tau_beta": 0.5, "tau_r": 0.25},
             "mission": {"weight": 5886.0, "speeds": [38.0, 45.0], "speed_weights": [0.5, 0.5],
                         "alpha_range": [-2.5, 7.5], "bisection_steps": 15}}
     cert = SearchCertificate.read(good)

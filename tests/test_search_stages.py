@@ -151,11 +151,35 @@ def test_front_screens_and_objectives_follow_from_the_stored_mean_and_spread(smo
     J_D = (hi[:, T["CD"]] * qS).reshape(n, 3) @ w
     bend = qS * 2 * g.b.to_numpy() * np.maximum(np.abs(lo[:, T["C_bend"]]), np.abs(hi[:, T["C_bend"]]))
     s_nb, s_nr = np.median(np.abs(y_train.N_beta)), np.median(np.abs(y_train.N_r))
-    deficit = np.maximum(0, np.maximum(-lo[:, T["N_beta"]] / s_nb, hi[:, T["N_r"]] / s_nr))
+    # the declared margins: the N_beta that 24.63% of training rows reach, the N_r that 73.66% stay below
+    tb = np.quantile(y_train.N_beta, 1 - preset.directional_share_beta) / s_nb
+    tr = -np.quantile(y_train.N_r, preset.directional_share_r) / s_nr
+    deficit = np.maximum(0, np.maximum(tb - lo[:, T["N_beta"]] / s_nb, tr + hi[:, T["N_r"]] / s_nr))
     ids = f.candidate_id.to_numpy()[::3]
     assert np.allclose(c.loc[ids, "J_D"], J_D, rtol=1e-9)
     assert np.allclose(c.loc[ids, "J_B"], bend.reshape(n, 3).max(axis=1), rtol=1e-9)
     assert np.allclose(c.loc[ids, "J_dir"], deficit.reshape(n, 3).max(axis=1), rtol=1e-9, atol=1e-12)
+
+
+def test_table7_trimmed_counts_recomputed_from_the_candidates(smoke):
+    c = art(smoke, "search", "candidates.parquet")
+    m = art(smoke, "search", "metrics.json")
+    ct = m["counts_trimmed"]
+    trimmed = c[c.trimmed]
+    assert ct["n_trimmed"] == len(trimmed) == m["n_geometries"] - m["untrimmable"]
+    for s in ("lift", "signs", "support", "shear", "twist"):
+        assert ct[s]["count"] == int(trimmed[f"pass_{s}"].sum())
+        assert ct[s]["share"] == pytest.approx(trimmed[f"pass_{s}"].mean())
+    assert ct["all"]["count"] == int(trimmed.feasible.sum()) == m["feasible"]
+    # the front's structure: designs nondominated only because of J_dir
+    from wingopt.search.pareto import nondominated
+
+    feas = c[c.feasible]
+    nd2 = nondominated(feas[["J_D", "J_B"]].to_numpy())
+    only = feas.nondominated.to_numpy() & ~nd2
+    assert m["front_structure"]["nondominated_only_by_J_dir"] == int(only.sum())
+    assert m["sensitivity"]["directional_margin_0"]["tau"] == [0.0, 0.0]
+    assert m["sensitivity"]["directional_margin_0"]["feasible"] == m["feasible"]  # J_dir is no constraint
 
 
 def test_search_certificate_holds_what_freeze_decides_with(smoke):
@@ -186,7 +210,12 @@ def test_freeze_picks_the_representatives_of_the_front(smoke):
     for role, obj in (("min_drag", "J_D"), ("min_bending", "J_B")):
         assert front.loc[front[obj].idxmin(), "candidate_id"] == fm[f"{role}_id"]
         assert role in roles[fm[f"{role}_id"]]
-    assert front.J_dir.min() == front.set_index("candidate_id").J_dir[fm["min_directional_id"]]
+    if fm["ties"]["J_dir"]["constant"]:  # a tie over the whole front names no design
+        assert fm["min_directional_id"] is None and not any("min_directional" in r for r in roles.values())
+    else:
+        assert front.J_dir.min() == front.set_index("candidate_id").J_dir[fm["min_directional_id"]]
+    for j, o in enumerate(OBJECTIVES):
+        assert fm["ties"][o]["at_minimum"] == int((front[o] == front[o].min()).sum())
     # the frozen objectives are the search's
     merged = d.merge(c, on="candidate_id", suffixes=("", "_search"))
     for o in OBJECTIVES:
@@ -280,7 +309,8 @@ def test_verify_objectives_constraints_and_realised_front(smoke):
     assert np.allclose(o.J_D_realised, D @ w, rtol=1e-12)
     assert np.allclose(o.J_B_realised, Mb.max(axis=1), rtol=1e-9)
     s = cert["scales"]
-    deficit = np.maximum.reduce([np.zeros(len(truth)), -truth.N_beta / s["s_n_beta"], truth.N_r / s["s_n_r"]])
+    deficit = np.maximum.reduce([np.zeros(len(truth)), s["tau_beta"] - truth.N_beta / s["s_n_beta"],
+                                 s["tau_r"] + truth.N_r / s["s_n_r"]])
     assert np.allclose(o.J_dir_realised, np.asarray(deficit).reshape(-1, 3).max(axis=1))
     for j, key in enumerate(("drag", "bending", "directional")):
         obj = OBJECTIVES[j]

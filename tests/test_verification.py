@@ -6,10 +6,10 @@ import pytest
 
 from wingopt.conventions import TARGET_COLUMNS
 from wingopt.search.frozen import bounds_table, design_point_rows
-from wingopt.search.robust import Limits
+from wingopt.search.robust import Directional, Limits
 from wingopt.search.verification import (CONSTRAINTS, coverage_by_method, dimensional_accuracy, error_table,
                                          frozen_bound_arrays, hard_constraints, input_mismatch, objective_check,
-                                         realised_minima, target_coverage)
+                                         minima, target_coverage)
 
 T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
 P = len(TARGET_COLUMNS)
@@ -68,12 +68,24 @@ def test_objective_check_and_realised_front_by_hand():
     J_D = np.array([0.5 * 2 + 0.5 * 2, 0.5 * 3 + 0.5 * 2, 0.5 * 1 + 0.5 * 4])
     J_B = np.array([max(100, 200 * 10 * 0.05), max(100, 200 * 10 * 0.06), max(20, 200 * 10 * 0.03)])
     bound = np.column_stack([J_D + 0.1, J_B + np.array([-1.0, -1.0, 1.0]), [0.0, 0.0, 0.3]])
-    check = objective_check(y, qS, qS * 10.0, bound, (0.5, 0.5), s_n_beta=50.0, s_n_r=10.0)
+    check = objective_check(y, qS, qS * 10.0, bound, (0.5, 0.5), Directional(50.0, 10.0, 0.0, 0.0))
     assert np.allclose(check.J_real, np.column_stack([J_D, J_B, [0.0, 0.0, 0.2]]))
     assert check.ok.tolist() == [[True, False, True], [True, False, True], [True, True, True]]
     # design 1 (2.5 N, 120 N m) is dominated by design 0 (2.0 N, 100 N m); 2 trades drag for bending
     assert check.front.tolist() == [True, False, True]
-    assert realised_minima(np.array([7, 3, 5]), np.array([[1.0, 2.0], [1.0, 3.0], [2.0, 1.0]])) == [3, 5]
+    got = minima(np.array([7, 3, 5]), np.array([[1.0, 2.0, 0.0], [1.0, 3.0, 0.0], [2.0, 1.0, 0.0]]))
+    assert got["J_D"] == {"ids": [3, 7], "value": 1.0, "tie": True, "constant": False}  # a tie, not "3"
+    assert got["J_B"] == {"ids": [5], "value": 1.0, "tie": False, "constant": False}
+    assert got["J_dir"]["constant"] and got["J_dir"]["ids"] == [3, 5, 7]
+
+
+def test_joint_misses_name_the_target_and_speed():
+    from wingopt.search.verification import joint_misses
+
+    y, lo, hi = np.zeros((4, P)), -np.ones((4, P)), np.ones((4, P))
+    y[1, T["CD"]], y[3, T["N_r"]] = 2.0, -3.0
+    got = joint_misses(y, lo, hi, np.array([5, 5, 9, 9]), np.array([38.0, 45.0, 38.0, 45.0]), ["CD", "N_r"])
+    assert [(m["candidate_id"], m["V"], m["target"]) for m in got] == [(5, 45.0, "CD"), (9, 45.0, "N_r")]
 
 
 def test_dimensional_accuracy_by_hand():

@@ -115,3 +115,22 @@ def point_quality(y, pred, s_train) -> dict:
     """
     per = nrmse_train_sd(y, pred, s_train)
     return {"nrmse": float(per.mean()), "nrmse_per_target": per, "r2_per_target": r2(y, pred), "n": len(y)}
+
+
+def spread_error_correlation(y: np.ndarray, mu: np.ndarray, sigma: np.ndarray) -> dict[str, np.ndarray]:
+    """Per target, the correlation of the ensemble spread ``sigma`` with the absolute error
+    ``|mu - y|`` (each ``[n, p]``): ``pearson`` and ``spearman`` (Pearson's of the ranks,
+    ties averaged), each ``[p]`` (paper §4.1: 0.067-0.304 on the ID test). NaN where a
+    column is constant."""
+    from scipy.stats import rankdata
+
+    err = np.abs(np.asarray(mu, float) - np.asarray(y, float))
+    sig = np.asarray(sigma, float)
+
+    def corr(a, b):
+        a, b = a - a.mean(axis=0), b - b.mean(axis=0)
+        den = np.sqrt((a * a).sum(axis=0) * (b * b).sum(axis=0))
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return np.where(den > 0, (a * b).sum(axis=0) / np.where(den > 0, den, 1.0), np.nan)
+
+    return {"pearson": corr(sig, err), "spearman": corr(rankdata(sig, axis=0), rankdata(err, axis=0))}

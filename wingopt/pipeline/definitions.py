@@ -271,6 +271,16 @@ class SearchSettings(_Strict):
     support_percentile: float = Field(95.0, gt=0, lt=100, description="calibration percentile of d20")
     sensitivity_lift_tolerances: list[float] = Field([0.03, 0.05, 0.07], max_length=16)
     sensitivity_load_percentiles: list[float] = Field([90.0, 95.0, 99.0], max_length=16)
+    # the directional deficit's required margins (docs/search.md, "Directional objective"):
+    # "training_share" sets tau_beta s_Nbeta to the N_beta that directional_share_beta of the
+    # training rows reach and -tau_r s_Nr to the N_r that directional_share_r of them stay
+    # below (the paper's satisfied shares, 24.63% and 73.66%, at which its tau is 0);
+    # "fixed" uses directional_tau_beta and directional_tau_r (0, 0: the paper's Eq. E7)
+    directional_margin: Literal["training_share", "fixed"] = "training_share"
+    directional_share_beta: float = Field(0.2463, gt=0, lt=1, description="training share with N_beta >= margin")
+    directional_share_r: float = Field(0.7366, gt=0, lt=1, description="training share with N_r <= -margin")
+    directional_tau_beta: float = Field(0.0, description="tau_beta [-] when directional_margin = fixed")
+    directional_tau_r: float = Field(0.0, description="tau_r [-] when directional_margin = fixed")
 
     @model_validator(mode="after")
     def _consistent(self):

@@ -87,9 +87,17 @@ def differences(s: Study) -> list[tuple[str, str, str]]:
     if search:
         rows.append(("Search geometries", f"{paper.N_GEOMETRIES:,}", f"{search['n_geometries']:,}"))
         jd = search.get("front_ranges", {}).get("J_dir")
-        if jd and max(jd) == 0:
-            rows.append(("Directional objective", "J_dir of the named representatives spans 0.36–1.56 (Tornado signs)",
-                         "J_dir = 0 on the whole front: every feasible point has a certified N_beta > 0 and N_r < 0, "
-                         "so the front is two-dimensional and the best directional design is chosen by the tie-break "
-                         "(closest to the drag–bending ideal)"))
+        sc = search.get("scales", {})
+        if "tau_beta" in sc:
+            d = search.get("directional", {})
+            rows.append(("Directional objective", "Eq. E7 (no margin) on Tornado's signs; J_dir of the named four "
+                         "0.36–1.56",
+                         f"J_dir with declared margins τ_β = {sc['tau_beta']:.3g}, τ_r = {sc['tau_r']:.3g} "
+                         f"({d.get('margin', '?')}: training shares {d.get('train_share_beta', float('nan')):.2%} "
+                         f"and {d.get('train_share_r', float('nan')):.2%} meet them), standard body axes; τ = 0 is "
+                         "the sensitivity row 'Directional margin τ = 0' of Table F3"))
+        if jd and max(jd) == min(jd):
+            rows.append(("Directional front", "J_dir varies over the front",
+                         f"J_dir = {jd[0]:g} on the whole front: the front is two-dimensional and no design is the "
+                         "directional minimum (reported as a tie)"))
     return rows

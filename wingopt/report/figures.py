@@ -227,6 +227,52 @@ def ood_category_coverage(s: Study) -> Plot:
                 f"({s.m('evaluate').get('certificate_level', 0.95):.0%}, dashed).", fig)
 
 
+def ood_map(s: Study) -> Plot:
+    t = s.table("evaluate.ood_map").to_pydict()
+    cat, AR, M = np.asarray(t["category"]), np.asarray(t["AR"]), np.abs(np.asarray(t["M_bend"])) * 1e-3
+    fig = _figure(6.8, 4.2)
+    ax = fig.add_subplot()
+    idt = cat == "id_test"
+    ax.scatter(AR[idt], M[idt], s=3, color="#c7c7c7", alpha=0.5, label=f"ID test ({idt.sum():,})", rasterized=True)
+    palette = ("#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2")
+    for i, c in enumerate(sorted(set(cat.tolist()) - {"id_test"})):
+        k = cat == c
+        ax.scatter(AR[k], M[k], s=5, color=palette[i % len(palette)], alpha=0.7, label=f"{c.replace('_', ' ')} "
+                   f"({k.sum():,})", rasterized=True)
+    ax.set_yscale("log")
+    ax.set(xlabel="aspect ratio AR [-]", ylabel="|root bending| |M_bend| [kN m] (log)",
+           title="Structured-OOD categories in aspect ratio and root bending")
+    ax.legend(fontsize=7, markerscale=2.5, loc="lower right")
+    return Plot("ood_map", "OOD map", "Every ID-test and structured-OOD row (evaluate.ood_map; paper Fig. 4, whose "
+                "categories hold 2,000 rows each).", fig)
+
+
+def directional_coexistence(s: Study) -> Plot:
+    d, c, p = s.m("search")["directional"], s.m("calibrate")["directional"], paper.DIRECTIONAL
+    groups = (("training, signs", [d["train_share_beta_sign"], d["train_share_r_sign"], d["train_share_both_sign"]],
+               [p["train_n_beta"], p["train_n_r"], p["train_both"]]),
+              ("hidden, certified signs", [c["hidden_n_beta_certified"], c["hidden_n_r_certified"],
+                                           c["hidden_both_certified"]], [p["hidden_n_beta"], p["hidden_n_r"],
+                                                                         p["hidden_both"]]),
+              ("training, declared margins", [d["train_share_beta"], d["train_share_r"], d["train_share_both"]],
+               [np.nan] * 3),
+              ("front, certified margins", [d["certified_front"]["margin"][k] for k in ("n_beta", "n_r", "both")],
+               [np.nan] * 3))
+    fig = _figure(7.2, 3.8)
+    ax = fig.add_subplot()
+    w, x = 0.27, np.arange(len(groups))
+    for i, (name, colour) in enumerate((("N_beta", "#1f77b4"), ("N_r", "#2ca02c"), ("both", "#d62728"))):
+        ax.bar(x - w + i * w, [g[1][i] for g in groups], width=w, color=colour, label=name)
+        ax.scatter(x - w + i * w, [g[2][i] for g in groups], marker="_", s=200, color="black", zorder=3,
+                   label="paper" if i == 0 else None)
+    ax.set_xticks(x, [g[0] for g in groups])
+    ax.set(ylim=(0, 1.08), ylabel="share [-]", title="Coexistence of the desired N_beta > 0 and N_r < 0")
+    ax.legend(ncols=4, loc="upper center", fontsize=7)
+    return Plot("directional_coexistence", "Directional sign coexistence",
+                "Shares meeting the desired N_beta and N_r (standard axes) alone and together; margins: the declared "
+                "τ of J_dir. Black: the paper (Tornado signs in its convention).", fig)
+
+
 # ------------------------------------------------------------------------ search
 
 def screening_bars(s: Study) -> Plot:
@@ -480,6 +526,32 @@ def realised_vs_bound(s: Study) -> Plot:
     return Plot("realised_vs_bound", "Realised versus bound objectives", "All frozen designs.", fig)
 
 
+def realised_pareto(s: Study) -> Plot:
+    t = s.table("verify.objectives").to_pydict()
+    bD, bB = np.asarray(t["J_D_bound"]), np.asarray(t["J_B_bound"]) * 1e-3
+    rD, rB = np.asarray(t["J_D_realised"]), np.asarray(t["J_B_realised"]) * 1e-3
+    rdir, nd = np.asarray(t["J_dir_realised"]), np.asarray(t["nondominated"], bool)
+    fig = _figure(6.8, 4.4)
+    ax = fig.add_subplot()
+    for i in range(len(bD)):
+        ax.plot([bD[i], rD[i]], [bB[i], rB[i]], color="#bbbbbb", lw=0.7, zorder=1)
+    ax.scatter(bD, bB, s=34, facecolors="none", edgecolors="black", lw=0.8, label="frozen bound")
+    sc = ax.scatter(rD, rB, s=30, c=rdir, cmap="viridis", zorder=2, label="realised")
+    if (~nd).any():
+        ax.scatter(rD[~nd], rB[~nd], s=90, marker="x", color="red", zorder=3, label=f"dominated ({(~nd).sum()})")
+        for i in np.flatnonzero(~nd):
+            ax.annotate(str(t["candidate_id"][i]), (rD[i], rB[i]), xytext=(5, 4), textcoords="offset points",
+                        fontsize=7, color="red")
+    fig.colorbar(sc, ax=ax, label="realised directional deficit J_dir [-]")
+    ax.set(xlabel="weighted drag J_D [N]", ylabel="worst root bending J_B [kN m]",
+           title=f"Externally realised objectives: {nd.sum()}/{len(nd)} nondominated (paper "
+                 f"{paper.NONDOMINATED}/{paper.N_DESIGNS})")
+    ax.legend(loc="upper right", fontsize=7)
+    return Plot("realised_pareto", "Externally realised Pareto plot",
+                "Each frozen design's conservative bound (hollow) and its realised objectives (filled, colour J_dir), "
+                "joined; crosses: dominated among the frozen designs in all three realised objectives.", fig)
+
+
 # ------------------------------------------------------------------------ always
 
 def naca2412(s: Study) -> Plot:
@@ -509,6 +581,7 @@ FIGURES = (
     (history, ("train",)),
     (benchmark_bars, ("evaluate",)),
     (ood_heatmap, ("evaluate",)),
+    (ood_map, ("evaluate",)),
     (joint_coverage, ("evaluate",)),
     (coverage_width, ("evaluate",)),
     (support_ecdf, ("calibrate",)),
@@ -516,6 +589,7 @@ FIGURES = (
     (screening_bars, ("search",)),
     (pareto_drag_bending, ("search",)),
     (pareto_drag_directional, ("search",)),
+    (directional_coexistence, ("search", "calibrate")),
     (planforms, ("freeze",)),
     (trim_angles, ("freeze", "search")),
     (external_nrmse, ("verify",)),
@@ -523,6 +597,7 @@ FIGURES = (
     (external_coverage_bars, ("verify",)),
     (lift_error, ("verify", "freeze")),
     (realised_vs_bound, ("verify",)),
+    (realised_pareto, ("verify",)),
 )
 FIGURE_KEYS = tuple(b.__name__ for b, _ in FIGURES)
 

@@ -112,3 +112,16 @@ SUPPORT_PERCENTILE = 95.0
 SOLVER = "Tornado vortex-lattice method (MATLAB), derivatives through MATLAB Aero.FixedWing"
 ALTITUDE_M = 1200.0
 RHO = 1.089960964052
+
+#: §4.3 (fig:directional_sign_coexistence): training shares with N_beta > 0, N_r < 0 and
+#: both (Tornado's signs read in the paper's convention), and hidden candidates certified
+#: for each at 95%.
+DIRECTIONAL = {"train_n_beta": 0.2463, "train_n_r": 0.7366, "train_both": 0.006356,
+               "hidden_n_beta": 0.1465, "hidden_n_r": 0.6861, "hidden_both": 0.0}
+#: App. E Eq. E7: training medians of |N_beta| [N m/rad] and |N_r| [N m s/rad].
+DIRECTIONAL_SCALES = {"s_n_beta": 331.510327996717, "s_n_r": 44.1025032240466}
+#: §4.3 text and Table 8: the range of J_dir over the named representatives.
+J_DIR_NAMED = (0.357, 1.561)
+
+#: §4.1: the weak correlation of the ensemble spread with the absolute ID error (range over targets).
+SPREAD_ERROR = (0.067, 0.304)

@@ -30,16 +30,17 @@ LIBRARIES = ("numpy", "scipy", "torch", "lightgbm", "pyarrow", "matplotlib", "mo
 #: Page sections: (anchor, title, table and figure keys in reading order).
 SECTIONS = (
     ("data", "Data and partitions", ("partitions", "naca2412")),
-    ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_bars", "ood_heatmap")),
+    ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_bars", "ood_heatmap", "ood_map")),
     ("calibration", "Calibration and support",
-     ("coverage", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage")),
+     ("coverage", "spread_error", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage")),
     ("search", "Robust three-speed search",
-     ("screening", "screening_bars", "pareto_drag_bending", "pareto_drag_directional", "representatives",
+     ("screening", "screening_bars", "pareto_drag_bending", "pareto_drag_directional", "directional",
+      "directional_coexistence", "representatives",
       "planforms", "trim_angles", "sensitivity")),
     ("verification", "Verification on new solver runs",
      ("external_targets", "external_nrmse", "dimensional", "parity", "external_coverage",
-      "external_coverage_bars", "constraints", "lift_error", "named_objectives", "objective_bounds",
-      "realised_vs_bound")),
+      "external_coverage_bars", "external_misses", "constraints", "lift_error", "named_objectives", "objective_bounds",
+      "realised_vs_bound", "realised_pareto")),
 )
 
 

@@ -148,13 +148,20 @@ def screening(s: Study) -> Table:
     m = s.m("search")
     n = m["n_geometries"]
     counts = screening_counts(s)
+    n_trim = m["counts_trimmed"]["n_trimmed"]
+    trimmed = {k: v["count"] for k, v in m["counts_trimmed"].items() if k != "n_trimmed"}
+    trimmed.update({k: counts[k] for k in ("nondominated", "frozen") if k in counts})  # all of them trim
     rows = [[SCREEN_NAMES[k], count(counts.get(k)), pct(counts[k] / n) if k in counts else DASH,
+             count(trimmed.get(k)), pct(trimmed[k] / n_trim) if k in trimmed and n_trim else DASH,
              count(paper.SCREENING[k]), pct(paper.SCREENING[k] / paper.N_GEOMETRIES)] for k in SCREEN_NAMES]
     note = (f"Of {n:,} scrambled-Sobol geometries (paper: {paper.N_GEOMETRIES:,}). Counts are independent, not "
             f"sequential. {m['untrimmable']:,} geometries cannot be trimmed within the alpha range at some speed "
-            "and fail every screen." + _settings_note(s))
+            f"and fail every screen here; 'among trimmed' counts each screen over the {n_trim:,} geometries that trim "
+            "at every speed, the comparable quantity to the paper's counts, in which every geometry passes the sign "
+            "screen." + _settings_note(s))
     return _table("screening", "Screening counts of the three-speed search", "Table 7",
-                  ["Screen", "Geometries", "Fraction", "paper geometries", "paper fraction"], rows, note)
+                  ["Screen", "Geometries", "Fraction", "Among trimmed", "fraction of trimmed", "paper geometries",
+                   "paper fraction"], rows, note)
 
 
 def _settings_note(s: Study) -> str:
@@ -179,13 +186,38 @@ def designs_by_role(s: Study) -> dict[str, dict]:
     return out
 
 
+#: The objective of each minimum role.
+ROLE_OBJECTIVES = {"min_drag": "J_D", "min_bending": "J_B", "min_directional": "J_dir"}
+
+
+def _constant_tie(s: Study, role: str) -> str | None:
+    """For a minimum role whose objective is constant on the front (freeze's ``ties``): the tie, in words."""
+    t = s.m("freeze").get("ties", {}).get(ROLE_OBJECTIVES.get(role, ""), {})
+    if not t.get("constant"):
+        return None
+    return f"{ROLE_OBJECTIVES[role]} is the same for all {t['at_minimum']} front designs"
+
+
+def tie_note(ties: dict, what: str) -> str:
+    """Sentences naming each objective that ties at its minimum (``{objective: {at_minimum | ids, constant}}``)."""
+    out = []
+    for o, t in ties.items():
+        n = t.get("at_minimum", len(t.get("ids", [])))
+        if t.get("constant"):
+            out.append(f"{o} is constant over the {what}, so no design is its minimum.")
+        elif n > 1:
+            out.append(f"{o}: {n} of the {what} share its minimum (a tie, broken by the rule in docs/search.md).")
+    return (" " + " ".join(out)) if out else ""
+
+
 def representatives(s: Study) -> Table:
     named = designs_by_role(s)
     rows = []
     for role in NAMED_ROLES:
         p = paper.REPRESENTATIVES[role]
         r = named.get(role)
-        here = [DASH] * 8 if r is None else [
+        tie = _constant_tie(s, role)
+        here = ([f"tie: {tie}"] + [DASH] * 7) if r is None and tie else [DASH] * 8 if r is None else [
             str(r["candidate_id"]), num(r["c_r"], ".3f"), num(r["span"], ".3f"), num(r["taper"], ".3f"),
             num(r["sweep"], ".3f"), num(r["J_D"], ".2f"), num(r["J_B"] / 1e3, ".2f"), num(r["J_dir"], ".3f")]
         rows.append([ROLE_NAMES[role], "this study"] + here)
@@ -194,7 +226,7 @@ def representatives(s: Study) -> Table:
                ["Role", "Study", "ID", "c_r [m]", "2b [m]", "taper", "sweep [deg]", "J_D [N]", "J_B [kN m]",
                 "J_dir"], rows,
                "Conservative objectives at the certificate level; 2b is the full span. One design may hold "
-               "several roles.")
+               "several roles." + tie_note(s.m("freeze").get("ties", {}), "front designs"))
     t.paper_rows = set(range(1, len(rows), 2))
     return t
 
@@ -206,11 +238,18 @@ def sensitivity(s: Study) -> Table:
         p = _paper_scenario(s, key, v)
         rows.append([_scenario_name(key, v), count(v["feasible"]), count(v["nondominated"]),
                      count(p[0]) if p else DASH, count(p[1]) if p else DASH])
+        if key == "directional_margin_0":
+            m = s.m("search")
+            sc = m["scales"]
+            rows.append([f"Directional margin τ = ({sc['tau_beta']:.3g}, {sc['tau_r']:.3g}), the baseline",
+                         count(m["feasible"]), count(m["nondominated"]), DASH, DASH])
     return _table("sensitivity", "Optimisation-setting sensitivity over the same geometries", "Table F3",
                   ["Scenario", "Hard-feasible", "Nondominated", "paper hard-feasible", "paper nondominated"], rows,
                   "The same trim, means and spreads re-screened. The paper's row is shown where its settings "
                   "(interval, lift tolerance, load percentile, support limit) are the scenario's; a dash: the paper "
-                  "has no such scenario." + _settings_note(s))
+                  "has no such scenario. The paper's objective is Eq. E7, i.e. τ = 0: its nondominated counts compare "
+                  "with the τ = 0 row; every other row here uses the declared directional margin, which changes the "
+                  "nondominated count but not the feasible set." + _settings_note(s))
 
 
 def _paper_scenario(s: Study, key: str, v: dict) -> tuple[int, int] | None:
@@ -230,7 +269,8 @@ def _paper_scenario(s: Study, key: str, v: dict) -> tuple[int, int] | None:
 def _scenario_order(key: str, v: dict) -> tuple:
     """Paper F3's order: mean-only, global levels, without support, lift tolerances, loads."""
     lim = v.get("limits", {})
-    for i, prefix in enumerate(("mean_only", "global_joint_", "no_support_limit", "lift_tolerance_", "load_q")):
+    for i, prefix in enumerate(("mean_only", "global_joint_", "no_support_limit", "lift_tolerance_", "load_q",
+                                "directional_margin_")):
         if key.startswith(prefix):
             return (i, v.get("level") or 0.0, lim.get("lift_tolerance", 0.0), lim.get("shear", 0.0), key)
     return (9, key)
@@ -248,7 +288,65 @@ def _scenario_name(key: str, v: dict) -> str:
         return f"Lift tolerance {lim.get('lift_tolerance', 0):.0%}"
     if key.startswith("load_q"):
         return f"Load limits Q{key[len('load_q'):]}"
+    if key == "directional_margin_0":
+        return "Directional margin τ = 0 (paper Eq. E7)"
     return key
+
+
+def directional(s: Study) -> Table:
+    """The directional objective: sign coexistence (paper §4.3), the declared margins, their
+    coefficient forms, and how many front designs J_dir keeps."""
+    m, p = s.m("search"), paper.DIRECTIONAL
+    d, c = m["directional"], s.m("calibrate").get("directional", {})
+    cf, cr = d["certified_feasible"], d["certified_front"]
+    rows = [["Training rows with N_beta > 0 / N_r < 0 / both", _shares(d, "train_share_{}_sign"),
+             _shares(p, "train_{}", ("n_beta", "n_r", "both"))],
+            ["Training rows meeting the declared margins (N_beta ≥ req. / N_r ≤ req. / both)",
+             _shares(d, "train_share_{}"), DASH],
+            ["Hidden pool certified at the certificate level (signs)",
+             _shares(c, "hidden_{}_certified", ("n_beta", "n_r", "both")) if c else DASH,
+             _shares(p, "hidden_{}", ("n_beta", "n_r", "both"))],
+            ["Hard-feasible geometries certified, margins / signs", _shares(cf["margin"]) + "; " + _shares(cf["sign"]),
+             DASH],
+            ["Front geometries certified, margins / signs", _shares(cr["margin"]) + "; " + _shares(cr["sign"]), DASH],
+            ["Margins τ_β, τ_r [-]", f"{m['scales']['tau_beta']:.4g}, {m['scales']['tau_r']:.4g} ({d['margin']})",
+             "0, 0"],
+            ["Required N_beta [N m/rad], N_r [N m s/rad]", f"{d['n_beta_required']:.4g}, {d['n_r_required']:.4g}",
+             "0, 0"],
+            ["Cn_beta, Cn_r of the training rows at those shares", f"{d['train_cn_beta_at_share']:.4g}, "
+             f"{d['train_cn_r_at_share']:.4g}", DASH],
+            ["Training median Cn_beta, Cn_r", f"{d['train_cn_beta_median']:.4g}, {d['train_cn_r_median']:.4g}", DASH],
+            ["Scales s_Nβ, s_Nr", f"{m['scales']['s_n_beta']:.4g}, {m['scales']['s_n_r']:.4g}",
+             f"{paper.DIRECTIONAL_SCALES['s_n_beta']:.4g}, {paper.DIRECTIONAL_SCALES['s_n_r']:.4g}"],
+            ["J_dir on the front (min – max)", "{:.4g} – {:.4g}".format(*m["front_ranges"]["J_dir"])
+             if m["front_ranges"]["J_dir"] else DASH, "{:.3f} – {:.3f} (named four)".format(*paper.J_DIR_NAMED)],
+            ["Front designs nondominated only because of J_dir",
+             f"{m['front_structure']['nondominated_only_by_J_dir']:,} of {m['nondominated']:,}", DASH]]
+    return _table("directional", "Directional objective: sign coexistence and declared margins", "§4.3, Eq. E7",
+                  ["Quantity", "This study", "paper"], rows,
+                  "Standard body axes: N_beta > 0 (weathercock stable) and N_r < 0 (yaw damped) are desired. "
+                  "J_dir = max_k max(0, τ_β − N_β^L/s_Nβ, τ_r + N_r^U/s_Nr); τ = 0 is the paper's Eq. E7. "
+                  "Cn_beta = "
+                  "N_beta/(qSB), Cn_r = N_r 2V/(qSB²), B = 2b. Shares: N_beta / N_r / both.")
+
+
+def _shares(d: dict, fmt: str = "{}", keys=("beta", "r", "both")) -> str:
+    names = {"beta": "n_beta", "r": "n_r", "both": "both"} if fmt == "{}" else {}
+    return " / ".join(pct(d[fmt.format(names.get(k, k))]) for k in keys)
+
+
+def spread_error(s: Study) -> Table:
+    c = s.m("evaluate")["spread_error_correlation"]
+    rows = [[t, num(c["pearson"]["per_target"][t], ".3f"), num(c["spearman"]["per_target"][t], ".3f")]
+            for t in c["pearson"]["per_target"]]
+    rows.append(["range over targets", "{:.3f} – {:.3f}".format(c["pearson"]["min"], c["pearson"]["max"]),
+                 "{:.3f} – {:.3f}".format(c["spearman"]["min"], c["spearman"]["max"])])
+    lo, hi = paper.SPREAD_ERROR
+    return _table("spread_error", "Ensemble spread against absolute ID-test error", "§4.1",
+                  ["Target", "Pearson", "Spearman"], rows,
+                  "Correlation of the member spread with |mean − truth| per target on the sealed ID test "
+                  f"(evaluate). "
+                  f"Paper: {lo:.3f}–{hi:.3f} (a weak correlation: the spread needs calibration).")
 
 
 # ------------------------------------------------------------------------ verify
@@ -300,6 +398,19 @@ def external_coverage(s: Study) -> Table:
                   rows, f"Paper marginal coverage of the global 95% interval: {paper.MARGINAL_COVERAGE_95:.2%}.")
 
 
+def external_misses(s: Study) -> Table:
+    misses = s.m("verify")["joint_misses"]
+    rows = [[EXTERNAL_METHOD_NAMES.get(k, k), str(r["candidate_id"]), f"{r['V']:g}", r["target"], f"{r['truth']:.5g}",
+             f"[{r['lo']:.5g}, {r['hi']:.5g}]"] for k in sorted(misses, key=method_order) for r in misses[k]]
+    if not rows:
+        rows = [["every method", DASH, DASH, "none", DASH, DASH]]
+    return _table("external_misses", "Which targets miss their interval, at which speed", "Table 10",
+                  ["Method", "Design", "V [m/s]", "Target", "Solver value", "Interval"], rows,
+                  "Each (design, speed, target) of the 14 optimisation outputs outside its frozen interval: the runs "
+                  "that fail joint coverage in Table 10. The paper reports two misses of the global 95% interval "
+                  "(58/60) without listing them per target.")
+
+
 def constraints(s: Study) -> Table:
     tol = s.json("freeze.certificate")["limits"]["lift_tolerance"] if s.has("freeze") else None
     rows = []
@@ -332,7 +443,23 @@ def named_objectives(s: Study) -> Table:
                                                  f"{pb[0]:.2f} / {pb[1]:.2f}", f"{pj[0]:.3f} / {pj[1]:.3f}"])
     return _table("named_objectives", "Realised objectives of the named four against their frozen bounds", "Table 12",
                   ["Role", "ID", "Drag [N]", "Bending [kN m]", "Directional", "paper ID", "paper drag",
-                   "paper bending", "paper directional"], rows, "Each cell: realised / frozen upper bound.")
+                   "paper bending", "paper directional"], rows, "Each cell: realised / frozen upper bound."
+                  + _realised_minima_note(s.m("verify")))
+
+
+def _realised_minima_note(v: dict) -> str:
+    """Where each objective is realised smallest among the frozen designs, ties as ties."""
+    parts = []
+    for o, r in v.get("realised_minima", {}).items():
+        if not isinstance(r, dict):
+            continue
+        if r["constant"]:
+            parts.append(f"{o} is realised {r['value']:.4g} by every frozen design (a tie, no minimum)")
+        elif r["tie"]:
+            parts.append(f"{o} is realised smallest ({r['value']:.4g}) by {len(r['ids'])} tied designs")
+        else:
+            parts.append(f"{o} is realised smallest by {r['ids'][0]}")
+    return (" Realised: " + "; ".join(parts) + ".") if parts else ""
 
 
 def objective_bounds(s: Study) -> Table:
@@ -362,12 +489,15 @@ TABLES = (
     (partitions, ("split",)),
     (benchmark, ("train", "evaluate")),
     (coverage, ("evaluate",)),
+    (spread_error, ("evaluate",)),
     (screening, ("search",)),
     (representatives, ("freeze",)),
+    (directional, ("search",)),
     (sensitivity, ("search",)),
     (external_targets, ("verify",)),
     (dimensional, ("verify",)),
     (external_coverage, ("verify",)),
+    (external_misses, ("verify",)),
     (constraints, ("verify",)),
     (named_objectives, ("freeze", "verify")),
     (objective_bounds, ("verify",)),

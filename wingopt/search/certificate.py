@@ -14,7 +14,7 @@ from typing import Literal
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from wingopt.search.mission import Mission
-from wingopt.search.robust import Limits
+from wingopt.search.robust import Directional, Limits
 
 
 class _Record(BaseModel):
@@ -35,10 +35,16 @@ class CertificateLimits(_Record):
 
 
 class DirectionalScales(_Record):
-    """Training medians of ``|N_beta|`` [N m/rad] and ``|N_r|`` [N m s/rad] (paper Eq. E7)."""
+    """Training medians of ``|N_beta|`` [N m/rad] and ``|N_r|`` [N m s/rad] (paper Eq. E7)
+    and the declared margins ``tau_beta``, ``tau_r`` [-] of ``J_dir`` (0: paper Eq. E7)."""
 
     s_n_beta: float = Field(gt=0)
     s_n_r: float = Field(gt=0)
+    tau_beta: float
+    tau_r: float
+
+    def directional(self) -> Directional:
+        return Directional(self.s_n_beta, self.s_n_r, self.tau_beta, self.tau_r)
 
 
 class MissionRecord(_Record):

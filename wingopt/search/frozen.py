@@ -17,7 +17,7 @@ from wingopt.calibration.conformal import ConformalIntervals
 from wingopt.calibration.support import support_bin
 from wingopt.conventions import FEATURE_COLUMNS, GEOMETRY_COLUMNS, TARGET_COLUMNS, level_key, method_key
 from wingopt.search.certificate import SearchCertificate
-from wingopt.search.pareto import normalise
+from wingopt.search.pareto import KNEE, MINIMUM_ROLES, normalise, ties
 from wingopt.search.robust import OBJECTIVES, objectives
 from wingopt.search.screening import CANDIDATE, point_factors
 
@@ -73,7 +73,7 @@ def frozen_objectives(lo, hi, x, K: int, cert: SearchCertificate) -> np.ndarray:
     f = point_factors(x)
     shape = (n, K, _N_TARGETS)
     return objectives(lo.reshape(shape), hi.reshape(shape), f["qS"].reshape(n, K), f["qSB"].reshape(n, K),
-                      cert.mission.speed_weights, cert.scales.s_n_beta, cert.scales.s_n_r)
+                      cert.mission.speed_weights, cert.scales.directional())
 
 
 def designs_table(order, roles: dict, G, J, J_front, ids_front) -> pa.Table:
@@ -113,12 +113,15 @@ def certificate_record(cert: SearchCertificate, ci: ConformalIntervals) -> dict:
     }
 
 
-def freeze_metrics(order, roles: dict, n_front: int, n_points: int) -> dict:
-    """Ids, roles and counts of the frozen designs (for people and the report)."""
+def freeze_metrics(order, roles: dict, J_front, n_points: int) -> dict:
+    """Ids, roles and counts of the frozen designs (for people and the report), and the ties
+    of each objective on the front ``J_front[f, 3]`` (``pareto.ties``): a role whose
+    objective is constant on the front has no design (``<role>_id`` is None)."""
     return {
         "ids": [int(i) for i in order],
         "roles": {str(i): roles[i] for i in order},
-        "n_front": n_front, "n_designs": len(order), "n_points": n_points,
-        **{f"{r}_id": next(int(i) for i in order if r in roles[i])
-           for r in ("min_drag", "min_bending", "min_directional", "knee")},
+        "n_front": len(J_front), "n_designs": len(order), "n_points": n_points,
+        **{f"{r}_id": next((int(i) for i in order if r in roles[i]), None) for r in (*MINIMUM_ROLES, KNEE)},
+        "ties": dict(zip(OBJECTIVES, ties(J_front))),
+        "distinct_named_designs": len({int(i) for i in order if set(roles[i]) & {*MINIMUM_ROLES, KNEE}}),
     }

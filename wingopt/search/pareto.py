@@ -10,8 +10,10 @@ Representatives, all minimising: the minimum of each objective, the balanced kne
 (closest to the ideal in objectives normalised over the front), then farthest-point
 sampling in that normalised space. Ties are broken the same way every time, so that the
 choice does not depend on row order either: the objective minima by the distance of
-the other normalised objectives to their ideal, then by candidate id (``J_dir`` is often
-zero for many designs); the knee and each farthest point by candidate id.
+the other normalised objectives to their ideal, then by candidate id; the knee and each
+farthest point by candidate id. An objective that is constant on the front has no
+minimum design: its role is not given (``ties`` reports it), rather than naming the
+tie-break's choice as its minimum.
 """
 
 from __future__ import annotations
@@ -49,6 +51,18 @@ def normalise(J) -> np.ndarray:
     return np.where(span > 0, (J - lo) / np.where(span > 0, span, 1.0), 0.0)
 
 
+def ties(J) -> list[dict]:
+    """Per objective of a front ``J[n, m]``: how many designs share its minimum
+    (``at_minimum``), ``tie`` (more than one) and ``constant`` (all of them, so
+    ``representatives`` gives that objective's role to no design)."""
+    J = _objective_matrix(J)
+    out = []
+    for m in range(J.shape[1]):
+        n_min = int((J[:, m] == J[:, m].min()).sum()) if len(J) else 0
+        out.append({"at_minimum": n_min, "tie": n_min > 1, "constant": bool(len(J) > 1 and np.ptp(J[:, m]) == 0)})
+    return out
+
+
 def representatives(J, ids, k: int = 20, roles=MINIMUM_ROLES) -> list[tuple[int, list[str]]]:
     """Up to ``k`` representatives of a front ``J[n, m]`` with integer ``ids[n]``.
 
@@ -78,6 +92,8 @@ def representatives(J, ids, k: int = 20, roles=MINIMUM_ROLES) -> list[tuple[int,
         role_of[i].append(role)
 
     for m, role in enumerate(roles):
+        if len(J) > 1 and np.ptp(J[:, m]) == 0:
+            continue  # a tie among the whole front: no design is this objective's minimum
         others = np.delete(Z, m, axis=1)
         rest = np.linalg.norm(others, axis=1) if others.shape[1] else np.zeros(len(J))
         take(int(np.lexsort((np.arange(len(J)), rest, J[:, m]))[0]), role)

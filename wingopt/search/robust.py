@@ -16,8 +16,13 @@ Screens, each required at every speed (paper Eq. E2-E4):
 ``shear``    ``max(|C_shear^L|, |C_shear^U|) <=`` the training limit
 ``twist``    ``max(|C_twist^L|, |C_twist^U|) <=`` the training limit
 
-Objectives (paper Eq. E5-E7): ``J_D = sum_k w_k D_k^U``, ``J_B = max_k |M_bend,k|^U`` and
-``J_dir = max_k max(0, -N_beta,k^L / s_Nbeta, N_r,k^U / s_Nr)``.
+Objectives (paper Eq. E5-E7): ``J_D = sum_k w_k D_k^U``, ``J_B = max_k |M_bend,k|^U`` and the
+directional deficit with declared margins ``tau_beta``, ``tau_r`` [-] (standard body axes:
+``N_beta > 0`` and ``N_r < 0`` are the desired signs)
+
+``J_dir = max_k max(0, tau_beta - N_beta,k^L / s_Nbeta, tau_r + N_r,k^U / s_Nr)``;
+
+``tau = 0`` is the paper's Eq. E7 in this project's sign convention.
 """
 
 from __future__ import annotations
@@ -82,17 +87,39 @@ def screens(lo, hi, d20, qS, limits: Limits, trimmed) -> dict[str, np.ndarray]:
     return out
 
 
-def objectives(lo, hi, qS, qSB, weights, s_n_beta: float, s_n_r: float) -> np.ndarray:
+@dataclass(frozen=True)
+class Directional:
+    """The directional deficit's scales ``s_n_beta`` [N m/rad], ``s_n_r`` [N m s/rad] and
+    required margins ``tau_beta``, ``tau_r`` [-] (in units of the scales; 0: paper Eq. E7)."""
+
+    s_n_beta: float
+    s_n_r: float
+    tau_beta: float
+    tau_r: float
+
+    @classmethod
+    def of(cls, record: dict) -> "Directional":
+        """From a scales record (``search.certificate``'s ``scales``, ``training_scales``)."""
+        return cls(*(float(record[k]) for k in ("s_n_beta", "s_n_r", "tau_beta", "tau_r")))
+
+    def deficit(self, n_beta_lo, n_r_hi) -> np.ndarray:
+        """``max(0, tau_beta - N_beta^L / s_Nbeta, tau_r + N_r^U / s_Nr)`` per point."""
+        return np.maximum.reduce([np.zeros(np.shape(n_beta_lo)), self.tau_beta - n_beta_lo / self.s_n_beta,
+                                  self.tau_r + n_r_hi / self.s_n_r])
+
+
+def objectives(lo, hi, qS, qSB, weights, d: Directional) -> np.ndarray:
     """``J[n, 3]`` = (J_D [N], J_B [N m], J_dir [-]); ``qS, qSB[n, K]`` are the decoding
-    factors ``qS`` [N] and ``qS 2b`` [N m] (``wingopt.conventions.decoding_factors``)."""
+    factors ``qS`` [N] and ``qS 2b`` [N m] (``wingopt.conventions.decoding_factors``), ``d``
+    the directional scales and margins."""
     w = np.asarray(weights, float)
     J_D = (hi[..., _T["CD"]] * qS) @ w
     bend = qSB * magnitude_bound(lo[..., _T["C_bend"]], hi[..., _T["C_bend"]])
     J_B = bend.max(axis=1)
-    deficit = np.maximum.reduce([np.zeros_like(qS), -lo[..., _T["N_beta"]] / s_n_beta, hi[..., _T["N_r"]] / s_n_r])
+    deficit = d.deficit(lo[..., _T["N_beta"]], hi[..., _T["N_r"]])
     return np.column_stack([J_D, J_B, deficit.max(axis=1)])
 
 
-def realised_objectives(y, qS, qSB, weights, s_n_beta: float, s_n_r: float) -> np.ndarray:
+def realised_objectives(y, qS, qSB, weights, d: Directional) -> np.ndarray:
     """The objectives of solver outputs ``y[n, K, 16]`` (an interval of zero width)."""
-    return objectives(y, y, qS, qSB, weights, s_n_beta, s_n_r)
+    return objectives(y, y, qS, qSB, weights, d)

@@ -26,14 +26,17 @@ from wingopt.conventions import AERO_TARGETS, FEATURE_COLUMNS, GEOMETRY_COLUMNS,
     level_key
 from wingopt.search.mission import Mission, features
 from wingopt.search.pareto import nondominated
-from wingopt.search.robust import OBJECTIVES, SCREENS, Limits, lift_error, objectives, screens
+from wingopt.search.robust import OBJECTIVES, SCREENS, Directional, Limits, lift_error, objectives, screens
 
+#: The directional record of the certificate and the metrics (``robust.Directional``).
+DIRECTIONAL_KEYS = ("s_n_beta", "s_n_r", "tau_beta", "tau_r")
 #: Identifier column of every search and freeze table keyed by geometry.
 CANDIDATE = "candidate_id"
 
 _CL = AERO_TARGETS.index("CL")
 _ALPHA = FEATURE_COLUMNS.index("alpha")
 _N_TARGETS = len(TARGET_COLUMNS)
+_NB, _NR = TARGET_COLUMNS.index("N_beta"), TARGET_COLUMNS.index("N_r")
 
 
 def point_factors(x: np.ndarray) -> dict[str, np.ndarray]:
@@ -89,6 +92,46 @@ def training_scales(y_train: np.ndarray, percentiles) -> dict:
         "load_limits": {f"q{q:g}": {"shear": float(np.percentile(col["C_shear"], q)),
                                     "twist": float(np.percentile(col["C_twist"], q))} for q in percentiles},
         "s_n_beta": float(np.median(col["N_beta"])), "s_n_r": float(np.median(col["N_r"])),
+    }
+
+
+def directional_coefficients(n_beta, n_r, q, S, b, V) -> tuple[np.ndarray, np.ndarray]:
+    """``Cn_beta = N_beta / (q S B)`` and ``Cn_r = N_r 2V / (q S B^2)``, ``B = 2b`` the full
+    span (paper Eq. A2 and A5; ``wingopt.solver.vlm``)."""
+    B = 2.0 * np.asarray(b, float)
+    qS = np.asarray(q, float) * np.asarray(S, float)
+    return np.asarray(n_beta) / (qS * B), np.asarray(n_r) * 2.0 * np.asarray(V, float) / (qS * B * B)
+
+
+def directional_margins(y_train: np.ndarray, x_train: np.ndarray, search, s_n_beta: float, s_n_r: float) -> dict:
+    """The declared margins ``tau_beta``, ``tau_r`` [-] of ``J_dir`` and what they mean on the
+    training labels ``y_train[n, 16]`` (features ``x_train[n, 12]``).
+
+    ``search.directional_margin = "training_share"``: ``tau_beta s_Nbeta`` is the training
+    ``1 - directional_share_beta`` quantile of ``N_beta`` and ``-tau_r s_Nr`` the
+    ``directional_share_r`` quantile of ``N_r``; ``"fixed"``: ``directional_tau_*``. The
+    record holds the required ``N_beta``, ``N_r`` and the training shares that meet them
+    (alone and both), the shares with the bare signs (``tau = 0``), and the coefficient
+    forms ``Cn_beta``, ``Cn_r`` of the training rows at the same shares."""
+    nb, nr = y_train[:, _NB], y_train[:, _NR]
+    if search.directional_margin == "training_share":
+        nb_req = float(np.quantile(nb, 1.0 - search.directional_share_beta))
+        nr_req = float(np.quantile(nr, search.directional_share_r))
+    else:
+        nb_req, nr_req = search.directional_tau_beta * s_n_beta, -search.directional_tau_r * s_n_r
+    col = {c: x_train[:, FEATURE_COLUMNS.index(c)] for c in ("q", "S", "b", "V")}
+    cnb, cnr = directional_coefficients(nb, nr, col["q"], col["S"], col["b"], col["V"])
+    ok_b, ok_r = nb >= nb_req, nr <= nr_req
+    return {
+        "margin": search.directional_margin, "tau_beta": nb_req / s_n_beta, "tau_r": -nr_req / s_n_r,
+        "n_beta_required": nb_req, "n_r_required": nr_req,
+        "train_share_beta": float(ok_b.mean()), "train_share_r": float(ok_r.mean()),
+        "train_share_both": float((ok_b & ok_r).mean()),
+        "train_share_beta_sign": float((nb > 0).mean()), "train_share_r_sign": float((nr < 0).mean()),
+        "train_share_both_sign": float(((nb > 0) & (nr < 0)).mean()),
+        "train_cn_beta_at_share": float(np.quantile(cnb, 1.0 - float(ok_b.mean()))),
+        "train_cn_r_at_share": float(np.quantile(cnr, float(ok_r.mean()))),
+        "train_cn_beta_median": float(np.median(cnb)), "train_cn_r_median": float(np.median(cnr)),
     }
 
 
@@ -180,8 +223,7 @@ class OperatingPoints:
         lo, hi = self.bounds(ci, method, level)
         qS, trimmed = self.qS.reshape(self.n, self.K), self.trimmed
         passed = screens(lo, hi, self.d20.reshape(self.n, self.K), qS, limits, trimmed)
-        J = objectives(lo, hi, qS, self.qSB.reshape(self.n, self.K), mission.speed_weights, scales["s_n_beta"],
-                       scales["s_n_r"])
+        J = objectives(lo, hi, qS, self.qSB.reshape(self.n, self.K), mission.speed_weights, Directional.of(scales))
         J[~trimmed] = np.nan
         front = np.zeros(self.n, bool)
         front[passed["all"]] = nondominated(J[passed["all"]])
@@ -195,14 +237,17 @@ class OperatingPoints:
 
 
 Scenario = tuple[str, str, float | None, Limits]
+#: The sensitivity scenario of the paper's literal Eq. E7 (no directional margin).
+NO_MARGIN = "directional_margin_0"
 
 
 def scenarios(ci: ConformalIntervals, search, base: Limits, scales: dict) -> list[Scenario]:
     """``(name, method, level, limits)`` of every sensitivity scenario of paper Table F3:
     mean-only bounds, global joint at every calibrated level, no support limit, each
-    sensitivity lift tolerance and each sensitivity load percentile."""
+    sensitivity lift tolerance and each sensitivity load percentile; and ``NO_MARGIN``, the
+    certificate with ``tau = 0`` (paper Eq. E7; ``sensitivity`` zeroes the margins)."""
     m, v = search.method, search.level
-    out = [("mean_only", "mean", None, base)]
+    out = [("mean_only", "mean", None, base), (NO_MARGIN, m, v, base)]
     out += [(f"global_joint_{level_key(lv)}", "global_joint", lv, base) for lv in ci.levels]
     out.append(("no_support_limit", m, v, Limits(base.weight, base.lift_tolerance, base.shear, base.twist, None)))
     out += [(f"lift_tolerance_{level_key(t)}", m, v, Limits(base.weight, t, base.shear, base.twist, base.support))
@@ -218,9 +263,13 @@ def sensitivity(ops: OperatingPoints, ci: ConformalIntervals, cases, mission: Mi
     """Feasible and nondominated counts of every scenario of ``scenarios``."""
     out = {}
     for name, method, level, limits in cases:
-        scr = ops.screen(ci, method, level, limits, mission, scales)
+        sc = {**scales, "tau_beta": 0.0, "tau_r": 0.0} if name == NO_MARGIN else scales
+        scr = ops.screen(ci, method, level, limits, mission, sc)
+        Jf = scr.J[scr.front]
         out[name] = {"method": method, "level": level, "limits": limits.as_dict(),
-                     "feasible": int(scr.passed["all"].sum()), "nondominated": int(scr.front.sum())}
+                     "tau": [sc["tau_beta"], sc["tau_r"]], "feasible": int(scr.passed["all"].sum()),
+                     "nondominated": int(scr.front.sum()),
+                     "J_dir_range": [float(Jf[:, 2].min()), float(Jf[:, 2].max())] if len(Jf) else None}
     return out
 
 
@@ -235,9 +284,22 @@ def candidates_table(ops: OperatingPoints, scr: Screening, err: np.ndarray) -> p
         **{f"pass_{s}": scr.passed[s] for s in SCREENS}, "feasible": scr.passed["all"],
         **{o: scr.J[:, j] for j, o in enumerate(OBJECTIVES)},
         "nondominated": scr.front,
+        **directional_columns(ops, scr),
         "lift_error_max": np.where(trimmed, np.nan_to_num(err).max(axis=1), np.nan),  # NaN only where untrimmed
         "d20_max": np.where(trimmed, d.max(axis=1), np.nan),
     })
+
+
+def directional_columns(ops: OperatingPoints, scr: Screening) -> dict[str, np.ndarray]:
+    """Per geometry (NaN where untrimmed), the worst certified ``N_beta^L`` (min over speeds)
+    and ``N_r^U`` (max), and their coefficient forms ``Cn_beta^L``, ``Cn_r^U``."""
+    n, K = ops.n, ops.K
+    b = np.repeat(ops.G[:, GEOMETRY_COLUMNS.index("b")], K).reshape(n, K)
+    nb, nr = scr.lo[..., _NB], scr.hi[..., _NR]
+    cnb, cnr = directional_coefficients(nb, nr, ops.qS.reshape(n, K), 1.0, b, ops.V.reshape(n, K))
+    cols = {"N_beta_lo": nb.min(axis=1), "N_r_hi": nr.max(axis=1), "Cn_beta_lo": cnb.min(axis=1),
+            "Cn_r_hi": cnr.max(axis=1)}
+    return {k: np.where(ops.trimmed, v, np.nan) for k, v in cols.items()}
 
 
 def points_table(ops: OperatingPoints, err: np.ndarray) -> pa.Table:
@@ -267,16 +329,51 @@ def mission_record(mission: Mission, bisection_steps: int) -> dict:
             "alpha_range": list(mission.alpha_range), "bisection_steps": bisection_steps}
 
 
+def counts_trimmed(trimmed: np.ndarray, passed: dict) -> dict:
+    """Paper Table 7 among the geometries trimmed at every speed: their number and, per
+    screen (and ``all``), the passing count and its share of them."""
+    n = int(trimmed.sum())
+    return {"n_trimmed": n, **{k: {"count": int((v & trimmed).sum()), "share": float((v & trimmed).sum() / n) if n
+                                   else None} for k, v in passed.items()}}
+
+
+def front_structure(J: np.ndarray, feasible: np.ndarray, front: np.ndarray) -> dict:
+    """How three-dimensional the front is: the front designs that are nondominated only
+    because of ``J_dir`` (dominated among the feasible in ``(J_D, J_B)``), and per objective
+    the number of front designs at its minimum and whether it is constant on the front."""
+    nd2 = np.zeros(len(J), bool)
+    nd2[feasible] = nondominated(J[feasible][:, :2]) if feasible.any() else []
+    Jf = J[front]
+    return {"nondominated_only_by_J_dir": int((front & ~nd2).sum()), "nondominated_J_D_J_B": int(nd2.sum()),
+            "ties": {o: {"at_minimum": int((Jf[:, j] == Jf[:, j].min()).sum()) if len(Jf) else 0,
+                         "constant": bool(len(Jf) and np.ptp(Jf[:, j]) == 0)} for j, o in enumerate(OBJECTIVES)}}
+
+
+def directional_shares(scr: Screening, mask: np.ndarray, d: Directional) -> dict:
+    """Shares of the geometries ``mask`` whose certified ``N_beta^L >= tau_beta s_Nbeta`` and
+    ``N_r^U <= -tau_r s_Nr`` hold at every speed, alone and both (and with ``tau = 0``)."""
+    nb, nr = scr.lo[mask][..., _NB], scr.hi[mask][..., _NR]
+    n = max(int(mask.sum()), 1)
+    out = {}
+    for key, tb, tr in (("margin", d.tau_beta, d.tau_r), ("sign", 0.0, 0.0)):
+        ok_b, ok_r = (nb >= tb * d.s_n_beta).all(axis=1), (nr <= -tr * d.s_n_r).all(axis=1)
+        out[key] = {"n_beta": float(ok_b.sum() / n), "n_r": float(ok_r.sum() / n),
+                    "both": float((ok_b & ok_r).sum() / n)}
+    return out
+
+
 def search_metrics(ops: OperatingPoints, scr: Screening, search, scales: dict, base: Limits, mission: Mission) -> dict:
     """The search's metrics (for people and the report), less ``sensitivity``,
     ``surrogate_calls`` and ``timing``."""
     unreached = ~ops.reach.reshape(ops.n, ops.K)
     Jf = scr.J[scr.front]
+    d = Directional.of(scales)
     return {
         "n_geometries": ops.n,
         "untrimmable": int((~ops.trimmed).sum()),
         "untrimmable_by_speed": {f"{v:g}": int(unreached[:, k].sum()) for k, v in enumerate(mission.speeds)},
         "counts": {**{s: int(scr.passed[s].sum()) for s in SCREENS}, "all": int(scr.passed["all"].sum())},
+        "counts_trimmed": counts_trimmed(ops.trimmed, scr.passed),
         "feasible": int(scr.passed["all"].sum()),
         "nondominated": int(scr.front.sum()),
         "front_ranges": {o: [float(Jf[:, j].min()), float(Jf[:, j].max())] if len(Jf) else None
@@ -284,6 +381,10 @@ def search_metrics(ops: OperatingPoints, scr: Screening, search, scales: dict, b
         "certificate": {"method": search.method, "level": search.level},
         "limits": base.as_dict(),
         "load_limits": scales["load_limits"],
-        "scales": {"s_n_beta": scales["s_n_beta"], "s_n_r": scales["s_n_r"]},
+        "scales": {k: scales[k] for k in DIRECTIONAL_KEYS},
+        "front_structure": front_structure(scr.J, scr.passed["all"], scr.front),
+        "directional": {**scales["directional"],
+                        "certified_feasible": directional_shares(scr, scr.passed["all"], d),
+                        "certified_front": directional_shares(scr, scr.front, d)},
         "mission": mission_record(mission, search.bisection_steps),
     }

@@ -21,10 +21,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wingopt.calibration.conformal import OPT_TARGETS
 from wingopt.calibration.evaluation import covered, joint_coverage, marginal_coverage
 from wingopt.conventions import DECODED, OUTPUT_UNITS, TARGET_COLUMNS, method_key
 from wingopt.search.pareto import KNEE, MINIMUM_ROLES, nondominated
-from wingopt.search.robust import OBJECTIVES, SCREENS, SIGN_TARGETS, Limits, point_screens, realised_objectives
+from wingopt.search.robust import (OBJECTIVES, SCREENS, SIGN_TARGETS, Directional, Limits, point_screens,
+                                   realised_objectives)
 from wingopt.surrogate.selection import nrmse_truth_sd, r2, rmse
 
 #: The hard constraints checked on the new outputs, and all of them together.
@@ -119,17 +121,41 @@ class ObjectiveCheck:
     front: np.ndarray
 
 
-def objective_check(y3, qS, qSB, J_bound, speed_weights, s_n_beta: float, s_n_r: float) -> ObjectiveCheck:
+def objective_check(y3, qS, qSB, J_bound, speed_weights, d: Directional) -> ObjectiveCheck:
     """Realised objectives of the truth ``y3[n, K, 16]`` (decoding factors ``qS`` [N] and
-    ``qSB = qS 2b`` [N m], each ``[n, K]``) against the frozen bounds ``J_bound[n, 3]``."""
-    J_real = realised_objectives(y3, qS, qSB, speed_weights, s_n_beta, s_n_r)
+    ``qSB = qS 2b`` [N m], each ``[n, K]``; ``d`` the certificate's directional scales and
+    margins) against the frozen bounds ``J_bound[n, 3]``."""
+    J_real = realised_objectives(y3, qS, qSB, speed_weights, d)
     return ObjectiveCheck(J_real, J_real <= J_bound, nondominated(J_real))
 
 
-def realised_minima(ids, J_real) -> list[int]:
-    """Per objective, the id of the design with the smallest realised value (ties: smallest id)."""
+def minima(ids, J) -> dict[str, dict]:
+    """Per objective of ``J[n, 3]``: the ids (sorted) of every design at its minimum, the
+    minimum, ``tie`` (more than one design holds it) and ``constant`` (all ``n`` do), so a
+    tie is reported as one instead of naming the smallest id as the minimum."""
     ids = np.asarray(ids)
-    return [int(ids[int(np.lexsort((ids, J_real[:, j]))[0])]) for j in range(J_real.shape[1])]
+    out = {}
+    for j, o in enumerate(OBJECTIVES):
+        at = J[:, j] == J[:, j].min()
+        out[o] = {"ids": sorted(int(i) for i in ids[at]), "value": float(J[:, j].min()), "tie": bool(at.sum() > 1),
+                  "constant": bool(at.all() and len(at) > 1)}
+    return out
+
+
+def joint_misses(y, lo, hi, ids, V, targets) -> list[dict]:
+    """Every (design, speed, target) of the ``targets`` outside its interval: the runs that
+    fail joint coverage and why (``y, lo, hi[m, 16]``, ``ids, V[m]``)."""
+    out = []
+    for j in [TARGET_COLUMNS.index(t) for t in targets]:
+        for r in np.flatnonzero(~covered(y[:, j], lo[:, j], hi[:, j])):
+            out.append({"candidate_id": int(ids[r]), "V": float(V[r]), "target": TARGET_COLUMNS[j],
+                        "truth": float(y[r, j]), "lo": float(lo[r, j]), "hi": float(hi[r, j])})
+    return sorted(out, key=lambda m: (m["candidate_id"], m["V"], m["target"]))
+
+
+def coverage_misses(y, frozen: dict, ids, V) -> dict[str, list[dict]]:
+    """``joint_misses`` over the 14 optimisation outputs of every frozen method key."""
+    return {key: joint_misses(y, lo, hi, ids, V, OPT_TARGETS) for key, (lo, hi, _) in sorted(frozen.items())}
 
 
 def target_coverage(y, lo, hi) -> np.ndarray:
@@ -166,7 +192,7 @@ def verify_metrics(err: dict, cov: dict, run_pass: dict, check: ObjectiveCheck, 
         "bounds_ok": dict(zip(("drag", "bending", "directional"), (int(v) for v in check.ok.sum(axis=0)))),
         "nondominated": int(check.front.sum()),
         "lift_error_max": float(np.max(lift_error_max)),
-        "realised_minima": dict(zip(OBJECTIVES, realised_minima(order, check.J_real))),
+        "realised_minima": minima(order, check.J_real),
         "frozen_roles": {r: [int(i) for i, rs in zip(order, roles) if r in rs.split("+")] for r in ROLES},
         "sign_targets": list(SIGN_TARGETS),
     }

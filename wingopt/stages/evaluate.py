@@ -22,9 +22,9 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.calibration.conformal import METHODS, ConformalIntervals
-from wingopt.calibration.evaluation import interval_quality, point_quality
+from wingopt.calibration.evaluation import interval_quality, point_quality, spread_error_correlation
 from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
-from wingopt.conventions import ID_COLUMN, SURROGATE_MODELS, TARGET_COLUMNS, level_key
+from wingopt.conventions import ID_COLUMN, SURROGATE_MODELS, TARGET_COLUMNS, decoding_factors, level_key
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.errors import PipelineError
 from wingopt.stages.partitions import StoredPredictions, group_rows, labels
@@ -55,6 +55,7 @@ class EvaluateParams(StageParams):
 class EvaluateOutputs(StageOutputs):
     evaluation: pa.Table
     coverage: pa.Table
+    ood_map: pa.Table
     metrics: dict
 
 
@@ -158,6 +159,29 @@ def _coverage_table(quality: dict[tuple[str, float, str], dict]) -> pa.Table:
                      "coverage": pa.array(cov, pa.float64()), "width": pa.array(width, pa.float64())})
 
 
+def _spread_error(y: np.ndarray, preds: StoredPredictions) -> dict:
+    """The ensemble's spread-error correlation per target on the ID test (paper §4.1)."""
+    c = spread_error_correlation(y, preds.mean("id_test"), preds.sigma("id_test"))
+    return {k: {"per_target": dict(zip(TARGET_COLUMNS, map(float, v))), "min": float(np.nanmin(v)),
+                "max": float(np.nanmax(v))} for k, v in c.items()}
+
+
+def _ood_map(inputs: EvaluateInputs, y: dict) -> pa.Table:
+    """Aspect ratio and root bending (``C_bend`` and ``M_bend = C_bend qS 2b`` [N m]) of every
+    ID-test and OOD row, with its OOD category (``id_test`` for the ID rows): paper Fig. 4."""
+    cols = {"category": [], "AR": [], "C_bend": [], "M_bend": []}
+    j = TARGET_COLUMNS.index("C_bend")
+    for part in EVALUATED:
+        f = getattr(inputs, f"{part}_features")
+        x = {c: f.column(c).to_numpy() for c in ("AR", "q", "S", "b", "mac")}
+        cat = f.column("ood_category").to_pylist() if part == "ood" else ["id_test"] * f.num_rows
+        cols["category"] += cat
+        cols["AR"].append(x["AR"])
+        cols["C_bend"].append(y[part][:, j])
+        cols["M_bend"].append(y[part][:, j] * decoding_factors(x["q"], x["S"], x["b"], x["mac"])["qSB"])
+    return pa.table({"category": cols["category"], **{k: np.concatenate(cols[k]) for k in ("AR", "C_bend", "M_bend")}})
+
+
 def run(inputs: EvaluateInputs, params: EvaluateParams, ctx: Context) -> EvaluateOutputs:
     ci, cert = _intervals(inputs.intervals)
     s_train = Bundle.from_table(inputs.model).y_scaler.std
@@ -176,6 +200,8 @@ def run(inputs: EvaluateInputs, params: EvaluateParams, ctx: Context) -> Evaluat
         # the calibration these coverages belong to (calibrate.intervals), for one-file reading
         "quantiles": quantile_metrics(ci), "support_thresholds": threshold_metrics(ci), "floors": floor_metrics(ci),
         "certificate_level": cert,
+        "spread_error_correlation": _spread_error(y["id_test"], preds),
         "n": {"calibration": ci.n_calibration_, **{part: len(y[part]) for part in EVALUATED}},
     }
-    return EvaluateOutputs(evaluation=_evaluation_table(points), coverage=_coverage_table(quality), metrics=metrics)
+    return EvaluateOutputs(evaluation=_evaluation_table(points), coverage=_coverage_table(quality),
+                           ood_map=_ood_map(inputs, y), metrics=metrics)

@@ -107,4 +107,4 @@ def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutpu
         operating_points=operating_points_table(order, front["point"][pts], x, d20, ci.support_thresholds_, K),
         bounds=bounds_table(front[CANDIDATE][pts], front["point"][pts], mu, sigma, frozen),
         certificate=certificate_record(cert, ci),
-        metrics=freeze_metrics(order, roles, int(is_front.sum()), len(mu)))
+        metrics=freeze_metrics(order, roles, J_all[is_front], len(mu)))

@@ -29,8 +29,9 @@ from wingopt.pipeline.definitions import SearchSettings, StudySettings
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
 from wingopt.search.mission import Mission, sobol_geometries
-from wingopt.search.screening import (OperatingPoints, Surrogate, base_limits, candidates_table,
-                                      front_table, load_percentiles, mission_record, points_table, scenarios,
+from wingopt.search.screening import (DIRECTIONAL_KEYS, OperatingPoints, Surrogate, base_limits, candidates_table,
+                                      directional_margins, front_table, load_percentiles, mission_record,
+                                      points_table, scenarios,
                                       search_metrics, sensitivity, training_scales)
 from wingopt.search.trim import bisect_trim
 from wingopt.surrogate.bundle import Bundle, features_matrix, targets_matrix
@@ -77,6 +78,9 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
     mission = Mission.from_settings(s)
     ci, bundle, y_train, support = _load(inputs, s)
     scales = training_scales(y_train, load_percentiles(s))
+    scales["directional"] = directional_margins(y_train, features_matrix(inputs.train_features), s,
+                                                scales["s_n_beta"], scales["s_n_r"])
+    scales.update({k: scales["directional"][k] for k in ("tau_beta", "tau_r")})
     try:
         base = base_limits(s, ci, scales)
     except ValueError as exc:
@@ -102,7 +106,7 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
                "timing": {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
                           "screen_seconds": round(t3 - t2, 3)}}
     certificate = SearchCertificate(method=s.method, level=s.level, limits=base.as_dict(),
-                                    scales={k: scales[k] for k in ("s_n_beta", "s_n_r")},
+                                    scales={k: scales[k] for k in DIRECTIONAL_KEYS},
                                     mission=mission_record(mission, s.bisection_steps))
     return SearchOutputs(candidates=candidates_table(ops, scr, err), points=points_table(ops, err),
                          front=front_table(ops, scr.front), certificate=certificate.model_dump(mode="json"),

@@ -33,11 +33,12 @@ from wingopt.conventions import DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLU
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.definitions import SolverSettings
 from wingopt.pipeline.errors import PipelineError
-from wingopt.search.robust import OBJECTIVES, Limits, lift_error
+from wingopt.search.robust import OBJECTIVES, Directional, Limits, lift_error
 from wingopt.search.screening import CANDIDATE
-from wingopt.search.verification import (constraints_columns, coverage_by_method, dimensional_accuracy, error_table,
-                                         frozen_bound_arrays, hard_constraints, input_mismatch, objective_check,
-                                         objectives_columns, target_coverage, verify_metrics)
+from wingopt.search.verification import (constraints_columns, coverage_by_method, coverage_misses,
+                                         dimensional_accuracy, error_table, frozen_bound_arrays, hard_constraints,
+                                         input_mismatch, minima, objective_check, objectives_columns,
+                                         target_coverage, verify_metrics)
 from wingopt.solver.batch import solve_on_executor
 from wingopt.stages.generate import check_backend
 
@@ -130,10 +131,12 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
     run_pass = hard_constraints(y3, points.column("d20").to_numpy().reshape(-1, K), qS, limits)
     J_bound = np.column_stack(_col(designs, *OBJECTIVES))
     check = objective_check(y3, qS, factor["qSB"].reshape(-1, K), J_bound, cert["mission"]["speed_weights"],
-                            cert["scales"]["s_n_beta"], cert["scales"]["s_n_r"])
+                            Directional.of(cert["scales"]))
     lift_max = lift_error(y3, y3, qS, limits.weight).max(axis=1)
     metrics = {
         **verify_metrics(err, cov, run_pass, check, order, designs.column("roles").to_pylist(), lift_max),
+        "bound_minima": minima(order, J_bound),
+        "joint_misses": coverage_misses(y, frozen, ids, points.column("V").to_numpy()),
         "input_mismatch_max": mismatch,
         # how the runs were executed changes nothing in the results: volatile, not hashed
         "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solver_pids": pids,
