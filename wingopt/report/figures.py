@@ -249,14 +249,14 @@ def ood_map(s: Study) -> Plot:
 
 def directional_coexistence(s: Study) -> Plot:
     d, c, p = s.m("search")["directional"], s.m("calibrate")["directional"], paper.DIRECTIONAL
-    groups = (("training, signs", [d["train_share_beta_sign"], d["train_share_r_sign"], d["train_share_both_sign"]],
+    groups = (("training,\nsigns", [d["train_share_beta_sign"], d["train_share_r_sign"], d["train_share_both_sign"]],
                [p["train_n_beta"], p["train_n_r"], p["train_both"]]),
-              ("hidden, certified signs", [c["hidden_n_beta_certified"], c["hidden_n_r_certified"],
+              ("hidden pool,\ncertified signs", [c["hidden_n_beta_certified"], c["hidden_n_r_certified"],
                                            c["hidden_both_certified"]], [p["hidden_n_beta"], p["hidden_n_r"],
                                                                          p["hidden_both"]]),
-              ("training, declared margins", [d["train_share_beta"], d["train_share_r"], d["train_share_both"]],
+              ("training,\ndeclared margins", [d["train_share_beta"], d["train_share_r"], d["train_share_both"]],
                [np.nan] * 3),
-              ("front, certified margins", [d["certified_front"]["margin"][k] for k in ("n_beta", "n_r", "both")],
+              ("front,\ncertified margins", [d["certified_front"]["margin"][k] for k in ("n_beta", "n_r", "both")],
                [np.nan] * 3))
     fig = _figure(7.2, 3.8)
     ax = fig.add_subplot()

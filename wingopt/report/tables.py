@@ -398,10 +398,23 @@ def external_coverage(s: Study) -> Table:
                   rows, f"Paper marginal coverage of the global 95% interval: {paper.MARGINAL_COVERAGE_95:.2%}.")
 
 
+#: A method with more misses than this is summarised per target and speed.
+MISSES_LISTED = 12
+
+
 def external_misses(s: Study) -> Table:
     misses = s.m("verify")["joint_misses"]
-    rows = [[EXTERNAL_METHOD_NAMES.get(k, k), str(r["candidate_id"]), f"{r['V']:g}", r["target"], f"{r['truth']:.5g}",
-             f"[{r['lo']:.5g}, {r['hi']:.5g}]"] for k in sorted(misses, key=method_order) for r in misses[k]]
+    rows = []
+    for k in sorted(misses, key=method_order):
+        name = EXTERNAL_METHOD_NAMES.get(k, k)
+        if len(misses[k]) > MISSES_LISTED:  # e.g. the raw spread: counted per target and speed, not listed
+            by = sorted({(r["target"], r["V"]) for r in misses[k]})
+            rows.append([name, f"{len({r['candidate_id'] for r in misses[k]})} designs", DASH,
+                         "; ".join(f"{t} at {v:g}: {sum(1 for r in misses[k] if (r['target'], r['V']) == (t, v))}"
+                                   for t, v in by), f"{len(misses[k])} misses", DASH])
+            continue
+        rows += [[name, str(r["candidate_id"]), f"{r['V']:g}", r["target"], f"{r['truth']:.5g}",
+                  f"[{r['lo']:.5g}, {r['hi']:.5g}]"] for r in misses[k]]
     if not rows:
         rows = [["every method", DASH, DASH, "none", DASH, DASH]]
     return _table("external_misses", "Which targets miss their interval, at which speed", "Table 10",
