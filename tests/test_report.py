@@ -97,7 +97,22 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
         here = {**search["counts"], "nondominated": search["nondominated"],
                 "frozen": s.m("freeze")["n_designs"]}[key]
         assert _row(scr, name)[1] == f"{here:,}"
-        assert _row(scr, name)[3] == f"{paper.SCREENING[key]:,}"
+        assert _row(scr, name)[5] == f"{paper.SCREENING[key]:,}"
+    # Table 7 among the geometries that trim at every speed, recomputed from the candidates
+    cand = s.table("search.candidates").to_pandas()
+    trimmed = cand[cand.trimmed]
+    for key in ("lift", "signs", "support", "shear", "twist"):
+        n_pass = int(trimmed[f"pass_{key}"].sum())
+        assert _row(scr, T.SCREEN_NAMES[key])[3:5] == [f"{n_pass:,}", f"{100 * n_pass / len(trimmed):.2f}%"]
+    assert _row(scr, T.SCREEN_NAMES["all"])[3] == f"{int(trimmed.feasible.sum()):,}"
+
+    d = T.directional(s)
+    assert _row(d, "Front designs nondominated only because of J_dir")[1] == (
+        f"{search['front_structure']['nondominated_only_by_J_dir']:,} of {search['nondominated']:,}")
+    assert _row(d, "Training rows with N_beta > 0 / N_r < 0 / both")[2] == "24.63% / 73.66% / 0.64%"
+    se = T.spread_error(s)
+    c = s.m("evaluate")["spread_error_correlation"]["pearson"]
+    assert _row(se, "CD")[1] == f"{c['per_target']['CD']:.3f}" and "0.067" in se.note
 
     bench = T.benchmark(s)
     models, nr = s.m("train")["models"], s.m("evaluate")["nrmse"]
@@ -151,13 +166,15 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
     assert [r[0] for r in sens.rows] == [
         "Mean-only bounds", "Global joint 90%", "Global joint 95%", "95% without support limit",
         "Lift tolerance 12%", "Lift tolerance 15%", "Lift tolerance 20%",
-        "Load limits Q90", "Load limits Q95", "Load limits Q99"]
+        "Load limits Q90", "Load limits Q95", "Load limits Q99", "Directional margin τ = 0 (paper Eq. E7)",
+        f"Directional margin τ = ({search['scales']['tau_beta']:.3g}, {search['scales']['tau_r']:.3g}), the baseline"]
     by_key = {"Mean-only bounds": "mean_only", "Global joint 90%": "global_joint_90",
               "Global joint 95%": "global_joint_95", "95% without support limit": "no_support_limit",
               "Lift tolerance 12%": "lift_tolerance_12", "Lift tolerance 15%": "lift_tolerance_15",
               "Lift tolerance 20%": "lift_tolerance_20", "Load limits Q90": "load_q90",
-              "Load limits Q95": "load_q95", "Load limits Q99": "load_q99"}
-    for r in sens.rows:
+              "Load limits Q95": "load_q95", "Load limits Q99": "load_q99",
+              "Directional margin τ = 0 (paper Eq. E7)": "directional_margin_0"}
+    for r in sens.rows[:-1]:
         v = search["sensitivity"][by_key[r[0]]]
         assert r[1:3] == [f"{v['feasible']:,}", f"{v['nondominated']:,}"]
     baseline = _row(sens, "Global joint 95%")
@@ -184,7 +201,8 @@ def test_sensitivity_pairs_the_paper_row_with_the_same_settings():
              "load_q90": ("global_joint", 0.95, lim(0.05)), "load_q99": ("global_joint", 0.95, lim(0.05))}
     expected = {"mean_only": (9409, 363), "global_joint_90": (5736, 271), "global_joint_95": (2998, 198),
                 "no_support_limit": (3077, 200), "lift_tolerance_3": (40, 24), "lift_tolerance_7": (7078, 294),
-                "load_q90": (2170, 166), "load_q99": (4031, 201)}
+                "load_q90": (2170, 166), "load_q99": (4031, 201), "directional_margin_0": (2998, 198)}
+    cases["directional_margin_0"] = ("global_joint", 0.95, lim(0.05))  # tau = 0: the paper's own objective
     for key, (method, level, limits) in cases.items():
         assert _paper_scenario(Fake(), key, {"method": method, "level": level, "limits": limits}) == expected[key]
     # a scenario at a tolerance the paper did not run has no paper row
