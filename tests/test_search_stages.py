@@ -69,7 +69,7 @@ def test_search_metrics_hold_the_screening_table_and_sensitivity(smoke):
     tol = sorted(preset.search.sensitivity_lift_tolerances)
     assert [s[f"lift_tolerance_{level_key(t)}"]["feasible"] for t in tol] == \
         sorted(s[f"lift_tolerance_{level_key(t)}"]["feasible"] for t in tol)
-    assert len(s) == 1 + 2 + 1 + len(tol) + len(preset.search.sensitivity_load_percentiles)
+    assert len(s) == 1 + 2 + 1 + len(tol) + len(preset.search.sensitivity_load_percentiles) + 1  # + tau = 0
     assert s["load_q90"]["feasible"] <= s["load_q95"]["feasible"] <= s["load_q99"]["feasible"]
     assert s["no_support_limit"]["feasible"] >= m["feasible"]
     for v in s.values():
