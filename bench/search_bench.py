@@ -11,7 +11,14 @@ under 3 minutes on 2 cores). The baseline, in the same process, is the same bise
 evaluating both heads of the ensemble on every point, reachable or not; the ratio is
 reported.
 
-    python bench/search_bench.py [--workspace DIR] [--log2 14] [--workers 2]
+Then (issue 22) the certified NSGA-II search (``search.optimizer = nsga2``) at the same
+budget of ``2**log2`` geometries: its wall time against the Sobol search's (trim, bounds
+and the certificate's screens of the same number of geometries) in the same run, target
+at most 3x. The optimiser runs torch on one thread (``wingopt.search.optimise.single_thread``),
+so the Sobol search is also timed on one thread, and both ratios are printed; the
+hypervolume comparison of ``search.metrics.comparison`` is printed too.
+
+    python bench/search_bench.py [--workspace DIR] [--log2 14] [--workers 2] [--no-optimiser]
 """
 
 from __future__ import annotations
@@ -26,23 +33,31 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from wingopt.pipeline.definitions import SearchSettings
+from wingopt.pipeline.definitions import ExecutionSettings, SearchSettings, StudySettings
 from wingopt.search.trim import bisect_trim
 from wingopt.stages import search
 from wingopt.surrogate.bundle import Bundle
 
 LIMIT_S = 60.0
+RATIO_LIMIT = 3.0
+SEED = 20260612
 
 
 class Ctx:
     def __init__(self, workers):
-        self.resources = {"execution": {"workers": workers}}
+        self.execution = ExecutionSettings(workers=workers)
 
     def progress(self, *a):
         pass
 
     def log(self, m):
         print(m)
+
+
+def run_search(inputs: dict, workers: int, **settings):
+    return search.run(search.SearchInputs(**inputs), search.SearchParams(study=StudySettings(seed=SEED),
+                                                                         search=SearchSettings(**settings)),
+                      Ctx(workers))
 
 
 SMOKE_LIMIT_S = 180.0
@@ -71,6 +86,7 @@ def main():
     ap.add_argument("--workspace", type=Path, default=None)
     ap.add_argument("--log2", type=int, default=14)
     ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--no-optimiser", dest="optimiser", action="store_false", help="skip the NSGA-II comparison")
     a = ap.parse_args()
     ws, smoke_seconds = study(a.workspace)
     art = lambda s, o: pq.read_table(ws / "artifacts" / s / f"{o}.parquet")  # noqa: E731
@@ -80,13 +96,13 @@ def main():
     p = SearchSettings(log2_geometries=a.log2).model_dump()
 
     t0 = time.perf_counter()
-    out = search.run(inputs, {"search": p, "study": {"seed": 20260612}}, Ctx(a.workers))
+    out = run_search(inputs, a.workers, log2_geometries=a.log2)
     t_stage = time.perf_counter() - t0
-    m = out["metrics"]
+    m = out.metrics
 
     # baseline: both heads, every point, every step
     bundle = Bundle.from_table(inputs["model"])
-    G = search.sobol_geometries(a.log2, 20260612)
+    G = search.sobol_geometries(a.log2, SEED)
     sur = search.Surrogate(bundle, G, p["speeds"])
     n = len(sur.V)
     def full(alpha, rows):
@@ -96,7 +112,7 @@ def main():
     t1 = time.perf_counter()
     alpha_full, _ = bisect_trim(full, n, *p["alpha_range"], p["weight"], p["bisection_steps"])
     t_base = time.perf_counter() - t1
-    alpha_fast = out["points"].column("alpha").to_numpy()
+    alpha_fast = out.points.column("alpha").to_numpy()
     same = np.array_equal(np.isnan(alpha_full), np.isnan(alpha_fast)) and \
         np.allclose(alpha_full[~np.isnan(alpha_full)], alpha_fast[~np.isnan(alpha_fast)], rtol=0,
                     atol=(p["alpha_range"][1] - p["alpha_range"][0]) / 2 ** p["bisection_steps"])
@@ -108,8 +124,45 @@ def main():
     print(f"baseline trim (both heads on every point each step): {t_base:.1f} s; the stage's trim is "
           f"{t_base / m['timing']['trim_seconds']:.2f}x faster; same trim angles: {same}")
     print(f"feasible {m['feasible']:,}, nondominated {m['nondominated']:,}; target: under {LIMIT_S:.0f} s")
-    if t_stage > LIMIT_S or not same or (smoke_seconds or 0.0) > SMOKE_LIMIT_S:
+    ratio = optimiser(inputs, a.workers, a.log2) if a.optimiser else 0.0
+    if t_stage > LIMIT_S or not same or (smoke_seconds or 0.0) > SMOKE_LIMIT_S or ratio > RATIO_LIMIT:
         sys.exit(1)
+
+
+def optimiser(inputs: dict, workers: int, log2: int) -> float:
+    """Sobol and NSGA-II search at the same budget in this process; the like-for-like ratio."""
+    from wingopt.search import optimise
+
+    out = run_search(inputs, workers, log2_geometries=log2, optimizer="nsga2", optimizer_budget=2)
+    c, t = out.metrics["comparison"], out.metrics["timing"]
+    s = SearchSettings(log2_geometries=log2)
+    ev = _evaluator(inputs, s, workers)
+    with optimise.single_thread():
+        t0 = time.perf_counter()
+        ev.screen(ev.operating_points(search.sobol_geometries(log2, SEED)))
+        t_one = time.perf_counter() - t0
+    ratio = t["optimised_seconds"] / t_one
+    print(f"NSGA-II search of {c['evaluations']['optimised']:,} geometries (seed {c['seed_geometries_same_budget']:,} "
+          f"Sobol, population {c['population']}): {t['optimised_seconds']:.1f} s; Sobol search of "
+          f"{c['evaluations']['sobol']:,}: {t['sobol_seconds']:.1f} s ({workers} threads, ratio "
+          f"{t['ratio_same_budget']:.2f}), {t_one:.1f} s (one thread, ratio {ratio:.2f}); target: at most "
+          f"{RATIO_LIMIT:.0f}x")
+    hv = c["hypervolume"]
+    print(f"hypervolume (reference {c['reference_point']}): Sobol {hv['sobol']:.4f}, NSGA-II same budget "
+          f"{hv['optimised']:.4f} ({100 * c['hypervolume_gain']['optimised']:+.1f}%), dominated share of the Sobol "
+          f"front {c['dominated_share_same_budget']:.2f}")
+    return ratio
+
+
+def _evaluator(inputs: dict, s: SearchSettings, workers: int):
+    from wingopt.search.optimise import DesignEvaluator
+    from wingopt.search.mission import Mission
+    from wingopt.search.screening import base_limits, load_percentiles, training_scales
+
+    ci, bundle, y_train, support = search._load(search.SearchInputs(**inputs), s)
+    scales = training_scales(y_train, load_percentiles(s))
+    return DesignEvaluator(bundle, Mission.from_settings(s), support, ci, s.method, s.level,
+                           base_limits(s, ci, scales), scales, s.bisection_steps, workers)
 
 
 def _spread(alpha, rows, n):

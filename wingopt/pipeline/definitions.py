@@ -271,6 +271,10 @@ class SearchSettings(_Strict):
     support_percentile: float = Field(95.0, gt=0, lt=100, description="calibration percentile of d20")
     sensitivity_lift_tolerances: list[float] = Field([0.03, 0.05, 0.07], max_length=16)
     sensitivity_load_percentiles: list[float] = Field([90.0, 95.0, 99.0], max_length=16)
+    # beyond the paper (issue 22, wingopt.search.optimise): "sobol" is the paper's search
+    optimizer: Literal["sobol", "nsga2"] = Field("sobol", description="sobol: the paper's sample; nsga2: NSGA-II")
+    optimizer_population: int = Field(256, ge=8, le=100_000, description="NSGA-II population size")
+    optimizer_budget: int = Field(4, ge=2, le=64, description="final run's budget, in Sobol budgets")
 
     @model_validator(mode="after")
     def _consistent(self):

@@ -14,6 +14,10 @@ limit and the conformal quantiles from ``calibrate.intervals``: this stage reads
 test labels. The numerics are in ``wingopt.search`` (``screening``, ``robust``,
 ``trim``, ``pareto``); this module loads, calls and assembles. What ``freeze`` needs
 leaves as ``search.certificate`` (``wingopt.search.certificate``).
+
+With ``search.optimizer = "nsga2"`` (beyond the paper, issue 22) the Sobol search is
+followed by the certified NSGA-II search of ``wingopt.search.optimise``, whose archive
+(the Sobol sample first) becomes the tables, and ``metrics.comparison`` compares the two.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from wingopt.pipeline.definitions import SearchSettings, StudySettings
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
 from wingopt.search.mission import Mission, sobol_geometries
+from wingopt.search.optimise import DesignEvaluator, optimised_search
 from wingopt.search.screening import (OperatingPoints, Surrogate, base_limits, candidates_table,
                                       front_table, load_percentiles, mission_record, points_table, scenarios,
                                       search_metrics, sensitivity, training_scales)
@@ -91,16 +96,23 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
     ops = OperatingPoints.evaluate(sur, alpha, reach, mission.alpha_range[0], support, ctx.execution.workers)
     t2 = time.perf_counter()
     scr = ops.screen(ci, s.method, s.level, base, mission, scales)
+    calls, extra, opt_timing = sur.calls + 1, {}, {}
+    if s.optimizer != "sobol":
+        ev = DesignEvaluator(bundle, mission, support, ci, s.method, s.level, base, scales, s.bisection_steps,
+                             ctx.execution.workers)
+        final, comparison, opt_timing = optimised_search(ev, ops, scr, s, params.study.seed,
+                                                         time.perf_counter() - t0,
+                                                         lambda i, n: ctx.progress("optimiser", i, n))
+        ops, scr, calls, extra = final.ops, final.screening, calls + ev.calls, {"comparison": comparison}
     sens = sensitivity(ops, ci, scenarios(ci, s, base, scales), mission, scales)
     t3 = time.perf_counter()
 
     err = ops.lift_error(scr, mission.weight)
     if not scr.front.any():
         ctx.log("search: no geometry passes every hard screen; freeze has nothing to choose from")
-    metrics = {**search_metrics(ops, scr, s, scales, base, mission), "sensitivity": sens,
-               "surrogate_calls": sur.calls + 1,
-               "timing": {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
-                          "screen_seconds": round(t3 - t2, 3)}}
+    metrics = {**search_metrics(ops, scr, s, scales, base, mission), "sensitivity": sens, "surrogate_calls": calls,
+               **extra, "timing": {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
+                                   "screen_seconds": round(t3 - t2, 3), **opt_timing}}
     certificate = SearchCertificate(method=s.method, level=s.level, limits=base.as_dict(),
                                     scales={k: scales[k] for k in ("s_n_beta", "s_n_r")},
                                     mission=mission_record(mission, s.bisection_steps))

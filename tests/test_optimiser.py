@@ -1,0 +1,177 @@
+"""The certified optimiser of the search (issue 22, ``wingopt.search.optimise``)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from wingopt.conventions import TARGET_COLUMNS
+from wingopt.search.optimise import dominated_share, hypervolume, nsga2, to_geometry, to_unit, violations
+from wingopt.search.robust import Limits
+from wingopt.search.screening import OperatingPoints, Screening
+
+T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
+
+
+# ------------------------------------------------------------ constraint handling
+
+def _random_batch(rng, n=4000, K=3):
+    """Random bounds around the thresholds of every screen, with ties, NaNs and untrimmed points."""
+    from wingopt.search.robust import screens
+
+    mu = rng.uniform(-1.02, 1.02, (n, K, 16))
+    mu[..., T["CL"]] = rng.uniform(0.85, 1.15, (n, K))
+    for t in ("Cm_alpha", "Cl_p", "Cm_q"):
+        mu[..., T[t]] = rng.uniform(-1.0, 0.02, (n, K))
+    half = rng.uniform(0.0, 0.02, (n, K, 16))
+    lo, hi = mu - half, mu + half
+    hi[rng.random((n, K)) < 0.02, T["Cm_q"]] = 0.0  # the strict sign test met with equality
+    lo[rng.random((n, K)) < 0.01, T["C_shear"]] = np.nan
+    d20 = rng.uniform(0.5, 1.05, (n, K))
+    d20[rng.random((n, K)) < 0.05] = 1.0  # exactly at the support limit: passes
+    reach = rng.random((n, K)) > 0.05
+    qS = np.full((n, K), 1000.0)
+    limits = Limits(1000.0, 0.1, 1.0, 1.0, 1.0)
+    passed = screens(lo, hi, d20, qS, limits, reach.all(axis=1))
+    G = np.tile([1.0, 2.0, 5.0, 1.0, 0.5, 3.0], (n, 1))
+    ops = OperatingPoints(G, np.tile([38.0, 45.0, 52.0][:K], n), np.zeros(n * K), reach.ravel(),
+                          mu.reshape(n * K, 16), np.zeros((n * K, 16)), d20.ravel(), qS.ravel(), 10 * qS.ravel())
+    return ops, Screening(lo, hi, passed, np.zeros((n, 3)), np.zeros(n, bool)), limits
+
+
+def test_a_design_is_feasible_to_the_optimiser_exactly_when_every_screen_passes():
+    ops, scr, limits = _random_batch(np.random.default_rng(3))
+    G = violations(ops, scr, limits)
+    assert np.isfinite(G).all() and (G >= 0).all()
+    feasible = (G <= 0).all(axis=1)
+    assert 0 < feasible.sum() < len(feasible)  # the draw exercises both sides
+    assert np.array_equal(feasible, scr.passed["all"])
+    # an untrimmable geometry ranks below every trimmable one
+    untrimmed = ~ops.reach.reshape(ops.n, ops.K).all(axis=1)
+    cv = G.sum(axis=1)
+    assert cv[untrimmed].min() > cv[~untrimmed].max()
+
+
+# ------------------------------------------------- a constrained analytic problem
+
+def czdt1(X):
+    """ZDT1 (6 variables) with ``x1 >= 0.2`` and the band ``0.5 < f1 < 0.6`` cut out.
+
+    Known front: ``f2 = 1 - sqrt(f1)`` for ``f1`` in [0.2, 0.5] and [0.6, 1] (``x2.. = 0``).
+    """
+    f1 = X[:, 0]
+    g = 1.0 + 9.0 * X[:, 1:].mean(axis=1)
+    f2 = g * (1.0 - np.sqrt(f1 / g))
+    c = np.column_stack([0.2 - f1, (f1 - 0.5) * (0.6 - f1)])
+    return np.column_stack([f1, f2]), c
+
+
+def _solve(seed, budget=12000, pop=100):
+    rng = np.random.default_rng(0)
+    X0 = rng.random((pop, 6))
+    F0, G0 = czdt1(X0)
+    batches = []
+
+    def evaluate(X):
+        F, G = czdt1(X)
+        batches.append((X.copy(), F, G))
+        return F, G
+
+    used = nsga2(evaluate, 6, X0, F0, G0, budget, pop, seed)
+    X, F, G = (np.concatenate([b[i] for b in batches]) for i in range(3))
+    return used, X, F, G, len(batches)
+
+
+def test_nsga2_recovers_the_known_front_of_a_constrained_zdt1():
+    """Tolerance: every returned design within 0.01 of the true front in f2, and the true
+    front (sampled at 200 points) within 0.02 of the returned one (IGD < 0.01)."""
+    from wingopt.search.pareto import nondominated
+
+    used, X, F, G, calls = _solve(seed=1)
+    assert used == 12000 and calls == 120  # the budget, one vectorised call per generation
+    feasible = (G <= 0).all(axis=1)
+    front = F[feasible][nondominated(F[feasible])]
+    assert ((front[:, 0] >= 0.2) & ~((front[:, 0] > 0.5) & (front[:, 0] < 0.6))).all()
+    assert np.abs(front[:, 1] - (1.0 - np.sqrt(front[:, 0]))).max() < 0.01
+    f1 = np.concatenate([np.linspace(0.2, 0.5, 100), np.linspace(0.6, 1.0, 100)])
+    true = np.column_stack([f1, 1.0 - np.sqrt(f1)])
+    d = np.linalg.norm(true[:, None, :] - front[None, :, :], axis=2).min(axis=1)
+    assert d.mean() < 0.01 and d.max() < 0.02
+
+
+def test_the_same_seed_gives_the_same_run_and_another_seed_another():
+    a, b, c = _solve(seed=5, budget=2000), _solve(seed=5, budget=2000), _solve(seed=6, budget=2000)
+    assert all(np.array_equal(x, y) for x, y in zip(a[1:4], b[1:4]))
+    assert not np.array_equal(a[1], c[1])
+
+
+def test_hypervolume_and_dominated_share_by_hand():
+    J = np.array([[0.0, 1.0], [1.0, 0.0]])
+    # normalised box [0, 1.1]^2 less the part neither point dominates: 1.1^2 - 1 * 1
+    assert hypervolume(J, np.zeros(2), np.ones(2)) == pytest.approx(1.1 ** 2 - 1.0)
+    assert hypervolume(np.array([[2.0, 2.0]]), np.zeros(2), np.ones(2)) == 0.0  # beyond the reference
+    assert dominated_share(J, np.array([[-0.1, 0.9]])) == 0.5
+    assert dominated_share(J, J) == 0.0  # equal points do not dominate
+
+
+def test_unit_coordinates_span_the_design_box():
+    from wingopt.conventions import BOUNDS, GEOMETRY_COLUMNS
+
+    G = to_geometry(np.array([[0.0] * 6, [1.0] * 6, [2.0] * 6]))
+    assert G[0].tolist() == [BOUNDS[c][0] for c in GEOMETRY_COLUMNS] and np.array_equal(G[1], G[2])
+    assert np.allclose(to_unit(G[:2]), [[0.0] * 6, [1.0] * 6])
+
+
+# ---------------------------------------------------- the stage on the smoke surrogate
+
+class Ctx:
+    from wingopt.pipeline.definitions import ExecutionSettings
+
+    execution = ExecutionSettings(workers=1)
+    progress = staticmethod(lambda *a: None)
+    log = staticmethod(lambda m: None)
+
+
+def _search(ws, **kw):
+    import pyarrow.parquet as pq
+
+    from wingopt.pipeline.definitions import SearchSettings, StudySettings
+    from wingopt.stages import search
+
+    art = lambda s, o: pq.read_table(ws / "artifacts" / s / f"{o}.parquet")  # noqa: E731
+    inputs = search.SearchInputs(train_features=art("split", "train_features"),
+                                 train_labels=art("split", "train_labels"), model=art("train", "model"),
+                                 intervals=json.loads((ws / "artifacts/calibrate/intervals.json").read_text()))
+    s = SearchSettings(log2_geometries=7, lift_tolerance=0.15, sensitivity_lift_tolerances=[0.12, 0.15, 0.2], **kw)
+    return inputs, search.run(inputs, search.SearchParams(study=StudySettings(seed=20260612), search=s), Ctx())
+
+
+def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front(smoke):
+    from wingopt.pipeline.definitions import FreezeSettings
+    from wingopt.stages import freeze
+
+    _, sobol = _search(smoke)
+    inputs, opt = _search(smoke, optimizer="nsga2", optimizer_population=16, optimizer_budget=2)
+    for name in ("candidates", "points", "front"):
+        assert getattr(opt, name).schema == getattr(sobol, name).schema, name
+    assert "comparison" not in sobol.metrics and opt.certificate == sobol.certificate
+    c = opt.metrics["comparison"]
+    assert c["evaluations"] == {"sobol": 128, "optimised": 128, "optimised_4x": 256}
+    assert set(c["hypervolume"]) == {"sobol", "optimised", "optimised_4x"} and 0 <= c["dominated_share"] <= 1
+    cand = opt.candidates.to_pydict()
+    assert opt.candidates.num_rows == 256 and cand["candidate_id"] == list(range(256))
+    # the Sobol sample comes first, unchanged; the front is feasible and inside the data
+    assert opt.candidates.slice(0, 128).drop(["nondominated"]).equals(sobol.candidates.drop(["nondominated"]))
+    front = np.array(cand["nondominated"])
+    assert np.array(cand["feasible"])[front].all()
+    assert c["front_d20_max"] is None or c["front_d20_max"] <= c["support_limit"]
+    if front.any():
+        out = freeze.run(freeze.FreezeInputs(candidates=opt.candidates, front=opt.front, certificate=opt.certificate,
+                                             intervals=inputs.intervals),
+                         freeze.FreezeParams(freeze=FreezeSettings(designs=4)), Ctx())
+        assert out.designs.num_rows == min(4, int(front.sum()))
+    # same seed, same search
+    _, again = _search(smoke, optimizer="nsga2", optimizer_population=16, optimizer_budget=2)
+    assert again.candidates.equals(opt.candidates) and again.metrics["comparison"] == c
