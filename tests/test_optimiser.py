@@ -163,7 +163,11 @@ def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front
     cand = opt.candidates.to_pydict()
     assert opt.candidates.num_rows == 256 and cand["candidate_id"] == list(range(256))
     # the Sobol sample comes first, unchanged; the front is feasible and inside the data
-    assert opt.candidates.slice(0, 128).drop(["nondominated"]).equals(sobol.candidates.drop(["nondominated"]))
+    head = opt.candidates.slice(0, 128)
+    for name in sobol.candidates.column_names:
+        if name != "nondominated":  # the Sobol front is re-sorted with the offspring
+            a, b = (t.column(name).to_numpy(zero_copy_only=False) for t in (head, sobol.candidates))
+            assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
     front = np.array(cand["nondominated"])
     assert np.array(cand["feasible"])[front].all()
     assert c["front_d20_max"] is None or c["front_d20_max"] <= c["support_limit"]
@@ -174,4 +178,7 @@ def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front
         assert out.designs.num_rows == min(4, int(front.sum()))
     # same seed, same search
     _, again = _search(smoke, optimizer="nsga2", optimizer_population=16, optimizer_budget=2)
-    assert again.candidates.equals(opt.candidates) and again.metrics["comparison"] == c
+    assert again.metrics["comparison"] == c
+    for name in opt.candidates.column_names:
+        a, b = (t.column(name).to_numpy(zero_copy_only=False) for t in (again.candidates, opt.candidates))
+        assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
