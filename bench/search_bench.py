@@ -133,9 +133,11 @@ def optimiser(inputs: dict, workers: int, log2: int) -> float:
     """Sobol and NSGA-II search at the same budget in this process; the like-for-like ratio."""
     from wingopt.search import optimise
 
-    out = run_search(inputs, workers, log2_geometries=log2, optimizer="nsga2", optimizer_budget=2)
+    # the smoke preset's lift band: with the paper's 5% no smoke geometry is feasible (smoke.toml)
+    band = dict(log2_geometries=log2, lift_tolerance=0.15, sensitivity_lift_tolerances=[0.12, 0.15, 0.2])
+    out = run_search(inputs, workers, **band, optimizer="nsga2", optimizer_budget=2)
     c, t = out.metrics["comparison"], out.metrics["timing"]
-    s = SearchSettings(log2_geometries=log2)
+    s = SearchSettings(**band)
     ev = _evaluator(inputs, s, workers)
     with optimise.single_thread():
         t0 = time.perf_counter()

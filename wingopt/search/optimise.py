@@ -30,9 +30,9 @@ set of the stage's full Sobol sample, whose evaluations it counts; its archive (
 sample first, then the offspring in evaluation order) becomes ``search.candidates``.
 
 Hypervolume (``hypervolume``): objectives normalised by the Sobol front's range (``(J -
-min) / (max - min)``, a constant objective divided by 1), reference point ``REFERENCE =
-1.1`` in every objective, moocore's exact hypervolume; the Sobol front then has the same
-normalisation in every study and a point beyond the reference adds nothing.
+min) / (max - min)``, a constant objective divided by 1; an empty Sobol front: the final
+front's range), reference point ``REFERENCE = 1.1`` in every objective, moocore's exact
+hypervolume; a point beyond the reference adds nothing.
 """
 
 from __future__ import annotations
@@ -268,7 +268,8 @@ def optimised_search(ev: DesignEvaluator, sobol_ops: OperatingPoints, sobol_scr:
                                  seed + 1, progress)
         final = Run(big_all, ev.screen(big_all), sobol_seconds + time.perf_counter() - t1, n + used)
     J_s = sobol_scr.J[sobol_scr.front]
-    lo, span = J_s.min(axis=0), np.ptp(J_s, axis=0)
+    J_n = J_s if len(J_s) else final.front_J  # an empty Sobol front: the final front's range
+    lo, span = (J_n.min(axis=0), np.ptp(J_n, axis=0)) if len(J_n) else (np.zeros(3), np.ones(3))
     span = np.where(span > 0, span, 1.0)
     hv = lambda J: hypervolume(J, lo, span)  # noqa: E731
     d20_front = final.ops.d20.reshape(final.ops.n, final.ops.K)[final.screening.front]
