@@ -301,6 +301,10 @@ class SearchSettings(_Strict):
     directional_share_r: float = Field(0.7366, gt=0, lt=1, description="training share with N_r <= -margin")
     directional_tau_beta: float = Field(0.0, description="tau_beta [-] when directional_margin = fixed")
     directional_tau_r: float = Field(0.0, description="tau_r [-] when directional_margin = fixed")
+    # beyond the paper (issue 22, wingopt.search.optimise): "sobol" is the paper's search
+    optimizer: Literal["sobol", "nsga2"] = Field("sobol", description="sobol: the paper's sample; nsga2: NSGA-II")
+    optimizer_population: int = Field(256, ge=8, le=100_000, description="NSGA-II population size")
+    optimizer_budget: int = Field(4, ge=2, le=64, description="final run's budget, in Sobol budgets")
 
     @model_validator(mode="after")
     def _consistent(self):
