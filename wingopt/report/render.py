@@ -81,7 +81,7 @@ def _attempt(rep: Report, key: str, needs: tuple[str, ...], make):
 def build(study: Study) -> Report:
     """Every table and figure the study's locked stages allow."""
     rep = Report(study)
-    for builder, needs in T.TABLES:
+    for builder, needs in T.TABLES.items():
         table = _attempt(rep, builder.__name__, needs, lambda: builder(study))
         if table is not None:
             rep.tables[builder.__name__] = table

@@ -497,24 +497,24 @@ def objective_bounds(s: Study) -> Table:
                   note + " Cells: realised / frozen upper bound.")
 
 
-#: (builder, stages it needs), in the order of the paper.
-TABLES = (
-    (partitions, ("split",)),
-    (benchmark, ("train", "evaluate")),
-    (coverage, ("evaluate",)),
-    (spread_error, ("evaluate",)),
-    (screening, ("search",)),
-    (representatives, ("freeze",)),
-    (directional, ("search",)),
-    (sensitivity, ("search",)),
-    (external_targets, ("verify",)),
-    (dimensional, ("verify",)),
-    (external_coverage, ("verify",)),
-    (external_misses, ("verify",)),
-    (constraints, ("verify",)),
-    (named_objectives, ("freeze", "verify")),
-    (objective_bounds, ("verify",)),
-)
+#: builder -> the stages it needs, in the order of the paper.
+TABLES = {
+    partitions: ("split",),
+    benchmark: ("train", "evaluate"),
+    coverage: ("evaluate",),
+    spread_error: ("evaluate",),
+    screening: ("search",),
+    representatives: ("freeze",),
+    directional: ("search",),
+    sensitivity: ("search",),
+    external_targets: ("verify",),
+    dimensional: ("verify",),
+    external_coverage: ("verify",),
+    external_misses: ("verify",),
+    constraints: ("verify",),
+    named_objectives: ("freeze", "verify"),
+    objective_bounds: ("verify",),
+}
 
 #: Table keys and titles, for tests and the page's contents, without a study.
-TABLE_KEYS = tuple(b.__name__ for b, _ in TABLES)
+TABLE_KEYS = tuple(b.__name__ for b in TABLES)
