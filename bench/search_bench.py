@@ -14,8 +14,8 @@ reported.
 Then (issue 22) the certified NSGA-II search (``search.optimizer = nsga2``) at the same
 budget of ``2**log2`` geometries: its wall time against the Sobol search's (trim, bounds
 and the certificate's screens of the same number of geometries) in the same run, target
-at most 3x. The optimiser runs torch on one thread (``wingopt.search.optimise.single_thread``),
-so the Sobol search is also timed on one thread, and both ratios are printed; the
+at most 3x. The Sobol search is also timed on one torch thread
+(``wingopt.search.optimise.single_thread``, bench only), and both ratios are printed; the
 hypervolume comparison of ``search.metrics.comparison`` is printed too.
 
     python bench/search_bench.py [--workspace DIR] [--log2 14] [--workers 2] [--no-optimiser]

@@ -237,9 +237,13 @@ def dominated_share(J_ref: np.ndarray, J_new: np.ndarray) -> float:
 
 @contextmanager
 def single_thread():
-    """torch on one thread inside the block: a population (a few hundred geometries) is a
-    small batch, and on a loaded 2-core machine each multi-threaded op then waits for its
-    second thread (measured: 768 points, 28 ms on one thread, 380 ms on two at load 14)."""
+    """torch on one thread inside the block, for the bench's like-for-like timing only.
+
+    Not used by the search itself: with this torch build (MKL), changing the thread count
+    back and forth in a process corrupts later multi-threaded ``torch.linalg.solve`` calls
+    of the torch solver backend (measured: the whole-aircraft state coefficients of
+    ``tests/test_solver_backends.py`` off by O(1), MKL reporting a bad DLASWP argument).
+    """
     import torch
 
     before = torch.get_num_threads()
@@ -258,15 +262,14 @@ def optimised_search(ev: DesignEvaluator, sobol_ops: OperatingPoints, sobol_scr:
     metrics and their wall times (``timing``).
     """
     n = sobol_ops.n
-    with single_thread():
-        t0 = time.perf_counter()
-        small = ev.operating_points(sobol_geometries(search.log2_geometries - SEED_SHARE_LOG2, seed))
-        small_all, used = optimise(ev, small, n - small.n, search.optimizer_population, seed, progress)
-        same = Run(small_all, ev.screen(small_all), time.perf_counter() - t0, small.n + used)
-        t1 = time.perf_counter()
-        big_all, used = optimise(ev, sobol_ops, (search.optimizer_budget - 1) * n, search.optimizer_population,
-                                 seed + 1, progress)
-        final = Run(big_all, ev.screen(big_all), sobol_seconds + time.perf_counter() - t1, n + used)
+    t0 = time.perf_counter()
+    small = ev.operating_points(sobol_geometries(search.log2_geometries - SEED_SHARE_LOG2, seed))
+    small_all, used = optimise(ev, small, n - small.n, search.optimizer_population, seed, progress)
+    same = Run(small_all, ev.screen(small_all), time.perf_counter() - t0, small.n + used)
+    t1 = time.perf_counter()
+    big_all, used = optimise(ev, sobol_ops, (search.optimizer_budget - 1) * n, search.optimizer_population,
+                             seed + 1, progress)
+    final = Run(big_all, ev.screen(big_all), sobol_seconds + time.perf_counter() - t1, n + used)
     J_s = sobol_scr.J[sobol_scr.front]
     J_n = J_s if len(J_s) else final.front_J  # an empty Sobol front: the final front's range
     lo, span = (J_n.min(axis=0), np.ptp(J_n, axis=0)) if len(J_n) else (np.zeros(3), np.ones(3))
