@@ -17,10 +17,10 @@ from conftest import drop_lock_entries, invoke, stage_hashes
 from wingopt.calibration.conformal import METHODS
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline import Definitions, PipelineError, load_definitions, partition_sizes
-from wingopt.pipeline import seals
+from wingopt.pipeline import policy
 from wingopt.pipeline.runner import UNSEAL_LEDGER
 from wingopt.stages.partitions import StoredPredictions
-from wingopt.stages.split import OOD_CATEGORIES
+from wingopt.data.splitting import OOD_CATEGORIES
 from wingopt.surrogate.bundle import MODELS, features_matrix, targets_matrix
 
 PARTS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
@@ -254,7 +254,7 @@ def test_hidden_labels_handed_to_either_stage_are_refused(calibrated, stage, loc
     before = (calibrated / "wingopt.lock").read_bytes()
     res = invoke("run", stage, "--workspace", calibrated, "--force", "--input",
                  f"{local}={calibrated / 'artifacts/split/hidden_labels.parquet'}")
-    assert res.exit_code == 2 and seals.RULE_HIDDEN in res.output, res.output
+    assert res.exit_code == 2 and policy.RULE_HIDDEN in res.output, res.output
     assert (calibrated / "wingopt.lock").read_bytes() == before
     assert not (calibrated / UNSEAL_LEDGER).exists()
 
@@ -277,7 +277,7 @@ def test_evaluate_reads_every_input_from_the_lock(calibrated):
     for local, path in (("ood_labels", "split/id_test_labels.parquet"), ("intervals", "calibrate/intervals.json")):
         res = invoke("run", "evaluate", "--workspace", calibrated, "--input",
                      f"{local}={calibrated / 'artifacts' / path}")
-        assert res.exit_code == 2 and seals.RULE_UNSEAL in res.output and "--input is refused" in res.output
+        assert res.exit_code == 2 and policy.RULE_UNSEAL in res.output and "--input is refused" in res.output
     assert (calibrated / "wingopt.lock").read_bytes() == before
     assert not (calibrated / UNSEAL_LEDGER).exists()
 
@@ -286,7 +286,7 @@ def test_test_labels_cannot_stand_in_for_calibration_labels(calibrated):
     before = (calibrated / "wingopt.lock").read_bytes()
     res = invoke("run", "calibrate", "--workspace", calibrated, "--force", "--input",
                  f"calibration_labels={calibrated / 'artifacts/split/id_test_labels.parquet'}")
-    assert res.exit_code == 2 and seals.RULE_UNDECLARED in res.output, res.output
+    assert res.exit_code == 2 and policy.RULE_UNDECLARED in res.output, res.output
     assert (calibrated / "wingopt.lock").read_bytes() == before
 
 
@@ -295,7 +295,7 @@ def test_test_labels_stay_sealed_until_the_trained_models_are_locked(calibrated)
     not a locked artifact, so evaluate may not unseal the test labels; nothing is written."""
     before = (calibrated / "wingopt.lock").read_bytes()
     res = invoke("run", "evaluate", "--no-deps", "--workspace", calibrated, "--set", "train.epochs=3")
-    assert res.exit_code == 2 and seals.RULE_UNSEAL in res.output, res.output
+    assert res.exit_code == 2 and policy.RULE_UNSEAL in res.output, res.output
     assert (calibrated / "wingopt.lock").read_bytes() == before
     assert not (calibrated / "artifacts/evaluate").exists() and not (calibrated / UNSEAL_LEDGER).exists()
     # a stage that could unseal them without taking the model is refused by the definitions
@@ -316,18 +316,18 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(evaluated):
                  ("run", "split", "--force"), ("run", "ingest", "--force"), ("run", "generate", "--force"),
                  ("run", "all", "--set", "train.epochs=3")):
         res = invoke(*args, "--workspace", evaluated)
-        assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output, (args, res.output)
+        assert res.exit_code == 2 and policy.RULE_AFTER_TEST in res.output, (args, res.output)
         assert "fresh workspace" in res.output
     assert (evaluated / "wingopt.lock").read_bytes() == before
     res = invoke("run", "evaluate", "--force", "--workspace", evaluated)
-    assert res.exit_code == 2 and seals.RULE_READ_ONCE in res.output, res.output
+    assert res.exit_code == 2 and policy.RULE_READ_ONCE in res.output, res.output
     assert (evaluated / "wingopt.lock").read_bytes() == before
     # the unseal ledger alone keeps the freeze: deleting evaluate's entry and files does not lift it
     drop_lock_entries(evaluated, "evaluate")
     import shutil
     shutil.rmtree(evaluated / "artifacts/evaluate")
     res = invoke("run", "calibrate", "--force", "--workspace", evaluated)
-    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_TEST in res.output
     ledger = json.loads((evaluated / UNSEAL_LEDGER).read_text())["unsealed"]
     assert [e["stage"] for e in ledger] == ["evaluate"]
     assert set(ledger[0]["unsealed"]) == {"split.id_test_labels", "split.ood_labels"}
@@ -338,10 +338,10 @@ def test_nothing_upstream_reruns_after_the_test_labels_were_read(evaluated):
 def test_the_freeze_holds_on_any_one_of_ledger_lock_entry_and_files(evaluated):
     (evaluated / UNSEAL_LEDGER).unlink()  # lock entry and files remain
     res = invoke("run", "train", "--force", "--workspace", evaluated)
-    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_TEST in res.output
     drop_lock_entries(evaluated, "evaluate")  # files remain
     res = invoke("run", "train", "--force", "--workspace", evaluated)
-    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_TEST in res.output
     assert "frozen" in invoke("status", "--workspace", evaluated).output
 
 
@@ -371,7 +371,7 @@ def test_a_failed_evaluation_still_counts_as_reading_the_labels(calibrated, monk
     assert res.exit_code != 0 and "failed after reading" in res.output
     assert not (calibrated / "artifacts/evaluate").exists()
     res = invoke("run", "train", "--force", "--workspace", calibrated)
-    assert res.exit_code == 2 and seals.RULE_AFTER_TEST in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_TEST in res.output
 
 
 def test_worker_count_does_not_change_any_calibrate_hash(smoke, calibrated):

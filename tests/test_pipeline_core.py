@@ -218,11 +218,11 @@ def test_sealed_label_input_refused_by_rule(tmp_path):
     run_base(tmp_path)
     cases = [
         (ps.stage("peek", "peek", inputs=["beta.secret"], reads_labels=["id_test"], outputs=[{"name": "out", "kind": "json"}]),
-         seals.RULE_UNDECLARED),
+         policy.RULE_UNDECLARED),
         (ps.stage("peek", "peek", inputs=["beta.hidden_labels"], unseals=["beta.hidden_labels"],
-                  outputs=[{"name": "out", "kind": "json"}]), seals.RULE_HIDDEN),
+                  outputs=[{"name": "out", "kind": "json"}]), policy.RULE_HIDDEN),
         (ps.stage("peek", "peek", inputs=["alpha.numbers"], reads_labels=["train"], outputs=[{"name": "out", "kind": "json"}]),
-         seals.RULE_LABEL_ACCESS),
+         policy.RULE_LABEL_ACCESS),
     ]
     for extra, rule in cases:
         with pytest.raises(SealError, match=f"\\[{rule}\\]"):
@@ -250,19 +250,19 @@ def test_sealed_artifact_handed_by_path_is_refused(tmp_path):
     copy.parent.mkdir()
     copy.write_bytes((tmp_path / "artifacts/beta/secret.parquet").read_bytes())
     r = runner(tmp_path)
-    with pytest.raises(SealError, match=seals.RULE_UNDECLARED):
+    with pytest.raises(SealError, match=policy.RULE_UNDECLARED):
         r.run("gamma", {"train_labels": copy})
     # rewritten without its metadata: the content hash still identifies it
     pq.write_table(pq.read_table(copy).replace_schema_metadata(None), copy)
-    with pytest.raises(SealError, match=seals.RULE_UNDECLARED):
+    with pytest.raises(SealError, match=policy.RULE_UNDECLARED):
         r.run("gamma", {"train_labels": copy})
     hidden = tmp_path / "elsewhere" / "h.parquet"
     hidden.write_bytes((tmp_path / "artifacts/beta/hidden_labels.parquet").read_bytes())
-    with pytest.raises(SealError, match=seals.RULE_HIDDEN):
+    with pytest.raises(SealError, match=policy.RULE_HIDDEN):
         r.run("gamma", {"train_labels": hidden})
     stranger = tmp_path / "elsewhere" / "s.parquet"
     pq.write_table(pa.table({"case_id": [9], "y": [1.0]}), stranger)
-    with pytest.raises(SealError, match=seals.RULE_UNRECORDED):
+    with pytest.raises(SealError, match=policy.RULE_UNRECORDED):
         r.run("gamma", {"train_labels": stranger})
     # an open artifact of the right partition may be handed
     good = tmp_path / "elsewhere" / "t.parquet"
@@ -277,13 +277,13 @@ def test_external_results_freeze_the_study(tmp_path):
     r = runner(tmp_path, verify)
     assert r.run("verify").ran
     for name in ("alpha", "beta", "gamma", "verify"):
-        with pytest.raises(SealError, match=seals.RULE_AFTER_VERIFY):
+        with pytest.raises(SealError, match=policy.RULE_AFTER_VERIFY):
             r.run(name, force=True)
     handed = tmp_path / "r.parquet"
     handed.write_bytes((tmp_path / "artifacts/verify/results.parquet").read_bytes())
     reader = ps.stage("late", "peek", inputs=["gamma.model"], reads_labels=["train"],
                       outputs=[{"name": "out", "kind": "json"}])
-    with pytest.raises(SealError, match=seals.RULE_EXTERNAL):
+    with pytest.raises(SealError, match=policy.RULE_EXTERNAL):
         runner(tmp_path, verify, reader).run("late", {"model": handed})
     bad = ps.BASE + [verify, ps.stage("late", "peek", inputs=["verify.results"], outputs=[{"name": "o", "kind": "json"}])]
     with pytest.raises(ValueError, match="external results"):
@@ -429,7 +429,7 @@ def test_seal_edited_in_the_lock_is_caught(tmp_path):
     assert r.states()["beta"].state == "tampered"
     with pytest.raises(TamperError, match="seal of artifacts/beta/hidden_labels.parquet differs"):
         r.run("gamma", force=True)
-    with pytest.raises(SealError, match=seals.RULE_HIDDEN):  # the file's own seal still speaks
+    with pytest.raises(SealError, match=policy.RULE_HIDDEN):  # the file's own seal still speaks
         r.run("gamma", {"train_labels": tmp_path / "artifacts/beta/hidden_labels.parquet"})
 
 
@@ -505,7 +505,7 @@ def test_forged_seal_on_a_handed_file_grants_nothing(tmp_path):
         {b"wingopt": json.dumps({"artifact": "beta.train_labels", "seal": "open", "labels": ["train"],
                                  "unseal": None, "ancestry": []}).encode()})
     pq.write_table(forged, tmp_path / "forged.parquet")
-    with pytest.raises(SealError, match=seals.RULE_UNRECORDED):
+    with pytest.raises(SealError, match=policy.RULE_UNRECORDED):
         runner(tmp_path).run("gamma", {"train_labels": tmp_path / "forged.parquet"})
 
 
@@ -532,7 +532,7 @@ def test_editing_the_lock_does_not_lift_the_verify_freeze(tmp_path, edit):
     else:
         del lock["stages"]["verify"]
     path.write_text(json.dumps(lock))
-    with pytest.raises(SealError, match=seals.RULE_AFTER_VERIFY):
+    with pytest.raises(SealError, match=policy.RULE_AFTER_VERIFY):
         runner(tmp_path, verify, overrides=["study.seed=4"]).run("alpha")
 
 

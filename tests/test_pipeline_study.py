@@ -18,9 +18,9 @@ import pyarrow.parquet as pq
 import pytest
 
 from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
+from wingopt.data.splitting import OOD_CATEGORIES
 from wingopt.pipeline import Runner, load_definitions, partition_sizes
 from wingopt.pipeline.proclock import WorkspaceLock
-from wingopt.stages.split import OOD_CATEGORIES
 
 from conftest import AFTER_TRAIN, drop_stages, invoke
 

@@ -15,7 +15,7 @@ from conftest import drop_lock_entries, invoke, stage_hashes
 from wingopt.calibration.conformal import OPT_INDEX, ConformalIntervals
 from wingopt.conventions import BOUNDS, INPUT_COLUMNS, TARGET_COLUMNS, level_key, method_key
 from wingopt.pipeline import Definitions, load_definitions, load_preset
-from wingopt.pipeline import seals
+from wingopt.pipeline import policy, seals
 from wingopt.conventions import GEOMETRY_COLUMNS
 from wingopt.search.robust import OBJECTIVES, SCREENS
 from wingopt.search.frozen import interval_methods
@@ -344,23 +344,23 @@ def test_every_stage_upstream_of_verify_is_refused_after_verification(copy):
                  ("run", "generate", "--force"), ("run", "search", "--set", "search.lift_tolerance=0.2"),
                  ("run", "all", "--set", "freeze.designs=5")):
         res = invoke(*args, "--workspace", copy)
-        assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output, (args, res.output)
+        assert res.exit_code == 2 and policy.RULE_AFTER_VERIFY in res.output, (args, res.output)
         assert "wingopt study new" in res.output
     assert (copy / "wingopt.lock").read_bytes() == before
     # neither deleting verify's lock entry nor its files lifts the freeze
     drop_lock_entries(copy, "verify")
-    assert seals.RULE_AFTER_VERIFY in invoke("run", "freeze", "--force", "--workspace", copy).output
+    assert policy.RULE_AFTER_VERIFY in invoke("run", "freeze", "--force", "--workspace", copy).output
     # deleting both lifts it (the seals guard against mistakes, not deliberate edits);
     # upstream of freeze stays frozen by freeze's own artifacts
     shutil.rmtree(copy / "artifacts" / "verify")
     assert invoke("run", "freeze", "--force", "--workspace", copy).exit_code == 0
-    assert seals.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", copy).output
+    assert policy.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", copy).output
 
 
 def test_verify_lock_entry_alone_keeps_the_verification_freeze(copy):
     shutil.rmtree(copy / "artifacts" / "verify")
     res = invoke("run", "search", "--force", "--workspace", copy)
-    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_VERIFY in res.output
     status = invoke("status", "--workspace", copy)
     assert "external results" in status.output
 
@@ -380,9 +380,9 @@ def test_verify_outputs_handed_to_a_stage_are_refused(smoke, copy):
     truth = copy / "artifacts" / "verify" / "truth.parquet"
     before = (copy / "wingopt.lock").read_bytes()
     res = invoke("run", "evaluate", "--workspace", copy, "--input", f"ood_labels={truth}")
-    assert res.exit_code == 2 and seals.RULE_EXTERNAL in res.output, res.output
+    assert res.exit_code == 2 and policy.RULE_EXTERNAL in res.output, res.output
     res = invoke("run", "freeze", "--workspace", copy, "--force", "--input", f"candidates={truth}")
-    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_VERIFY in res.output
     assert (copy / "wingopt.lock").read_bytes() == before
 
 
@@ -393,12 +393,12 @@ def test_a_verify_killed_while_writing_may_finish_but_nothing_upstream_may_run(c
     for name in ("targets", "coverage"):
         (copy / "artifacts" / "verify" / f"{name}.parquet").unlink()
     res = invoke("run", "freeze", "--force", "--workspace", copy)
-    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_VERIFY in res.output
     res = invoke("run", "verify", "--workspace", copy)
     assert res.exit_code == 0, res.output
     assert stage_hashes(copy, "verify") == stage_hashes(smoke, "verify")
     res = invoke("run", "verify", "--force", "--workspace", copy)
-    assert res.exit_code == 2 and seals.RULE_AFTER_VERIFY in res.output
+    assert res.exit_code == 2 and policy.RULE_AFTER_VERIFY in res.output
 
 
 def test_nothing_upstream_of_freeze_reruns_after_a_freeze(frozen, smoke):
@@ -406,11 +406,11 @@ def test_nothing_upstream_of_freeze_reruns_after_a_freeze(frozen, smoke):
     for args in (("run", "search", "--force"), ("run", "calibrate", "--force"), ("run", "train", "--force"),
                  ("run", "split", "--force"), ("run", "search", "--set", "search.lift_tolerance=0.2")):
         res = invoke(*args, "--workspace", frozen)
-        assert res.exit_code == 2 and seals.RULE_AFTER_FREEZE in res.output, (args, res.output)
+        assert res.exit_code == 2 and policy.RULE_AFTER_FREEZE in res.output, (args, res.output)
     assert (frozen / "wingopt.lock").read_bytes() == before
     # the freeze holds on the files alone
     drop_lock_entries(frozen, "freeze")
-    assert seals.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", frozen).output
+    assert policy.RULE_AFTER_FREEZE in invoke("run", "search", "--force", "--workspace", frozen).output
     # freeze itself may re-run before verification, and gives the same artifacts
     res = invoke("run", "freeze", "--workspace", frozen)
     assert res.exit_code == 0, res.output
@@ -456,7 +456,7 @@ def test_bad_search_settings_are_one_line_errors(searched, setting, message):
 
 def test_a_new_study_is_an_explicit_new_lineage(smoke, tmp_path):
     res = invoke("study", "new", tmp_path / "same", "--from", smoke)
-    assert res.exit_code == 2 and seals.RULE_NEW_SEED in res.output, res.output
+    assert res.exit_code == 2 and policy.RULE_NEW_SEED in res.output, res.output
     assert not (tmp_path / "same").exists()
     res = invoke("study", "new", tmp_path / "next", "--from", smoke, "--set", "study.seed=7")
     assert res.exit_code == 0, res.output

@@ -11,7 +11,7 @@ import pytest
 from conftest import invoke, stage_hashes
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.pipeline import Definitions, Runner, SealError, load_definitions, partition_sizes
-from wingopt.pipeline import seals
+from wingopt.pipeline import policy
 from wingopt.surrogate import selection
 from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
 
@@ -99,9 +99,9 @@ def test_train_declares_and_reads_only_train_and_validation_labels(smoke):
     assert outs["train.model"]["labels"] == ["train", "validation"]
 
 
-@pytest.mark.parametrize("handed, rule", [("id_test_labels", seals.RULE_UNDECLARED),
-                                          ("ood_labels", seals.RULE_UNDECLARED),
-                                          ("hidden_labels", seals.RULE_HIDDEN)])
+@pytest.mark.parametrize("handed, rule", [("id_test_labels", policy.RULE_UNDECLARED),
+                                          ("ood_labels", policy.RULE_UNDECLARED),
+                                          ("hidden_labels", policy.RULE_HIDDEN)])
 def test_train_handed_sealed_labels_is_refused_by_rule(trained, handed, rule):
     before = (trained / "wingopt.lock").read_bytes()
     res = invoke("run", "train", "--workspace", trained, "--input",
@@ -122,7 +122,7 @@ def _with_train(**changes) -> Definitions:
 
 def test_a_train_that_declares_test_labels_is_refused(trained):
     peek = _with_train(inputs=lambda i: i + ["split.id_test_labels"], reads_labels=["train", "validation", "id_test"])
-    with pytest.raises(SealError, match=f"\\[{seals.RULE_UNDECLARED}\\]"):
+    with pytest.raises(SealError, match=f"\\[{policy.RULE_UNDECLARED}\\]"):
         Runner(trained, definitions=peek).run("train", force=True)
     # declaring that it unseals them is refused outright: train cannot take its own model
     with pytest.raises(ValueError, match="does not take train.model"):

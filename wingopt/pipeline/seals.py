@@ -45,12 +45,3 @@ class Seal:
         return {"artifact": self.artifact, "seal": self.seal, "labels": list(self.labels),
                 "unseal": self.unseal, "ancestry": list(self.ancestry)}
 
-
-def __getattr__(name: str):
-    """The rule names, ``Reader`` and ``check_read`` moved to :mod:`wingopt.pipeline.policy`;
-    ``seals.RULE_*`` keeps working (imported on first use: the policy loads pyarrow)."""
-    if name.startswith("RULE_") or name in ("Reader", "check_read"):
-        from wingopt.pipeline import policy
-
-        return getattr(policy, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -53,6 +53,18 @@ def chunk_tasks(ids: np.ndarray, x: np.ndarray, size: int, solver, batch_size: i
             for i, s in enumerate(range(0, len(x), size))]
 
 
+def check_backend(stage: str, solver) -> None:
+    """A backend this machine cannot run (torch without CUDA) as a one-line error naming
+    ``stage``, before any work (``generate`` and ``verify``; ``solver``: a ``SolverSettings``)."""
+    from wingopt.pipeline.errors import ConfigError
+    from wingopt.solver.devices import resolve_device
+
+    try:
+        resolve_device(solver.backend, solver.device)
+    except ValueError as exc:
+        raise ConfigError(f"{stage}: {exc}") from None
+
+
 def check_memory(solver, execution) -> None:
     """Refuse, before any work, solver settings whose batches (one per worker) would not
     fit in this machine's memory (``solver``: a ``SolverSettings``, ``execution``: an

@@ -25,10 +25,10 @@ from wingopt.calibration.conformal import METHODS, ConformalIntervals
 from wingopt.calibration.evaluation import interval_quality, point_quality, spread_error_correlation
 from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
 from wingopt.conventions import ID_COLUMN, SURROGATE_MODELS, TARGET_COLUMNS, decoding_factors, level_key
+from wingopt.data.splitting import OOD_CATEGORIES
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.errors import PipelineError
 from wingopt.stages.partitions import StoredPredictions, group_rows, labels
-from wingopt.stages.split import OOD_CATEGORIES
 from wingopt.surrogate.bundle import Bundle
 
 EVALUATED = ("id_test", "ood")

@@ -19,10 +19,8 @@ import pyarrow as pa
 from wingopt.conventions import AERO_TARGETS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.definitions import GenerateSettings, SolverSettings, StudySettings
-from wingopt.pipeline.errors import ConfigError
 from wingopt.sampling import design_box_sample
-from wingopt.solver.batch import ChunkTask, check_memory, chunk_tasks, solve_chunk
-from wingopt.solver.devices import resolve_device
+from wingopt.solver.batch import ChunkTask, check_backend, check_memory, chunk_tasks, solve_chunk
 
 AERO_COLUMNS = AERO_TARGETS + DIMENSIONAL_COLUMNS
 
@@ -46,15 +44,6 @@ class GenerateOutputs(StageOutputs):
 def sample_box(n: int, seed: int, sampler: str = "sobol") -> np.ndarray:
     """``n`` cases ``x[n, 8]`` in the design box, columns in ``INPUT_COLUMNS`` order (seed as given)."""
     return design_box_sample(n, INPUT_COLUMNS, seed, sampler)
-
-
-def check_backend(stage: str, solver: SolverSettings) -> None:
-    """A backend this machine cannot run (torch without CUDA) as a one-line error naming
-    ``stage``, before any work (``generate`` and ``verify``)."""
-    try:
-        resolve_device(solver.backend, solver.device)
-    except ValueError as exc:
-        raise ConfigError(f"{stage}: {exc}") from None
 
 
 def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -> tuple[dict[int, pa.Table], dict]:

@@ -39,8 +39,7 @@ from wingopt.search.verification import (constraints_columns, coverage_by_method
                                          dimensional_accuracy, error_table, frozen_bound_arrays, hard_constraints,
                                          input_mismatch, minima, objective_check, objectives_columns,
                                          target_coverage, verify_metrics)
-from wingopt.solver.batch import solve_on_executor
-from wingopt.stages.generate import check_backend
+from wingopt.solver.batch import check_backend, solve_on_executor
 
 #: Largest relative difference allowed between the frozen and the solver's S, AR, mac, q.
 INPUT_RTOL = 1e-9
