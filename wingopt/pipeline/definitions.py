@@ -239,6 +239,16 @@ class TrainSettings(_Strict):
     #: cpu | cuda | auto (CUDA when present). Results differ between devices in the last
     #: bits, so the device is a parameter, and the one used is recorded in the metrics.
     device: Literal["cpu", "cuda", "auto"] = "cpu"
+    #: Beyond the paper (issue 21): closed-form baselines the surrogates learn the correction
+    #: to (``wingopt.surrogate.priors.GROUPS``); empty is the paper's models.
+    priors: list[Literal["lift_slope", "induced_drag", "lever_arm", "root_loads", "dimensional"]] = Field(
+        [], description="physics priors (residual baselines) of the surrogates")
+
+    @model_validator(mode="after")
+    def _distinct_priors(self):
+        if len(set(self.priors)) != len(self.priors):
+            raise ValueError(f"train.priors names a prior twice: {self.priors}")
+        return self
 
 
 class LightGBMSettings(_Strict):

@@ -123,7 +123,8 @@ def run(inputs: TrainInputs, params: TrainParams, ctx: Context) -> TrainOutputs:
             f"({config.epochs} epochs, batch {config.batch_size}, {device})")
     try:
         suite = fit_suite(xs["train"], y, xs["validation"], y_val, config, params.train.ridge_alpha, params.lightgbm,
-                          threads=ctx.execution.workers, progress=ctx.progress)
+                          threads=ctx.execution.workers, progress=ctx.progress,
+                          priors=tuple(params.train.priors))
     except DivergedError as exc:
         raise PipelineError(f"train: {exc}") from None
     predicted = _predict(suite.bundle, inputs, xs, ctx)

@@ -6,7 +6,10 @@ shape, values, text``):
 * ``scaler``: ``x_mean``, ``x_std`` (12 features), ``y_mean``, ``y_std`` (16 targets);
 * ``physics_ensemble``: every parameter tensor of every member (member axis removed);
 * ``compact_mlp``: its parameter tensors; ``ridge``: ``coef[12x16]``, ``intercept[16]``;
-* ``lightgbm``: one LightGBM model text per target (``member`` = target index).
+* ``lightgbm``: one LightGBM model text per target (``member`` = target index);
+* ``prior`` (only with ``train.priors``, issue 21): ``groups`` (the group names, comma
+  separated, in ``text``), ``centre[16]`` and one coefficient vector per target with a
+  baseline; every model's standardised output is then a correction added to the baseline.
 
 Weights are stored as float64 lists (exact copies of the float32 parameters), so the
 same weights give the same content hash and the table reloads bit for bit.
@@ -25,6 +28,7 @@ from wingopt.conventions import FEATURE_COLUMNS, SURROGATE_MODELS, TARGET_COLUMN
 from wingopt.surrogate.baselines import Ridge, predict_lightgbm
 from wingopt.surrogate.fit import predict_std
 from wingopt.surrogate.nets import AERO_INDEX, SIM_INDEX, DualHeadEnsemble, StackedMLP, compact_mlp
+from wingopt.surrogate.priors import PhysicsPrior
 from wingopt.surrogate.scaling import Standardizer
 
 MODELS = SURROGATE_MODELS
@@ -61,19 +65,27 @@ class Bundle:
     lightgbm: list[str]
     #: threads for LightGBM predictions (a run-time setting: results do not depend on it)
     threads: int = 1
+    #: closed-form baselines the models correct (``train.priors``); None: the paper's models
+    prior: PhysicsPrior | None = None
 
     # ------------------------------------------------------------- prediction
+
+    def _with_prior(self, z: np.ndarray, x: np.ndarray, index=slice(None)) -> np.ndarray:
+        """Standardised outputs ``z[..., n, k]`` plus the prior's offset of those targets."""
+        if self.prior is None:
+            return z
+        return z + self.prior.offset(x, self.y_scaler.std)[:, index]
 
     def members(self, x: np.ndarray) -> np.ndarray:
         """Every ensemble member's prediction ``y[M, n, 16]``."""
         z = predict_std(self.ensemble, self.x_scaler.transform(x))
-        return self.y_scaler.inverse(z)
+        return self.y_scaler.inverse(self._with_prior(z, x))
 
     def aero_members(self, x: np.ndarray) -> np.ndarray:
         """The aero/load head's member predictions ``y[M, n, 9]`` (``AERO_TARGETS`` order),
         evaluating that head only: the same numbers as ``members`` at half the cost."""
         z = self.x_scaler.transform(x)[:, SIM_INDEX]
-        y = predict_std(self.ensemble.aero, z)
+        y = self._with_prior(predict_std(self.ensemble.aero, z), x, AERO_INDEX)
         return y * self.y_scaler.std[AERO_INDEX] + self.y_scaler.mean[AERO_INDEX]
 
     def ensemble_mean_sigma(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -99,11 +111,11 @@ class Bundle:
             return self.members(x)[0]
         z = self.x_scaler.transform(x)
         if model == "compact_mlp":
-            return self.y_scaler.inverse(predict_std(self.compact, z)[0])
+            return self.y_scaler.inverse(self._with_prior(predict_std(self.compact, z)[0], x))
         if model == "ridge":
-            return self.y_scaler.inverse(self.ridge.predict(z))
+            return self.y_scaler.inverse(self._with_prior(self.ridge.predict(z), x))
         if model == "lightgbm":
-            return self.y_scaler.inverse(predict_lightgbm(self.lightgbm, x, self.threads))
+            return self.y_scaler.inverse(self._with_prior(predict_lightgbm(self.lightgbm, x, self.threads), x))
         raise ValueError(f"unknown model '{model}' (models: {', '.join(MODELS)})")
 
     # ---------------------------------------------------------- table format
@@ -127,6 +139,11 @@ class Bundle:
         add("ridge", 0, "intercept", self.ridge.intercept)
         for j, text in enumerate(self.lightgbm):
             rows.append(("lightgbm", j, TARGET_COLUMNS[j], [0], [], text))
+        if self.prior is not None:
+            rows.append(("prior", 0, "groups", [0], [], ",".join(self.prior.groups)))
+            add("prior", 0, "centre", self.prior.centre)
+            for t in self.prior.targets:
+                add("prior", 0, t, self.prior.coefficients[t])
         cols = list(zip(*rows))
         return pa.Table.from_arrays([pa.array(c, type=f.type) for c, f in zip(cols, SCHEMA)], schema=SCHEMA)
 
@@ -148,9 +165,12 @@ class Bundle:
         d = table.to_pydict()
         stored: dict[tuple[str, str], dict[int, np.ndarray]] = {}
         texts: dict[int, str] = {}
+        prior_groups = None
         for model, member, name, shape, values, text in zip(*(d[f.name] for f in SCHEMA)):
             if model == "lightgbm":
                 texts[member] = text
+            elif model == "prior" and name == "groups":
+                prior_groups = text.split(",")
             else:
                 stored.setdefault((model, name), {})[member] = np.asarray(values, dtype=np.float64).reshape(shape)
 
@@ -179,4 +199,13 @@ class Bundle:
                    y_scaler=Standardizer(tensor("scaler", "y_mean"), tensor("scaler", "y_std")),
                    ensemble=ensemble, compact=compact,
                    ridge=Ridge(tensor("ridge", "coef"), tensor("ridge", "intercept")),
-                   lightgbm=[texts[j] for j in sorted(texts)])
+                   lightgbm=[texts[j] for j in sorted(texts)], prior=_stored_prior(prior_groups, stored))
+
+
+def _stored_prior(groups: list[str] | None, stored: dict) -> PhysicsPrior | None:
+    """The ``prior`` rows as a fitted ``PhysicsPrior`` (None when the table has none)."""
+    if groups is None:
+        return None
+    prior = PhysicsPrior(groups)
+    coefficients = {t: stored[("prior", t)][0] for t in prior.targets}
+    return PhysicsPrior(groups, coefficients, centre=stored[("prior", "centre")][0])

@@ -17,6 +17,7 @@ from wingopt.pipeline.definitions import LightGBMSettings
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm
 from wingopt.surrogate.bundle import Bundle
 from wingopt.surrogate.fit import FitConfig, FitResult, fit_networks
+from wingopt.surrogate.priors import PhysicsPrior
 from wingopt.surrogate.scaling import Standardizer
 
 #: ``progress(task, done, total)``, as a stage's context hands it down.
@@ -37,9 +38,15 @@ class FittedSuite:
         return self.networks.seconds + self.ridge_seconds + self.lightgbm_seconds
 
 
+def learned_targets(y: np.ndarray, x: np.ndarray, sy: Standardizer, prior: PhysicsPrior | None) -> np.ndarray:
+    """What the models learn: the standardised targets, less the prior's offset when there is one."""
+    z = sy.transform(y)
+    return z if prior is None else z - prior.offset(x, sy.std)
+
+
 def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray, config: FitConfig,
               ridge_alpha: float, lightgbm: LightGBMSettings, threads: int = 1,
-              progress: Progress = lambda task, done, total: None) -> FittedSuite:
+              progress: Progress = lambda task, done, total: None, priors=()) -> FittedSuite:
     """Fit all five surrogates on the training rows; the validation rows only pick the
     networks' best epochs.
 
@@ -57,6 +64,10 @@ def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray
         The ``[lightgbm]`` section.
     threads : int
         LightGBM threads for fitting and predicting (never changes results).
+    priors : sequence of str
+        Groups of ``wingopt.surrogate.priors.GROUPS`` (``train.priors``, issue 21): their
+        closed-form baselines are fitted on the training rows and every model learns the
+        standardised correction to them. Empty: the paper's models.
 
     Raises
     ------
@@ -64,8 +75,9 @@ def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray
         The networks' training loss or validation error stopped being finite.
     """
     sx, sy = Standardizer.fit(x), Standardizer.fit(y)
-    zx, zy = sx.transform(x), sy.transform(y)
-    networks = fit_networks(zx, zy, sx.transform(x_val), sy.transform(y_val), config,
+    prior = PhysicsPrior(priors).fit(x, y) if priors else None
+    zx, zy, zy_val = sx.transform(x), learned_targets(y, x, sy, prior), learned_targets(y_val, x_val, sy, prior)
+    networks = fit_networks(zx, zy, sx.transform(x_val), zy_val, config,
                             progress=lambda done, total: progress("training networks (epochs)", done, total))
     t0 = time.perf_counter()
     ridge = Ridge.fit(zx, zy, ridge_alpha)
@@ -74,5 +86,5 @@ def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray
                             progress=lambda done, total: progress("fitting LightGBM (targets)", done, total))
     t2 = time.perf_counter()
     bundle = Bundle(x_scaler=sx, y_scaler=sy, ensemble=networks.ensemble, compact=networks.compact, ridge=ridge,
-                    lightgbm=boosters, threads=threads)
+                    lightgbm=boosters, threads=threads, prior=prior)
     return FittedSuite(bundle=bundle, networks=networks, ridge_seconds=t1 - t0, lightgbm_seconds=t2 - t1)
