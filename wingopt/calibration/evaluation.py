@@ -98,6 +98,25 @@ def interval_quality(y, lo, hi, s_train) -> dict:
             "per_target_coverage": c.mean(axis=0), "per_target_width": w.mean(axis=0)}
 
 
+def certified_interval_quality(y, lo, hi, s_train) -> dict:
+    """``interval_quality`` of a method that may declare a row not certifiable (an infinite
+    interval on its optimisation outputs; ``wingopt.calibration.shift``).
+
+    Such a row counts as a miss on every optimisation output (joint, marginal and per
+    target), the widths are means over the certifiable rows only, and ``not_certifiable``
+    is their share of the rows (NaN when ``n = 0``).
+    """
+    finite = np.isfinite(lo[:, OPT_INDEX]).all(axis=1) & np.isfinite(hi[:, OPT_INDEX]).all(axis=1)
+    c = covered(y, lo, hi)
+    c[np.ix_(~finite, OPT_INDEX)] = False
+    w = (hi[finite] - lo[finite]) / s_train
+    return {"joint": joint_coverage(c), "marginal": marginal_coverage(c),
+            "width": float(w[:, OPT_INDEX].mean()) if len(w) else float("nan"),
+            "per_target_coverage": c.mean(axis=0),
+            "per_target_width": w.mean(axis=0) if len(w) else np.full(len(TARGET_COLUMNS), np.nan),
+            "not_certifiable": float((~finite).mean()) if len(y) else float("nan")}
+
+
 def point_quality(y, pred, s_train) -> dict:
     """Per-target NRMSE (by the training sd) and R², and the mean NRMSE over the 16 targets.
 

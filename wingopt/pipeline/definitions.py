@@ -261,9 +261,16 @@ class CalibrateSettings(_Strict):
     floor_quantile: float = Field(0.10, ge=0, le=1, description="Q of the calibration sigma in the floor")
     floor_fraction: float = Field(0.01, gt=0, le=1, description="share of the training sd in the floor")
     support_percentiles: list[float] = Field([50.0, 80.0, 95.0], min_length=1)
+    # beyond the paper (issue 21, wingopt.calibration.shift; docs/calibration.md): the
+    # shift-aware interval methods also fitted; [] is the paper's calibration
+    shift_methods: list[Literal["support_normalised", "weighted_joint"]] = Field(
+        [], description="shift-aware methods fitted besides the paper's four")
+    ratio_penalty: float = Field(1.0, gt=0, description="L2 penalty of weighted_joint's density-ratio classifier")
 
     @model_validator(mode="after")
     def _consistent(self):
+        if len(set(self.shift_methods)) != len(self.shift_methods):
+            raise ValueError(f"calibrate.shift_methods holds a method twice: {self.shift_methods}")
         if any(not 0 < v < 1 for v in self.levels) or len({round(100 * v, 6) for v in self.levels}) != len(self.levels):
             raise ValueError(f"calibrate.levels must be distinct values in (0, 1), got {self.levels}")
         if self.certificate_level not in self.levels:
@@ -284,7 +291,9 @@ class SearchSettings(_Strict):
     speed_weights: list[float] = Field([0.25, 0.50, 0.25], min_length=1, max_length=8)
     alpha_range: list[float] = Field([-2.5, 7.5], min_length=2, max_length=2, description="trim range [deg]")
     bisection_steps: int = Field(15, ge=1, le=60)
-    method: Literal["global_joint", "support_mondrian"] = "global_joint"
+    # the certificate's interval method; support_normalised and weighted_joint (issue 21,
+    # beyond the paper) need calibrate.shift_methods to hold them
+    method: Literal["global_joint", "support_mondrian", "support_normalised", "weighted_joint"] = "global_joint"
     level: float = Field(0.95, gt=0, lt=1, description="level of the certificate bounds")
     lift_tolerance: float = Field(0.05, gt=0, lt=1, description="tau_L of paper Eq. E2")
     load_percentile: float = Field(95.0, gt=0, lt=100, description="training percentile of |C_shear|, |C_twist|")
@@ -321,6 +330,9 @@ class SearchSettings(_Strict):
                              ("sensitivity_load_percentiles", self.sensitivity_load_percentiles)):
             if len({round(v, 6) for v in values}) != len(values):
                 raise ValueError(f"search.{name} holds the same value twice: {getattr(self, name)}")
+        if self.method == "weighted_joint" and self.optimizer != "sobol":
+            raise ValueError("search.method = weighted_joint needs search.optimizer = sobol (its density ratio is "
+                             "fitted to the Sobol sample's operating points)")
         return self
 
 

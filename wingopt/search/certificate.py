@@ -4,7 +4,9 @@ The search's ``metrics`` are for people and the report; the decisions that ``fre
 (and, through ``freeze.certificate``, ``verify``) builds on pass through this artifact,
 whose schema is the model below and which is validated when it is read. It holds the
 certificate's interval method and level, the hard-constraint thresholds it was screened
-with, the directional scales of ``J_dir`` and the mission.
+with, the directional scales of ``J_dir`` and the mission; with ``method =
+weighted_joint`` (issue 21) also the density ratio fitted to the search's operating
+points, so that ``freeze`` weighs the frozen points exactly as the search did.
 """
 
 from __future__ import annotations
@@ -63,11 +65,21 @@ class MissionRecord(_Record):
 class SearchCertificate(_Record):
     """The schema of ``search.certificate``."""
 
-    method: Literal["global_joint", "support_mondrian"]
+    method: Literal["global_joint", "support_mondrian", "support_normalised", "weighted_joint"]
     level: float = Field(gt=0, lt=1)
     limits: CertificateLimits
     scales: DirectionalScales
     mission: MissionRecord
+    #: ``DensityRatio.to_dict`` of weighted_joint's target (the search's operating points); absent otherwise
+    density_ratio: dict | None = None
+
+    def record(self) -> dict:
+        """The stored form: ``density_ratio`` only where there is one (the paper's
+        certificate keeps its exact record)."""
+        out = self.model_dump(mode="json")
+        if out["density_ratio"] is None:
+            del out["density_ratio"]
+        return out
 
     @classmethod
     def read(cls, record: dict) -> "SearchCertificate":
@@ -81,6 +93,8 @@ class SearchCertificate(_Record):
             out.mission.mission()
         except ValueError as exc:
             raise ValueError(f"search.certificate: mission: {exc}") from None
+        if (out.method == "weighted_joint") != (out.density_ratio is not None):
+            raise ValueError("search.certificate: a density_ratio belongs to the weighted_joint method, and only it")
         return out
 
     @property

@@ -25,10 +25,12 @@ _N_TARGETS = len(TARGET_COLUMNS)
 _BOUND_COLUMNS = (CANDIDATE, "point", "method", "level", "target", "mu", "sigma", "lo", "hi")
 
 
-def interval_methods(ci: ConformalIntervals, level: float) -> list[tuple[str, float]]:
+def interval_methods(ci: ConformalIntervals, level: float, method: str = "global_joint") -> list[tuple[str, float]]:
     """The (method, level) pairs frozen for verification (paper Table 10): the raw spread
-    and support-Mondrian at the certificate level, global joint at every level."""
-    return [("raw", level), *(("global_joint", v) for v in ci.levels), ("support_mondrian", level)]
+    and support-Mondrian at the certificate level, global joint at every level, and the
+    certificate's own ``method`` at its level where it is none of those (issue 21)."""
+    out = [("raw", level), *(("global_joint", v) for v in ci.levels), ("support_mondrian", level)]
+    return out if (method, level) in out else [*out, (method, level)]
 
 
 def design_point_rows(point_ids: np.ndarray, point_index: np.ndarray, order, K: int) -> np.ndarray:
@@ -48,10 +50,13 @@ def design_point_rows(point_ids: np.ndarray, point_index: np.ndarray, order, K: 
     return np.concatenate(out)
 
 
-def frozen_bounds(ci: ConformalIntervals, mu, sigma, d20, level: float) -> dict[tuple[str, float], tuple]:
-    """``lo, hi[m, 16]`` of every method of ``interval_methods`` at the points ``mu, sigma[m, 16]``."""
-    return {(method, lv): ci.predict_interval(mu, sigma, method, lv, support=d20)
-            for method, lv in interval_methods(ci, level)}
+def frozen_bounds(ci: ConformalIntervals, mu, sigma, d20, level: float, method: str = "global_joint",
+                  weights=None) -> dict[tuple[str, float], tuple]:
+    """``lo, hi[m, 16]`` of every method of ``interval_methods`` at the points ``mu, sigma[m, 16]``
+    (``weights``: the points' ``shift.TargetWeights``, for a ``weighted_joint`` certificate)."""
+    return {(m, lv): ci.predict_interval(mu, sigma, m, lv, support=d20,
+                                         **({"weights": weights} if m == "weighted_joint" else {}))
+            for m, lv in interval_methods(ci, level, method)}
 
 
 def bounds_table(ids, point, mu, sigma, frozen: dict) -> pa.Table:
@@ -104,13 +109,24 @@ def certificate_record(cert: SearchCertificate, ci: ConformalIntervals) -> dict:
     return {
         "certificate": {"method": cert.method, "level": cert.level},
         **cert.model_dump(mode="json", include={"limits", "scales", "mission"}),
-        "methods": [method_key(m, v) for m, v in interval_methods(ci, cert.level)],
+        "methods": [method_key(m, v) for m, v in interval_methods(ci, cert.level, cert.method)],
         "quantiles": {**{f"global_joint_{level_key(v)}": ci.quantile("global_joint", v) for v in ci.levels},
                       **{f"support_mondrian_{level_key(v)}": ci.quantile("support_mondrian", v).tolist()
                          for v in ci.levels}},
         "support_thresholds": ci.support_thresholds_.tolist(), "support_percentiles": list(ci.support_percentiles),
         "floors": ci.floors_.tolist(), "targets": list(TARGET_COLUMNS),
+        **_shift_record(cert, ci),
     }
+
+
+def _shift_record(cert: SearchCertificate, ci: ConformalIntervals) -> dict:
+    """A shift-aware certificate's own calibration (issue 21); ``{}`` for the paper's methods."""
+    if cert.method == "support_normalised":
+        rec = ci.shift_record()["support_normalised"]
+        return {"support_normalised": {"d_ref": rec["d_ref"], "slope": rec["slope"], "quantiles": rec["quantiles"]}}
+    if cert.method == "weighted_joint":
+        return {"density_ratio": cert.density_ratio}
+    return {}
 
 
 def freeze_metrics(order, roles: dict, J_front, n_points: int) -> dict:

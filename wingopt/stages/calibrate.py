@@ -8,6 +8,12 @@ It also records the directional sign statistics of the training partition and, f
 features alone, the share of hidden-pool candidates certified for those signs.
 Evaluation on the ID-test and OOD labels is the separate stage ``evaluate``.
 
+With ``calibrate.shift_methods`` (issue 21, beyond the paper) it also fits the
+shift-aware methods of ``wingopt.calibration.shift``: ``support_normalised`` fits its
+``g(d20)`` on the validation partition's max-scores (the one use of the validation
+labels), ``weighted_joint`` stores the calibration max-scores and features that its
+density ratio and weighted quantile need downstream.
+
 The numerics live in ``wingopt.calibration`` (``support``, ``conformal``,
 ``directional``, ``summary``); this module loads, calls and assembles.
 """
@@ -20,8 +26,9 @@ import numpy as np
 import pyarrow as pa
 from pydantic import ValidationError
 
-from wingopt.calibration.conformal import METHODS, OPT_TARGETS, ConformalIntervals
+from wingopt.calibration.conformal import OPT_TARGETS
 from wingopt.calibration.directional import directional_signs
+from wingopt.calibration.shift import ShiftIntervals
 from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
 from wingopt.calibration.support import score_partitions, support_bin, support_summary
 from wingopt.conventions import ENSEMBLE, ID_COLUMN, PARTITIONS
@@ -37,6 +44,7 @@ class CalibrateInputs(StageInputs):
     train_features: pa.Table
     train_labels: pa.Table
     validation_features: pa.Table
+    validation_labels: pa.Table
     calibration_features: pa.Table
     calibration_labels: pa.Table
     id_test_features: pa.Table
@@ -88,6 +96,28 @@ def _log_capped(quantiles: dict, ctx: Context) -> None:
                 "its coverage is below nominal (n/(n+1))")
 
 
+def _shift(ci: ShiftIntervals, inputs: CalibrateInputs, p: CalibrateSettings, preds: StoredPredictions,
+           d: dict, x_cal: np.ndarray) -> dict:
+    """Fit ``calibrate.shift_methods`` on ``ci``; their metrics (``{}`` when there are none)."""
+    if not p.shift_methods:
+        return {}
+    validation = (labels(inputs, "validation"), preds.mean("validation"), preds.sigma("validation"),
+                  d["validation"])
+    try:
+        ci.conformalize_shift(p.shift_methods, labels(inputs, "calibration"), preds.mean("calibration"),
+                              preds.sigma("calibration"), d["calibration"], x_cal, validation, p.ratio_penalty,
+                              p.certificate_level)
+    except ValueError as exc:
+        raise PipelineError(f"calibrate: {exc}") from None
+    rec = ci.shift_record()
+    out = {"methods": rec["methods"]}
+    if "support_normalised" in rec:
+        out["support_normalised"] = rec["support_normalised"]
+    if "weighted_joint" in rec:
+        out["weighted_joint"] = {"penalty": rec["weighted_joint"]["penalty"], "n_calibration": ci.n_calibration_}
+    return {"shift": out}
+
+
 def run(inputs: CalibrateInputs, params: CalibrateParams, ctx: Context) -> CalibrateOutputs:
     p = params.calibrate
     bundle = Bundle.from_table(inputs.model)
@@ -102,11 +132,12 @@ def run(inputs: CalibrateInputs, params: CalibrateParams, ctx: Context) -> Calib
                                   progress=lambda done, total: ctx.progress("support scores (partitions)", done, total))
     t1 = time.perf_counter()
     try:
-        ci = ConformalIntervals.from_settings(p).conformalize(
+        ci = ShiftIntervals.from_settings(p).conformalize(
             labels(inputs, "calibration"), preds.mean("calibration"), preds.sigma("calibration"),
             bundle.y_scaler.std, d["calibration"])
     except ValueError as exc:
         raise PipelineError(f"calibrate: {exc}") from None
+    shift = _shift(ci, inputs, p, preds, d, features_matrix(features["calibration"]))
     quantiles = quantile_metrics(ci)
     _log_capped(quantiles, ctx)
     # directional sign coexistence (paper §4.3): training labels; hidden-pool features only
@@ -118,7 +149,7 @@ def run(inputs: CalibrateInputs, params: CalibrateParams, ctx: Context) -> Calib
         "directional": directional_signs(labels(inputs, "train"), lo, hi),
         "certificate": {"method": "global_joint", "level": p.certificate_level, "targets": list(OPT_TARGETS),
                         "model": ENSEMBLE, "selected_by_train": selected},
-        "methods": list(METHODS),
+        "methods": list(ci.methods), **shift,
         "timing": {"support_seconds": round(t1 - t0, 3)},
     }
     return CalibrateOutputs(intervals={**ci.to_dict(), "certificate_level": p.certificate_level,

@@ -13,6 +13,12 @@ It evaluates, on the ID test, the whole OOD set and each OOD category:
   and marginal coverage over the 14 optimisation outputs, per-target coverage, and the
   mean normalised width (``wingopt.calibration.evaluation``).
 
+With the shift-aware methods of ``calibrate.shift_methods`` (issue 21) it scores them
+too, under the same metric keys; ``weighted_joint``'s target distribution is the ID-test
+features for the ID rows and the structured-OOD features for the OOD rows (its density
+ratio refitted on each, features only), a row it declares not certifiable counts as a
+miss, and ``*_not_certifiable`` gives their share beside the coverage.
+
 Nothing it computes feeds back into the intervals.
 """
 
@@ -21,15 +27,16 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from wingopt.calibration.conformal import METHODS, ConformalIntervals
-from wingopt.calibration.evaluation import interval_quality, point_quality, spread_error_correlation
+from wingopt.calibration.evaluation import (certified_interval_quality, interval_quality, point_quality,
+                                            spread_error_correlation)
+from wingopt.calibration.shift import SHIFT_METHODS, ShiftIntervals, TargetWeights
 from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
 from wingopt.conventions import ID_COLUMN, SURROGATE_MODELS, TARGET_COLUMNS, decoding_factors, level_key
 from wingopt.data.splitting import OOD_CATEGORIES
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.errors import PipelineError
 from wingopt.stages.partitions import StoredPredictions, group_rows, labels
-from wingopt.surrogate.bundle import Bundle
+from wingopt.surrogate.bundle import Bundle, features_matrix
 
 EVALUATED = ("id_test", "ood")
 #: A subset: its partition and its rows there (None: all of them).
@@ -85,9 +92,9 @@ def _take(a: np.ndarray, rows: np.ndarray | None) -> np.ndarray:
     return a if rows is None else a[rows]
 
 
-def _intervals(stored: dict) -> tuple[ConformalIntervals, float]:
+def _intervals(stored: dict) -> tuple[ShiftIntervals, float]:
     try:
-        ci = ConformalIntervals.from_dict(stored)
+        ci = ShiftIntervals.from_dict(stored)
     except ValueError as exc:
         raise PipelineError(f"calibrate.intervals: {exc}") from None
     if "certificate_level" not in stored:
@@ -95,18 +102,33 @@ def _intervals(stored: dict) -> tuple[ConformalIntervals, float]:
     return ci, stored["certificate_level"]
 
 
-def _interval_qualities(ci: ConformalIntervals, subsets: Subsets, y: dict, preds: StoredPredictions, d: dict,
-                        s_train: np.ndarray, ctx: Context) -> dict[tuple[str, float, str], dict]:
-    """``interval_quality`` of every method at every level on every subset."""
-    out = {}
-    for k, method in enumerate(METHODS):
-        ctx.progress("interval methods", k, len(METHODS))
+def _target_weights(ci: ShiftIntervals, inputs: "EvaluateInputs") -> dict[str, TargetWeights]:
+    """``weighted_joint``'s weights per evaluated partition, its density ratio fitted on
+    that partition's features (the target distribution certified), never its labels."""
+    if "weighted_joint" not in ci.methods:
+        return {}
+    try:
+        return {part: ci.target_weights(features_matrix(getattr(inputs, f"{part}_features"))) for part in EVALUATED}
+    except ValueError as exc:
+        raise PipelineError(f"evaluate: {exc}") from None
+
+
+def _interval_qualities(ci: ShiftIntervals, subsets: Subsets, y: dict, preds: StoredPredictions, d: dict,
+                        s_train: np.ndarray, ctx: Context,
+                        weights: dict[str, TargetWeights]) -> dict[tuple[str, float, str], dict]:
+    """``interval_quality`` of every method at every level on every subset
+    (``certified_interval_quality`` for the shift-aware methods)."""
+    out, methods = {}, ci.methods
+    for k, method in enumerate(methods):
+        ctx.progress("interval methods", k, len(methods))
+        quality = certified_interval_quality if method in SHIFT_METHODS else interval_quality
         for level in ci.levels:
             for name, (part, rows) in subsets.items():
+                kw = {"weights": weights[part].take(rows)} if method == "weighted_joint" else {}
                 lo, hi = ci.predict_interval(_take(preds.mean(part), rows), _take(preds.sigma(part), rows), method,
-                                             level, support=_take(d[part], rows))
-                out[(method, level, name)] = interval_quality(_take(y[part], rows), lo, hi, s_train)
-    ctx.progress("interval methods", len(METHODS), len(METHODS))
+                                             level, support=_take(d[part], rows), **kw)
+                out[(method, level, name)] = quality(_take(y[part], rows), lo, hi, s_train)
+    ctx.progress("interval methods", len(methods), len(methods))
     return out
 
 
@@ -120,20 +142,32 @@ def _point_metrics(points: dict[tuple[str, str], dict]) -> dict:
                                        if mm == m and n.startswith("ood:")} for m in SURROGATE_MODELS}}
 
 
-def _coverage_metrics(quality: dict, levels: tuple[float, ...], cert: float, subsets: Subsets) -> dict:
+def _coverage_metrics(quality: dict, levels: tuple[float, ...], cert: float, subsets: Subsets,
+                      methods: tuple[str, ...]) -> dict:
     """Per method: joint and marginal coverage and width on ID and OOD at every level
-    (``by_level``), those at the certificate level on top, and the joint coverage per OOD category."""
+    (``by_level``), those at the certificate level on top, and the joint coverage per OOD
+    category. A shift-aware method adds ``id_not_certifiable``, ``ood_not_certifiable``
+    (shares of rows; its widths are over the certifiable rows) and, per OOD category,
+    ``ood_category_not_certifiable`` and ``ood_category_width``."""
     coverage = {}
-    for method in METHODS:
+    cats = [n for n in subsets if n.startswith("ood:")]
+    for method in methods:
         by_level = {}
         for level in levels:
             qi, qo = quality[(method, level, "id_test")], quality[(method, level, "ood")]
             by_level[level_key(level)] = {"id": qi["joint"], "ood": qo["joint"], "id_width": qi["width"],
                                           "ood_width": qo["width"], "id_marginal": qi["marginal"],
                                           "ood_marginal": qo["marginal"]}
+            if method in SHIFT_METHODS:
+                by_level[level_key(level)].update(id_not_certifiable=qi["not_certifiable"],
+                                                  ood_not_certifiable=qo["not_certifiable"])
         coverage[method] = {**by_level[level_key(cert)], "by_level": by_level,
-                            "ood_category": {n.split(":", 1)[1]: quality[(method, cert, n)]["joint"]
-                                             for n in subsets if n.startswith("ood:")}}
+                            "ood_category": {n.split(":", 1)[1]: quality[(method, cert, n)]["joint"] for n in cats}}
+        if method in SHIFT_METHODS:
+            coverage[method].update(
+                ood_category_not_certifiable={n.split(":", 1)[1]: quality[(method, cert, n)]["not_certifiable"]
+                                              for n in cats},
+                ood_category_width={n.split(":", 1)[1]: quality[(method, cert, n)]["width"] for n in cats})
     return coverage
 
 
@@ -151,6 +185,8 @@ def _coverage_table(quality: dict[tuple[str, float, str], dict]) -> pa.Table:
     for (method, level, name), q in quality.items():
         rows.append((method, level, name, "joint", q["joint"], q["width"]))
         rows.append((method, level, name, "marginal", q["marginal"], q["width"]))
+        if "not_certifiable" in q:  # a shift-aware method: the share of rows it cannot certify
+            rows.append((method, level, name, "not_certifiable", q["not_certifiable"], float("nan")))
         rows += [(method, level, name, t, float(q["per_target_coverage"][j]), float(q["per_target_width"][j]))
                  for j, t in enumerate(TARGET_COLUMNS)]
     method, level, subset, scope, cov, width = zip(*rows)
@@ -194,14 +230,20 @@ def run(inputs: EvaluateInputs, params: EvaluateParams, ctx: Context) -> Evaluat
 
     points = {(m, name): point_quality(_take(y[part], rows), _take(preds.mean(part, m), rows), s_train)
               for m in SURROGATE_MODELS for name, (part, rows) in subsets.items()}
-    quality = _interval_qualities(ci, subsets, y, preds, d, s_train, ctx)
+    weights = _target_weights(ci, inputs)
+    quality = _interval_qualities(ci, subsets, y, preds, d, s_train, ctx, weights)
     metrics = {
-        **_point_metrics(points), "coverage": _coverage_metrics(quality, ci.levels, cert, subsets),
+        **_point_metrics(points), "coverage": _coverage_metrics(quality, ci.levels, cert, subsets, ci.methods),
         # the calibration these coverages belong to (calibrate.intervals), for one-file reading
         "quantiles": quantile_metrics(ci), "support_thresholds": threshold_metrics(ci), "floors": floor_metrics(ci),
         "certificate_level": cert,
         "spread_error_correlation": _spread_error(y["id_test"], preds),
         "n": {"calibration": ci.n_calibration_, **{part: len(y[part]) for part in EVALUATED}},
     }
+    if weights:  # how far each target set is from the calibration one, as weighted_joint sees it
+        metrics["weighted_joint"] = {part: {"effective_calibration_size": w.effective_size,
+                                            "target_weight_median": float(np.median(w.target)),
+                                            "target_weight_max": float(w.target.max())}
+                                     for part, w in weights.items()}
     return EvaluateOutputs(evaluation=_evaluation_table(points), coverage=_coverage_table(quality),
                            ood_map=_ood_map(inputs, y), metrics=metrics)

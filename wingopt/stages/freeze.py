@@ -17,7 +17,7 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
-from wingopt.calibration.conformal import ConformalIntervals
+from wingopt.calibration.shift import DensityRatio, ShiftIntervals
 from wingopt.conventions import GEOMETRY_COLUMNS, TARGET_COLUMNS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.definitions import FreezeSettings
@@ -60,11 +60,21 @@ def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:
     return {c: table.column(c).to_numpy(zero_copy_only=False) for c in names}
 
 
+def _weights(ci: ShiftIntervals, cert: SearchCertificate, x: np.ndarray):
+    """The frozen points' weights under the search's density ratio (a weighted_joint certificate), else None."""
+    if cert.method != "weighted_joint":
+        return None
+    try:
+        return ci.weights(DensityRatio.from_dict(cert.density_ratio), x)
+    except ValueError as exc:
+        raise PipelineError(f"freeze: {exc}") from None
+
+
 def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutputs:
     k = params.freeze.designs
     cand = _columns(inputs.candidates, (CANDIDATE, "nondominated", *OBJECTIVES, *GEOMETRY_COLUMNS), "search.candidates")
     try:
-        ci = ConformalIntervals.from_dict(inputs.intervals)
+        ci = ShiftIntervals.from_dict(inputs.intervals)
         cert = SearchCertificate.read(inputs.certificate)
     except ValueError as exc:
         raise PipelineError(f"freeze: {exc}") from None
@@ -95,7 +105,7 @@ def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutpu
     d20 = front["d20"][pts]
     G = np.column_stack([cand[c][rows] for c in GEOMETRY_COLUMNS])
     x = features(np.repeat(G, K, axis=0), front["alpha"][pts], front["V"][pts])
-    frozen = frozen_bounds(ci, mu, sigma, d20, cert.level)
+    frozen = frozen_bounds(ci, mu, sigma, d20, cert.level, cert.method, _weights(ci, cert, x))
 
     # the frozen objectives are the search's, recomputed from the frozen bounds
     J = frozen_objectives(*frozen[(cert.method, cert.level)], x, K, cert)

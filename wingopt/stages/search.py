@@ -18,15 +18,22 @@ leaves as ``search.certificate`` (``wingopt.search.certificate``).
 With ``search.optimizer = "nsga2"`` (beyond the paper, issue 22) the Sobol search is
 followed by the certified NSGA-II search of ``wingopt.search.optimise``, whose archive
 (the Sobol sample first) becomes the tables, and ``metrics.comparison`` compares the two.
+
+With ``search.method`` one of the shift-aware methods (issue 21, beyond the paper;
+``wingopt.calibration.shift``) the certificate is that method's. For ``weighted_joint``
+the target distribution certified is the search's own operating points: the density
+ratio is fitted to their features against the calibration features, travels in
+``search.certificate``, and a geometry with a non-certifiable point fails the screens.
 """
 
 from __future__ import annotations
 
 import time
 
+import numpy as np
 import pyarrow as pa
 
-from wingopt.calibration.conformal import ConformalIntervals
+from wingopt.calibration.shift import SHIFT_METHODS, ShiftIntervals
 from wingopt.calibration.support import SupportScore
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.definitions import SearchSettings, StudySettings
@@ -67,7 +74,7 @@ class SearchOutputs(StageOutputs):
 def _load(inputs: SearchInputs, s: SearchSettings):
     """The intervals, ensemble, training targets and fitted support score; one-line errors."""
     try:
-        ci = ConformalIntervals.from_dict(inputs.intervals)
+        ci = ShiftIntervals.from_dict(inputs.intervals)
         bundle = Bundle.from_table(inputs.model)
         y_train = targets_matrix(inputs.train_labels)
         support = SupportScore(int(inputs.intervals["neighbours"])).fit(features_matrix(inputs.train_features))
@@ -75,7 +82,36 @@ def _load(inputs: SearchInputs, s: SearchSettings):
         raise PipelineError(f"search: {exc}") from None
     if s.level not in ci.levels:
         raise PipelineError(f"search.level {s.level} was not calibrated (calibrate.levels: {list(ci.levels)})")
+    if s.method not in ci.methods:
+        raise PipelineError(f"search.method {s.method} was not calibrated (set calibrate.shift_methods to hold it)")
     return ci, bundle, y_train, support
+
+
+def _shift_target(ci: ShiftIntervals, s: SearchSettings, sur: Surrogate, ops: OperatingPoints,
+                  alpha_floor: float) -> tuple[ShiftIntervals, dict | None, dict]:
+    """For ``weighted_joint``: the intervals bound to the weights of the operating points
+    (the density ratio fitted to their features), the ratio's record and its metrics."""
+    if s.method != "weighted_joint":
+        return ci, None, {}
+    x = sur.x(np.where(ops.reach, ops.alpha, alpha_floor))  # the features the bounds are taken at
+    try:
+        ratio = ci.fit_ratio(x)
+        w = ci.weights(ratio, x)
+    except ValueError as exc:
+        raise PipelineError(f"search: {exc}") from None
+    return ci.for_target(w), ratio.to_dict(), {
+        "effective_calibration_size": w.effective_size, "target_weight_median": float(np.median(w.target)),
+        "target_weight_max": float(w.target.max()), "ratio_converged": ratio.converged_}
+
+
+def _shift_metrics(s: SearchSettings, ops: OperatingPoints, scr, extra: dict) -> dict:
+    """``metrics.shift`` of a shift-aware certificate: its non-certifiable points and
+    geometries (``{}`` for the paper's methods, whose metrics stay as they were)."""
+    if s.method not in SHIFT_METHODS:
+        return {}
+    bad = ~(np.isfinite(scr.lo).all(axis=2) & np.isfinite(scr.hi).all(axis=2))
+    return {"shift": {"method": s.method, "not_certifiable_points": int(bad.sum()),
+                      "not_certifiable_geometries": int(bad.any(axis=1).sum()), **extra}}
 
 
 #: float64 values held per operating point and ensemble member at the peak of the search
@@ -120,6 +156,7 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
     ctx.progress("trim bisection", 1, 1)
     t1 = time.perf_counter()
     ops = OperatingPoints.evaluate(sur, alpha, reach, mission.alpha_range[0], support, ctx.execution.workers)
+    ci, ratio, shift = _shift_target(ci, s, sur, ops, mission.alpha_range[0])
     t2 = time.perf_counter()
     scr = ops.screen(ci, s.method, s.level, base, mission, scales)
     calls, extra, opt_timing = sur.calls + 1, {}, {}
@@ -137,11 +174,11 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
     if not scr.front.any():
         ctx.log("search: no geometry passes every hard screen; freeze has nothing to choose from")
     metrics = {**search_metrics(ops, scr, s, scales, base, mission), "sensitivity": sens, "surrogate_calls": calls,
-               **extra, "timing": {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
+               **extra, **_shift_metrics(s, ops, scr, shift), "timing": {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
                                    "screen_seconds": round(t3 - t2, 3), **opt_timing}}
     certificate = SearchCertificate(method=s.method, level=s.level, limits=base.as_dict(),
                                     scales={k: scales[k] for k in DIRECTIONAL_KEYS},
-                                    mission=mission_record(mission, s.bisection_steps))
+                                    mission=mission_record(mission, s.bisection_steps), density_ratio=ratio)
     return SearchOutputs(candidates=candidates_table(ops, scr, err), points=points_table(ops, err),
-                         front=front_table(ops, scr.front), certificate=certificate.model_dump(mode="json"),
+                         front=front_table(ops, scr.front), certificate=certificate.record(),
                          metrics=metrics)
