@@ -290,10 +290,15 @@ def test_shift_intervals_refuse_bad_use_in_one_line():
 # ------------------------------------------------------------------ the study, end to end
 
 def test_smoke_study_with_the_shift_certificates_runs_through_verify(tmp_path):
+    # ratio_penalty 1000: with the smoke study's 240 calibration rows, the default penalty
+    # (1) lets the classifier separate the Sobol operating points (three speeds, trim
+    # angles) from the calibration rows so well that the effective calibration size is
+    # about 12, the weighted quantile 7.3 against the global 4.9, and no geometry passes
+    # the screens (docs/search.md, "Shift-aware certificate")
     ws = tmp_path / "ws"
     res = invoke("run", "all", "--workspace", ws, "--preset", "smoke",
                  "--set", 'calibrate.shift_methods=["support_normalised","weighted_joint"]',
-                 "--set", "search.method=weighted_joint")
+                 "--set", "calibrate.ratio_penalty=1000", "--set", "search.method=weighted_joint")
     assert res.exit_code == 0, res.output
     art = lambda stage, name: json.loads((ws / "artifacts" / stage / name).read_text())  # noqa: E731
     cov = art("evaluate", "metrics.json")["coverage"]
