@@ -54,3 +54,57 @@ def test_paper_profiles_cover_every_stage_under_the_memory_target(name):
     gen = next(s for s in prof["stages"] if s["stage"] == "generate")
     assert prof["generate_cases_per_second"] == pytest.approx(load_preset("paper").study.n_cases / gen["stage_s"],
                                                                  rel=0.01)
+
+
+#: (lockfile, metrics folder, summary) of every committed paper-scale study: the faithful
+#: reference and its siblings on the same solver tables (issues 20-22).
+PAPER_STUDIES = [("paper-full-study.lock", "paper-metrics", "paper-report/summary.md"),
+                 ("paper-ext/wingopt.lock", "paper-ext/metrics", "paper-ext/summary.md"),
+                 ("paper-opt/wingopt.lock", "paper-opt/metrics", "paper-opt/summary.md")]
+COMMITTED = [s for s in PAPER_STUDIES if (LOCKS / s[2]).is_file()]
+
+
+def summary_hashes(text: str) -> dict[str, str]:
+    """``stage.artifact -> content-hash prefix`` from a summary's provenance table."""
+    rows = text.split("## Provenance", 1)[1].splitlines()
+    out = {}
+    for row in rows:
+        cells = [c.strip() for c in row.strip().strip("|").split("|")]
+        if len(cells) == 4 and cells[1] not in ("State", "missing") and not set(cells[0]) <= {"-", " "}:
+            for item in filter(None, (i.strip() for i in cells[3].split(";"))):
+                name, h = item.rsplit(" ", 1)
+                out[f"{cells[0]}.{name}"] = h
+    return out
+
+
+@pytest.mark.parametrize("lock_name,metrics_dir,summary", COMMITTED, ids=[s[0] for s in COMMITTED])
+def test_committed_paper_studies_are_one_run(lock_name, metrics_dir, summary):
+    """Lock, metrics and summary.md of each committed paper-scale study come from one run:
+    every metrics file hashes to its lock entry, and the summary's provenance table names
+    exactly the lock's content hashes (so its tables were written from those artifacts)."""
+    outs = lf.load_file(LOCKS / lock_name).outputs()
+    assert {k.split(".", 1)[0] for k in outs} == STAGES
+    files = sorted((LOCKS / metrics_dir).glob("*.json"))
+    assert {p.stem for p in files} == STAGES
+    for p in files:
+        assert read_json(p)[2] == outs[f"{p.stem}.metrics"][1].content_hash, p.name
+    text = (LOCKS / summary).read_text()
+    listed = summary_hashes(text)
+    assert set(listed) == set(outs)
+    for artifact, prefix in listed.items():
+        assert outs[artifact][1].content_hash.startswith(prefix), artifact
+    assert "Preset paper" in text
+
+
+def test_paper_reference_acceptance_of_issue_20():
+    """The committed faithful paper study: a three-dimensional certified front (J_dir not
+    constant), and the external verification hard-feasible 60/60 with bounds 20/20."""
+    if not (LOCKS / "paper-report/summary.md").is_file():
+        pytest.skip("the paper-scale summary of issue 20 is not committed")
+    search = read_json(LOCKS / "paper-metrics/search.json")[0]
+    lo, hi = search["front_ranges"]["J_dir"]
+    assert hi > lo
+    verify = read_json(LOCKS / "paper-metrics/verify.json")[0]
+    assert verify["hard_feasible_runs"] == verify["n_runs"] == 60
+    assert verify["n_designs"] == 20
+    assert all(v == 20 for v in verify["bounds_ok"].values()), verify["bounds_ok"]
