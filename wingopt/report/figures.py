@@ -21,8 +21,8 @@ from wingopt.conventions import DECODED, TARGET_COLUMNS, decoding_factors
 from wingopt.report import paper
 from wingopt.report.study import Study
 from wingopt.report.tables import (EXTERNAL_METHOD_NAMES, METHOD_NAMES, MODEL_NAMES, NAMED_ROLES, PARTITION_NAMES,
-                                   ROLE_NAMES, SCREEN_NAMES, coverage_at_95, designs_by_role, method_order,
-                                   screening_counts)
+                                   ROLE_NAMES, SCREEN_NAMES, SHIFT_METHOD_NAMES, coverage_at_95, designs_by_role,
+                                   method_order, screening_counts)
 from wingopt.solver.camber import naca4_camber
 
 
@@ -32,6 +32,7 @@ STYLE = {"font.size": 9, "axes.titlesize": 10, "axes.labelsize": 9, "legend.font
          "svg.hashsalt": "wingopt", "image.cmap": "viridis"}
 #: One colour per method, model, partition and role, on every figure.
 COLOURS = {"raw": "#8c8c8c", "marginal": "#e1a03c", "global_joint": "#1f77b4", "support_mondrian": "#2ca02c",
+           "support_normalised": "#17becf", "weighted_joint": "#9467bd",
            "physics_ensemble": "#1f77b4", "physics_single": "#6baed6", "lightgbm": "#2ca02c",
            "compact_mlp": "#e1a03c", "ridge": "#8c8c8c", "train": "#1f77b4", "validation": "#6baed6",
            "calibration": "#000000", "id_test": "#2ca02c", "hidden": "#9467bd", "ood": "#d62728",
@@ -213,8 +214,10 @@ def ood_category_coverage(s: Study) -> Plot:
     x = np.arange(len(cats))
     fig = _figure(7.2, 3.8)
     ax = fig.add_subplot()
-    w = 0.8 / len(METHOD_NAMES)
-    for i, (k, name) in enumerate(METHOD_NAMES.items()):
+    # the paper's four methods, then the shift-aware ones when calibrate fitted them (issue 21)
+    methods = {**METHOD_NAMES, **{k: v for k, v in SHIFT_METHOD_NAMES.items() if k in cov}}
+    w = 0.8 / len(methods)
+    for i, (k, name) in enumerate(methods.items()):
         ax.bar(x - 0.4 + w * (i + 0.5), [cov[k]["ood_category"][c] for c in cats], width=w, color=COLOURS[k],
                label=name)
     ax.axhline(s.m("evaluate").get("certificate_level", 0.95), color="red", ls="--", lw=1)

@@ -33,7 +33,8 @@ SECTIONS = (
     ("data", "Data and partitions", ("partitions", "naca2412")),
     ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_bars", "ood_heatmap", "ood_map")),
     ("calibration", "Calibration and support",
-     ("coverage", "spread_error", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage")),
+     ("coverage", "spread_error", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage",
+      "shift_coverage", "shift_categories")),
     ("search", "Robust three-speed search",
      ("screening", "screening_bars", "pareto_drag_bending", "pareto_drag_directional", "directional",
       "directional_coexistence", "representatives",
@@ -62,6 +63,11 @@ class Report:
     @property
     def figure_count(self) -> int:
         return len(self.images)
+
+
+def source_label(source: str) -> str:
+    """``"paper Table 6"``, or the source as it is for an item beyond the paper."""
+    return source if source.startswith("beyond the paper") else f"paper {source}"
 
 
 def _attempt(rep: Report, key: str, needs: tuple[str, ...], make):
@@ -223,7 +229,7 @@ def _html_table(t: T.Table) -> str:
                                     for i, c in enumerate(r)) + "</tr>" for j, r in enumerate(t.rows))
     note = f'<p class="note">{_E(t.note)}</p>' if t.note else ""
     return (f'<div class="table" id="table-{t.key}" data-table="{t.key}"><h3>{_E(t.title)} '
-            f'<small>(paper {_E(t.source)})</small></h3><table><thead><tr>{head}</tr></thead>'
+            f'<small>({_E(source_label(t.source))})</small></h3><table><thead><tr>{head}</tr></thead>'
             f"<tbody>{body}</tbody></table>{note}</div>")
 
 
@@ -328,7 +334,7 @@ def to_markdown(rep: Report) -> str:
         for k in keys:
             if k in rep.tables:
                 t = rep.tables[k]
-                out += ["", f"### {t.title} (paper {t.source})", "", _md_rows(t.rows, [c.strip() for c in t.columns])]
+                out += ["", f"### {t.title} ({source_label(t.source)})", "", _md_rows(t.rows, [c.strip() for c in t.columns])]
                 if t.note:
                     out += ["", t.note]
             elif k in rep.images:

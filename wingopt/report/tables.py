@@ -497,6 +497,64 @@ def objective_bounds(s: Study) -> Table:
                   note + " Cells: realised / frozen upper bound.")
 
 
+# ------------------------------------------------------- beyond the paper (issue 21)
+
+#: The shift-aware certificates of ``calibrate.shift_methods`` (wingopt.calibration.shift).
+SHIFT_METHOD_NAMES = {"support_normalised": "Support-normalised", "weighted_joint": "Weighted joint"}
+#: OOD categories chosen by label values: a shift in the outputs that no covariate weighting sees.
+LABEL_SELECTED = ("dynamics_sign_boundaries", "extreme_root_loads")
+
+
+def _shift_methods(s: Study) -> list[str]:
+    return [k for k in SHIFT_METHOD_NAMES if k in s.m("evaluate")["coverage"]]
+
+
+def shift_coverage(s: Study) -> Table | None:
+    """The paper's four methods beside the shift-aware ones: ID and OOD joint coverage,
+    the share declared not certifiable (counted as misses), widths over finite intervals."""
+    shift = _shift_methods(s)
+    if not shift:
+        return None
+    cov, level = coverage_at_95(s)
+    rows = []
+    for key, name in {**METHOD_NAMES, **{k: SHIFT_METHOD_NAMES[k] for k in shift}}.items():
+        c = cov[key]
+        rows.append([name, num(c["id"]), pct(c.get("id_not_certifiable", 0.0)), num(c["ood"]),
+                     pct(c.get("ood_not_certifiable", 0.0)), num(c["id_width"]), num(c["ood_width"])])
+    return _table("shift_coverage", f"Shift-aware certificates beside the paper's methods at {level:.0%}",
+                  "beyond the paper (issue 21)",
+                  ["Method", "ID coverage", "ID not certifiable", "OOD coverage", "OOD not certifiable", "ID width",
+                   "OOD width"], rows,
+                  "Joint coverage of the 14 optimisation outputs; a point declared not certifiable (infinite "
+                  "interval) counts as a miss; widths are over finite intervals, in training sd. The weighted "
+                  "certificate is valid under covariate shift (Tibshirani et al., 2019); support-normalised only "
+                  "under exchangeability, its width grows with d20.")
+
+
+def shift_categories(s: Study) -> Table | None:
+    """Per OOD category: coverage (and not-certifiable share) and width of every method."""
+    shift = _shift_methods(s)
+    if not shift:
+        return None
+    cov = s.m("evaluate")["coverage"]
+    methods = {**METHOD_NAMES, **{k: SHIFT_METHOD_NAMES[k] for k in shift}}
+    rows = []
+    for cat in sorted(cov["global_joint"]["ood_category"]):
+        label = " (by labels)" if cat in LABEL_SELECTED else ""
+        for key, name in methods.items():
+            c = cov[key]
+            width = c.get("ood_category_width", {}).get(cat)
+            rows.append([cat.replace("_", " ") + label, name, num(c["ood_category"][cat]),
+                         pct(c.get("ood_category_not_certifiable", {}).get(cat, 0.0)),
+                         num(width) if width is not None else DASH])
+    return _table("shift_categories", "Coverage and width per OOD category", "beyond the paper (issue 21)",
+                  ["Category", "Method", "Joint coverage", "Not certifiable", "OOD width"], rows,
+                  "Categories marked 'by labels' are selected by output values (extreme root loads; closeness of "
+                  "F_YV, N_beta, N_r to a sign change): a shift in the outputs that no covariate weighting can "
+                  "see. There a certificate promises only what its calibration rows' scores say; weighted "
+                  "coverage there is not guaranteed. Widths are given for the methods that report them per category.")
+
+
 #: builder -> the stages it needs, in the order of the paper.
 TABLES = {
     partitions: ("split",),
@@ -509,6 +567,8 @@ TABLES = {
     sensitivity: ("search",),
     external_targets: ("verify",),
     dimensional: ("verify",),
+    shift_coverage: ("evaluate",),
+    shift_categories: ("evaluate",),
     external_coverage: ("verify",),
     external_misses: ("verify",),
     constraints: ("verify",),
