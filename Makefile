@@ -29,6 +29,7 @@ bench: install
 	$(PYTHON) bench/calibrate_bench.py
 	$(PYTHON) bench/calibrate_bench.py --uniform
 	$(PYTHON) bench/search_bench.py
+	$(PYTHON) bench/levers_bench.py
 	$(PYTHON) bench/cli_startup.py
 
 # Stage-by-stage wall time, CPU time and peak memory of a whole study in a new, empty
