@@ -15,6 +15,9 @@ ensemble's mean NRMSE (training sd) on dev-ID and dev-OOD, per OOD category and,
 
     python bench/dev_holdout.py --workspace W --preset quick \\
         --config none --config lever_arm --config lift_slope,induced_drag,lever_arm,root_loads,dimensional
+
+``--loo`` adds, after the given configurations, all five groups and each leave-one-out
+combination (all but one group), so each prior's marginal effect is measured.
 """
 
 from __future__ import annotations
@@ -31,7 +34,7 @@ from wingopt.data.splitting import OOD_CATEGORIES, assign_ood
 from wingopt.pipeline.definitions import load_preset
 from wingopt.surrogate.bundle import Bundle, features_matrix, targets_matrix
 from wingopt.surrogate.fit import FitConfig, fit_networks
-from wingopt.surrogate.priors import PhysicsPrior
+from wingopt.surrogate.priors import GROUPS, PhysicsPrior
 from wingopt.surrogate.scaling import Standardizer
 from wingopt.surrogate.selection import nrmse_train_sd
 from wingopt.surrogate.suite import learned_targets
@@ -66,8 +69,8 @@ def carve(cols: dict, part: np.ndarray, ood_share: float, seed: int) -> dict[str
             "ood": cat >= 0, "category": cat}
 
 
-def evaluate(groups: tuple[str, ...], x, y, rows, preset, seed: int) -> dict:
-    p = load_preset(preset)
+def evaluate(groups: tuple[str, ...], x, y, rows, preset, seed: int, epochs: int | None = None) -> dict:
+    p = load_preset(preset, [f"train.epochs={epochs}"] if epochs else [])
     tr, va = rows["train"], rows["validation"]
     sx, sy = Standardizer.fit(x[tr]), Standardizer.fit(y[tr])
     prior = PhysicsPrior(groups).fit(x[tr], y[tr]) if groups else None
@@ -95,10 +98,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workspace", required=True)
     ap.add_argument("--preset", default="quick")
-    ap.add_argument("--config", action="append", required=True,
+    ap.add_argument("--loo", action="store_true", help="also all five groups and every all-but-one combination")
+    ap.add_argument("--config", action="append", default=[],
                     help="comma-separated train.priors groups, or 'none' (repeat for several)")
     ap.add_argument("--ood-share", type=float, default=0.08, help="share of the pool in dev-OOD (paper: 12k/150k)")
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--epochs", type=int, help="override the preset's train.epochs (a cheaper ablation)")
     ap.add_argument("--per-target", action="store_true")
     ap.add_argument("--json", help="also write the results here")
     a = ap.parse_args()
@@ -106,10 +111,13 @@ def main() -> None:
     rows = carve(cols, part, a.ood_share, a.seed)
     print(f"dev-train {rows['train'].sum()}, dev-validation {rows['validation'].sum()}, dev-ID {rows['id'].sum()}, "
           f"dev-OOD {rows['ood'].sum()} (from {len(part)} training + validation rows of {a.workspace})")
+    configs = list(a.config)
+    if a.loo:
+        configs += [",".join(GROUPS)] + [",".join(g for g in GROUPS if g != left) for left in GROUPS]
     results, base = {}, None
-    for config in a.config:
+    for config in configs:
         groups = () if config == "none" else tuple(config.split(","))
-        r = evaluate(groups, x, y, rows, a.preset, a.seed)
+        r = evaluate(groups, x, y, rows, a.preset, a.seed, a.epochs)
         base = base or r["seconds"]
         results[config] = r
         n = r["nrmse"]
