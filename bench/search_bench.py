@@ -12,11 +12,16 @@ evaluating both heads of the ensemble on every point, reachable or not; the rati
 reported.
 
 Then (issue 22) the certified NSGA-II search (``search.optimizer = nsga2``) at the same
-budget of ``2**log2`` geometries: its wall time against the Sobol search's (trim, bounds
-and the certificate's screens of the same number of geometries) in the same run, target
-at most 3x. The Sobol search is also timed on one torch thread
-(``wingopt.search.optimise.single_thread``, bench only), and both ratios are printed; the
-hypervolume comparison of ``search.metrics.comparison`` is printed too.
+budget of ``2**log2`` geometries (default 2**14, the paper's budget): its wall time
+against the Sobol search's (trim, bounds and the certificate's screens of the same number
+of geometries), both measured in one stage call on the same threads
+(``search.metrics.timing.ratio_same_budget``), target at most 3x: that ratio is the
+bench's verdict. The Sobol search is also timed on one torch thread
+(``wingopt.search.optimise.single_thread``, bench only) and that ratio is printed for
+information only (the optimiser no longer runs on one thread, so it is not like for
+like); the hypervolume comparison of ``search.metrics.comparison`` is printed too. The
+final run takes twice the budget here (``optimizer_budget = 2``), which the same-budget
+time does not depend on.
 
     python bench/search_bench.py [--workspace DIR] [--log2 14] [--workers 2] [--no-optimiser]
 """
@@ -130,7 +135,8 @@ def main():
 
 
 def optimiser(inputs: dict, workers: int, log2: int) -> float:
-    """Sobol and NSGA-II search at the same budget in this process; the like-for-like ratio."""
+    """Sobol and NSGA-II search at the same budget in one stage call; their time ratio
+    (same threads, same run: the verdict)."""
     from wingopt.search import optimise
 
     # the smoke preset's lift band: with the paper's 5% no smoke geometry is feasible (smoke.toml)
@@ -143,12 +149,13 @@ def optimiser(inputs: dict, workers: int, log2: int) -> float:
         t0 = time.perf_counter()
         ev.screen(ev.operating_points(search.sobol_geometries(log2, SEED)))
         t_one = time.perf_counter() - t0
-    ratio = t["optimised_seconds"] / t_one
+    ratio = t["ratio_same_budget"]
     print(f"NSGA-II search of {c['evaluations']['optimised']:,} geometries (seed {c['seed_geometries_same_budget']:,} "
           f"Sobol, population {c['population']}): {t['optimised_seconds']:.1f} s; Sobol search of "
-          f"{c['evaluations']['sobol']:,}: {t['sobol_seconds']:.1f} s ({workers} threads, ratio "
-          f"{t['ratio_same_budget']:.2f}), {t_one:.1f} s (one thread, ratio {ratio:.2f}); target: at most "
-          f"{RATIO_LIMIT:.0f}x")
+          f"{c['evaluations']['sobol']:,} in the same run: {t['sobol_seconds']:.1f} s; ratio {ratio:.2f} (torch's "
+          f"threads, both); target: at most {RATIO_LIMIT:.0f}x")
+    print(f"(for information: the Sobol search on one torch thread {t_one:.1f} s, ratio "
+          f"{t['optimised_seconds'] / t_one:.2f})")
     hv = c["hypervolume"]
     print(f"hypervolume (reference {c['reference_point']}): Sobol {hv['sobol']:.4f}, NSGA-II same budget "
           f"{hv['optimised']:.4f} ({100 * c['hypervolume_gain']['optimised']:+.1f}%), dominated share of the Sobol "

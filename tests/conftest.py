@@ -41,6 +41,16 @@ def smoke(tmp_path_factory) -> Path:
     return ws
 
 
+@pytest.fixture(scope="session")
+def smoke_opt(tmp_path_factory) -> Path:
+    """One smoke-opt study (``run all``: the smoke preset with the certified NSGA-II
+    search, issue 22), shared read-only by every test that needs it."""
+    ws = tmp_path_factory.mktemp("smoke-opt") / "ws"
+    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke-opt")
+    assert res.exit_code == 0, res.output
+    return ws
+
+
 @pytest.fixture
 def copy(smoke, tmp_path) -> Path:
     """A private copy of the smoke study that a test may change."""

@@ -101,6 +101,39 @@ def verify(inputs: VerifyInputs, params: NoParams, ctx: Context) -> VerifyOutput
     return VerifyOutputs(results=pa.table({"case_id": [0], "err": [0.0]}))
 
 
+class MaybeOutputs(StageOutputs):
+    main: dict
+    extra: dict | None = None
+
+
+def maybe(inputs: NoInputs, params: NumbersParams, ctx: Context) -> MaybeOutputs:
+    """An optional output (``OutputDef.optional``), written only for an odd seed."""
+    odd = params.study.seed % 2 == 1
+    return MaybeOutputs(main={"seed": params.study.seed}, extra={"odd": True} if odd else None)
+
+
+class ReaderInputs(StageInputs):
+    main: dict
+    extra: dict | None = None
+
+
+class ReaderOutputs(StageOutputs):
+    seen: dict
+
+
+def reader(inputs: ReaderInputs, params: NoParams, ctx: Context) -> ReaderOutputs:
+    return ReaderOutputs(seen={"extra": inputs.extra})
+
+
+#: a producer with an optional output and its consumer
+OPTIONAL = [
+    {"name": "maybe", "function": "pipeline_stages:maybe", "params": ["study"], "inputs": [],
+     "outputs": [{"name": "main", "kind": "json"}, {"name": "extra", "kind": "json", "optional": True}]},
+    {"name": "reader", "function": "pipeline_stages:reader", "inputs": ["maybe.main", "maybe.extra"],
+     "outputs": [{"name": "seen", "kind": "json"}]},
+]
+
+
 def stage(name, function, inputs=(), outputs=(), **kw):
     return {"name": name, "function": f"pipeline_stages:{function}", "inputs": list(inputs),
             "outputs": list(outputs), **kw}

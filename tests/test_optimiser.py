@@ -171,14 +171,75 @@ def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front
     front = np.array(cand["nondominated"])
     assert np.array(cand["feasible"])[front].all()
     assert c["front_d20_max"] is None or c["front_d20_max"] <= c["support_limit"]
+    # the Sobol search's own tables travel beside the archive (issue 22), only here
+    assert sobol.sobol_candidates is None and sobol.sobol_front is None
+    assert opt.sobol_candidates.equals(sobol.candidates) and opt.sobol_front.equals(sobol.front)
     if front.any():
+        fp = freeze.FreezeParams(freeze=FreezeSettings(designs=4))
         out = freeze.run(freeze.FreezeInputs(candidates=opt.candidates, front=opt.front, certificate=opt.certificate,
-                                             intervals=inputs.intervals),
-                         freeze.FreezeParams(freeze=FreezeSettings(designs=4)), Ctx())
+                                             intervals=inputs.intervals, sobol_candidates=opt.sobol_candidates,
+                                             sobol_front=opt.sobol_front), fp, Ctx())
         assert out.designs.num_rows == min(4, int(front.sum()))
+        if sobol.candidates.column("nondominated").to_numpy().any():
+            # the Sobol designs are the ones a faithful study's freeze takes, by the same rule
+            alone = freeze.run(freeze.FreezeInputs(candidates=sobol.candidates, front=sobol.front,
+                                                   certificate=sobol.certificate, intervals=inputs.intervals),
+                               fp, Ctx())
+            assert alone.sobol_designs is None and "sobol" not in alone.metrics
+            assert out.sobol_designs.equals(alone.designs) and out.sobol_bounds.equals(alone.bounds)
+            assert out.sobol_operating_points.equals(alone.operating_points)
+            assert out.metrics["sobol"] == alone.metrics
     # same seed, same search
     _, again = _search(smoke, optimizer="nsga2", optimizer_population=16, optimizer_budget=2)
     assert again.metrics["comparison"] == c
     for name in opt.candidates.column_names:
         a, b = (t.column(name).to_numpy(zero_copy_only=False) for t in (again.candidates, opt.candidates))
         assert np.array_equal(a, b, equal_nan=a.dtype.kind == "f"), name
+
+
+# ------------------------------------------- the realised comparison, end to end (issue 22)
+
+def _art(ws, artifact):
+    import pyarrow.parquet as pq
+
+    stage, name = artifact.split(".")
+    return pq.read_table(ws / "artifacts" / stage / f"{name}.parquet").replace_schema_metadata(None)
+
+
+def test_smoke_opt_verifies_both_fronts_and_compares_them(smoke_opt, smoke):
+    lock = json.loads((smoke_opt / "wingopt.lock").read_text())
+    outs = {o["artifact"] for e in lock["stages"].values() for o in e["outs"]}
+    new = {"search.sobol_candidates", "search.sobol_front", "freeze.sobol_designs", "freeze.sobol_operating_points",
+           "freeze.sobol_bounds", "verify.sobol_truth", "verify.sobol_objectives"}
+    assert new <= outs
+    faithful = {o["artifact"] for e in json.loads((smoke / "wingopt.lock").read_text())["stages"].values()
+                for o in e["outs"]}
+    assert not new & faithful  # the faithful study writes none of them
+    seals = {o["artifact"]: o["seal"] for e in lock["stages"].values() for o in e["outs"]}
+    assert {seals[a] for a in new if a.startswith("freeze.")} == {"frozen"}
+    assert {seals[a] for a in new if a.startswith("verify.")} == {"external-results"}
+    # same settings but the optimiser: the Sobol side is exactly the faithful smoke study's
+    for mine, theirs in (("search.sobol_candidates", "search.candidates"), ("search.sobol_front", "search.front"),
+                         ("freeze.sobol_designs", "freeze.designs"), ("freeze.sobol_bounds", "freeze.bounds"),
+                         ("verify.sobol_truth", "verify.truth"), ("verify.sobol_objectives", "verify.objectives")):
+        assert _art(smoke_opt, mine).equals(_art(smoke, theirs)), mine
+    m = json.loads((smoke_opt / "artifacts/verify/metrics.json").read_text())
+    c = m["comparison"]
+    sobol_obj = _art(smoke_opt, "verify.sobol_objectives").to_pydict()
+    opt_obj = _art(smoke_opt, "verify.objectives").to_pydict()
+    assert c["sobol"]["candidate_id"] == sobol_obj["candidate_id"]
+    assert c["optimised"]["candidate_id"] == opt_obj["candidate_id"]
+    # the dominance count recomputed from the two objectives tables
+    J = lambda t: np.column_stack([t[f"{o}_realised"] for o in ("J_D", "J_B", "J_dir")])  # noqa: E731
+    Jo, Js = J(opt_obj)[np.array(opt_obj["hard_feasible"])], J(sobol_obj)
+    hit = [any((a <= b).all() and (a < b).any() for a in Jo) for b in Js]
+    assert c["sobol_dominated"]["count"] == sum(hit) and c["sobol_dominated"]["of"] == 20
+    assert c["sobol_dominated"]["share"] == pytest.approx(sum(hit) / 20)
+    assert c["acceptance"]["sobol_dominated_half"] == (sum(hit) >= 10)
+    # the optimised side's figures are verify's own metrics; the Sobol side's the faithful study's
+    assert c["optimised"]["hard_feasible_runs"] == m["hard_feasible_runs"]
+    assert c["optimised"]["bounds_ok"] == m["bounds_ok"]
+    mf = json.loads((smoke / "artifacts/verify/metrics.json").read_text())
+    assert c["sobol"]["hard_feasible_runs"] == mf["hard_feasible_runs"] and c["sobol"]["bounds_ok"] == mf["bounds_ok"]
+    assert c["acceptance"]["optimised_covered"] == all(all(opt_obj[f"{o}_ok"]) for o in ("J_D", "J_B", "J_dir"))
+    assert "comparison" not in mf

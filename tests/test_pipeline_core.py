@@ -683,6 +683,42 @@ def test_run_cli_brings_the_upstream_up_to_date_with_run_all_progress(tmp_path, 
     assert res.exit_code == 2 and "--until applies to 'all'" in res.output
 
 
+# ---------------------------------------------------------------- optional outputs
+
+def test_an_optional_output_is_recorded_only_when_written_and_its_reader_gets_none(tmp_path):
+    """``OutputDef.optional`` (issue 22: the Sobol front of an optimiser study only)."""
+    from wingopt.pipeline import lockfile as lf
+    from wingopt.pipeline import store
+
+    ws = tmp_path / "ws"
+    r = runner(ws, *ps.OPTIONAL, overrides=["study.seed=3"])
+    assert r.run("reader").ran
+    lock = lf.load(ws)
+    assert {o.artifact for o in lock.stages["maybe"].outs} == {"maybe.main", "maybe.extra"}
+    assert {d.artifact for d in lock.stages["reader"].deps} == {"maybe.main", "maybe.extra"}
+    assert store.read_json(ws / "artifacts/reader/seen.json")[0] == {"extra": {"odd": True}}
+    # an even seed: the optional output is neither written nor recorded, nor a dep of its reader
+    r = runner(ws, *ps.OPTIONAL, overrides=["study.seed=4"])
+    assert r.run("reader").ran
+    lock = lf.load(ws)
+    assert {o.artifact for o in lock.stages["maybe"].outs} == {"maybe.main"}
+    assert not (ws / "artifacts/maybe/extra.json").exists()  # the earlier run's file is gone
+    assert {d.artifact for d in lock.stages["reader"].deps} == {"maybe.main"}
+    assert store.read_json(ws / "artifacts/reader/seen.json")[0] == {"extra": None}
+    assert {k: v.state for k, v in r.states().items() if k in ("maybe", "reader")} == {"maybe": "done",
+                                                                                        "reader": "done"}
+    assert r.check() == []
+    # a stage without optional outputs keeps its definition hash (``optional`` enters only where set)
+    plain = ps.definitions().get("alpha")
+    assert plain.definition_hash() == ps.definitions(*ps.OPTIONAL).get("alpha").definition_hash()
+
+
+def test_a_required_output_returned_as_none_is_refused(tmp_path):
+    bad = [dict(ps.OPTIONAL[0], outputs=[{"name": "main", "kind": "json"}, {"name": "extra", "kind": "json"}])]
+    with pytest.raises(PipelineError, match=r"stage 'maybe' output 'extra' is NoneType, declared json"):
+        runner(tmp_path / "ws", *bad, overrides=["study.seed=4"]).run("maybe")
+
+
 # ---------------------------------------------------------------- typed stage contracts
 
 def test_check_contract_refuses_a_contract_that_differs_from_the_declaration(tmp_path):

@@ -21,9 +21,11 @@ from wingopt.report import ReportError, Study, build
 from wingopt.report import paper
 from wingopt.report import tables as T
 from wingopt.report.differences import differences, setting_differences
-from wingopt.report.figures import FIGURE_KEYS, planform_outline
+from wingopt.report.figures import FIGURE_KEYS, OPTIMISER_FIGURES, optimiser_fronts, planform_outline
 
-FIGURES_ON_PAGE = FIGURE_KEYS
+#: a faithful study's page: every figure and table but the optimiser's (issue 22)
+FIGURES_ON_PAGE = tuple(k for k in FIGURE_KEYS if k not in OPTIMISER_FIGURES)
+TABLES_ON_PAGE = tuple(k for k in T.TABLE_KEYS if k not in T.OPTIMISER_TABLES)
 IMG = re.compile(r'data-figure="([a-z0-9_]+)"><img alt="[^"]*" src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
 
@@ -44,9 +46,10 @@ def page(ws: Path) -> str:
 
 def test_complete_study_has_every_table_and_figure(reported):
     html = page(reported)
-    assert sorted(re.findall(r'data-table="([a-z_]+)"', html)) == sorted(T.TABLE_KEYS)
+    assert sorted(re.findall(r'data-table="([a-z_]+)"', html)) == sorted(TABLES_ON_PAGE)
     images = dict(IMG.findall(html))
     assert sorted(images) == sorted(FIGURES_ON_PAGE)
+    assert 'id="optimiser"' not in html and "Certified optimisation" not in html  # a faithful study
     for key, data in images.items():
         im = Image.open(io.BytesIO(base64.b64decode(data)))
         im.load()
@@ -357,3 +360,48 @@ def test_an_item_its_artifacts_cannot_build_is_listed_not_raised(reported):
     rep = build(s)
     assert rep.unavailable["screening"].startswith("cannot be built from this study's artifacts (KeyError")
     assert "screening" not in rep.tables and "sensitivity" in rep.tables
+
+
+# ------------------------------------------------------------ optimiser study (issue 22)
+
+@pytest.fixture(scope="module")
+def reported_opt(smoke_opt, tmp_path_factory) -> Path:
+    """A copy of the smoke-opt study with its report written by the CLI."""
+    ws = tmp_path_factory.mktemp("report-opt") / "ws"
+    shutil.copytree(smoke_opt, ws)
+    res = invoke("report", "--workspace", ws)
+    assert res.exit_code == 0, res.output
+    return ws
+
+
+def test_optimiser_study_adds_the_front_comparison_predicted_and_realised(reported_opt):
+    html = page(reported_opt)
+    assert sorted(re.findall(r'data-table="([a-z_]+)"', html)) == sorted(T.TABLE_KEYS)
+    images = dict(IMG.findall(html))
+    assert sorted(images) == sorted(FIGURE_KEYS)
+    assert 'id="optimiser"' in html and "data-missing" not in html
+    im = Image.open(io.BytesIO(base64.b64decode(images["optimiser_fronts"])))
+    assert im.width > 800 and np.asarray(im.convert("L")).std() > 5  # two panels: predicted and realised
+
+    s = Study.load(reported_opt)
+    rep = build(s)
+    c, v = s.m("search")["comparison"], s.m("verify")["comparison"]
+    rows = {r[0]: r[1:] for r in rep.tables["optimiser_comparison"].rows}
+    assert rows["Predicted: surrogate evaluations"] == [f"{c['evaluations'][k]:,}"
+                                                       for k in ("sobol", "optimised", "optimised_4x")]
+    assert rows["Predicted: hypervolume (reference 1.1)"] == [f"{c['hypervolume'][k]:.4f}"
+                                                              for k in ("sobol", "optimised", "optimised_4x")]
+    d, o = v["sobol_dominated"], v["optimised"]
+    assert rows["Realised: designs dominated by the other set"][0] == f"{d['count']}/20"
+    assert rows["Realised: hard-feasible runs"] == [f"{v['sobol']['hard_feasible_runs']}/60", T.DASH,
+                                                    f"{o['hard_feasible_runs']}/60"]
+    assert rows["Realised: drag bound met"][2] == f"{o['bounds_ok']['drag']}/20"
+    # the figure's realised panel draws the verified designs of both sets
+    plot = optimiser_fronts(s)
+    left, right = plot.figure.axes[:2]
+    assert sum(len(p.get_offsets()) for p in right.collections) >= 40
+    n_front = sum(s.table(a).column("nondominated").to_numpy().sum()
+                  for a in ("search.candidates", "search.sobol_candidates"))
+    assert len(left.collections[0].get_offsets()) + len(left.collections[2].get_offsets()) == n_front
+    md = (reported_opt / "report" / "summary.md").read_text(encoding="utf-8")
+    assert "## Certified optimisation against the Sobol front (beyond the paper)" in md

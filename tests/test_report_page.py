@@ -14,8 +14,8 @@ import pytest
 from PIL import Image
 
 from conftest import invoke
-from wingopt.report.figures import FIGURE_KEYS
-from wingopt.report.tables import TABLE_KEYS
+from wingopt.report.figures import FIGURE_KEYS, OPTIMISER_FIGURES
+from wingopt.report.tables import OPTIMISER_TABLES, TABLE_KEYS
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = Path(os.environ.get("WINGOPT_TEST_ARTIFACTS", Path(__file__).resolve().parents[1] / "test-artifacts"))
@@ -35,9 +35,15 @@ def _skip_reason() -> str | None:
 
 
 @pytest.mark.skipif(_skip_reason() is not None, reason=_skip_reason() or "")
-def test_report_page_renders_in_chromium(smoke, tmp_path):
+@pytest.mark.parametrize("study", ["smoke", "smoke_opt"])
+def test_report_page_renders_in_chromium(study, request, tmp_path):
+    """The faithful smoke study's page has every item but the optimiser's; the smoke-opt
+    study's (issue 22) has every one, the Sobol/optimised comparison included."""
     ws = tmp_path / "ws"
-    shutil.copytree(smoke, ws)
+    shutil.copytree(request.getfixturevalue(study), ws)
+    only_opt = study == "smoke_opt"
+    figure_keys = [k for k in FIGURE_KEYS if only_opt or k not in OPTIMISER_FIGURES]
+    table_keys = [k for k in TABLE_KEYS if only_opt or k not in OPTIMISER_TABLES]
     assert invoke("report", "--workspace", ws).exit_code == 0
     index = ws / "report" / "index.html"
 
@@ -61,20 +67,22 @@ def test_report_page_renders_in_chromium(smoke, tmp_path):
                 title: d.querySelector('h3').innerText}))""")
             headings = tab.evaluate("Array.from(document.querySelectorAll('h2')).map(h => h.innerText)")
             ARTIFACTS.mkdir(parents=True, exist_ok=True)
-            shot = ARTIFACTS / "report-smoke.png"
+            shot = ARTIFACTS / f"report-{study.replace('_', '-')}.png"
             tab.screenshot(path=str(shot), full_page=True)
         finally:
             browser.close()
 
     assert problems == []
     assert [u for u in requests if not u.startswith(("file:", "data:"))] == []
-    assert sorted(i["key"] for i in images) == sorted(FIGURE_KEYS)
+    assert sorted(i["key"] for i in images) == sorted(figure_keys)
     assert all(decoded) and len(decoded) == len(images)
     for i in images:
         assert i["complete"] and i["w"] > 0 and i["h"] > 0 and i["shown"] > 0, i
-    assert sorted(t["key"] for t in tables) == sorted(TABLE_KEYS)
+    assert sorted(t["key"] for t in tables) == sorted(table_keys)
     assert all(t["rows"] > 0 for t in tables), tables
     assert {"Summary", "Differences from the paper", "Provenance"} <= set(headings)
+    optimiser = "Certified optimisation against the Sobol front (beyond the paper)"
+    assert (optimiser in headings) == only_opt
     with Image.open(shot) as im:
         assert im.width == 1280 and im.height > 5000  # the whole page, not the first screen
     print(f"report screenshot: {shot}")

@@ -7,9 +7,10 @@ import pytest
 from wingopt.conventions import TARGET_COLUMNS
 from wingopt.search.frozen import bounds_table, design_point_rows
 from wingopt.search.robust import Directional, Limits
-from wingopt.search.verification import (CONSTRAINTS, coverage_by_method, dimensional_accuracy, error_table,
-                                         frozen_bound_arrays, hard_constraints, input_mismatch, objective_check,
-                                         minima, target_coverage)
+from wingopt.search.verification import (CONSTRAINTS, ObjectiveCheck, VerifiedSet, coverage_by_method,
+                                         dimensional_accuracy, dominated_by, error_table, frozen_bound_arrays,
+                                         hard_constraints, input_mismatch, objective_check, minima,
+                                         realised_comparison, target_coverage)
 
 T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
 P = len(TARGET_COLUMNS)
@@ -128,3 +129,55 @@ def test_design_point_rows_follow_the_design_order_and_the_speeds():
 def test_input_mismatch_is_the_largest_relative_difference():
     assert input_mismatch({"S": np.array([2.0, 4.1]), "q": np.array([1.0, 1.0])},
                           {"S": np.array([2.0, 4.0]), "q": np.array([1.0, 1.0])}) == pytest.approx(0.025)
+
+
+# ------------------------------------------------ the realised comparison (issue 22)
+
+def _verified(ids, J_real, ok, run_ok) -> VerifiedSet:
+    J_real = np.array(J_real, float)
+    return VerifiedSet(np.array(ids), J_real + 1.0, ObjectiveCheck(J_real, np.array(ok, bool), np.ones(len(ids), bool)),
+                       np.array(run_ok, bool))
+
+
+def test_dominated_by_needs_better_in_one_and_no_worse_in_all():
+    J_ref = np.array([[2.0, 6.0, 0.0], [3.0, 3.0, 0.0], [0.5, 9.0, 0.0]])
+    J_new = np.array([[1.0, 5.0, 0.0], [3.0, 3.0, 0.0]])
+    # row 0: [1, 5, 0] is better in J_D and J_B; row 1: equal to [3, 3, 0], which does not
+    # dominate it (a design in both sets does not dominate itself); row 2: nobody has J_D <= 0.5
+    assert dominated_by(J_ref, J_new).tolist() == [True, False, False]
+    assert dominated_by(J_ref, J_new[:0]).tolist() == [False, False, False]
+    assert dominated_by(J_ref[:0], J_new).tolist() == []
+
+
+def test_realised_comparison_counts_by_hand():
+    # optimised designs 101-103 (two speeds each); 103 fails a constraint at one speed, so
+    # it may not dominate (it would dominate every Sobol design)
+    opt = _verified([101, 102, 103], [[1, 5, 0], [3, 3, 0], [0, 0, 0]],
+                    [[1, 1, 1], [1, 1, 1], [1, 0, 1]], [[1, 1], [1, 1], [1, 0]])
+    # Sobol designs 1-5 (102 is the same geometry as no Sobol design here: ids differ)
+    sob = _verified([1, 2, 3, 4, 5], [[2, 6, 0], [3, 3, 0], [4, 4, 1], [0.5, 9, 0], [0.5, 4, 0]],
+                    np.ones((5, 3)), [[1, 1], [1, 1], [1, 1], [1, 1], [0, 1]])
+    c = realised_comparison(opt, sob)
+    # by hand: 1 [2, 6, 0] <- 101 [1, 5, 0]; 2 = 102, not dominated; 3 [4, 4, 1] <- 102 [3, 3, 0];
+    # 4 [0.5, 9, 0] and 5 [0.5, 4, 0]: no feasible optimised J_D <= 0.5 (103 is infeasible)
+    assert c["sobol_dominated"] == {"count": 2, "of": 5, "share": 0.4, "ids": [1, 3]}
+    # the other way: 5 [0.5, 4, 0] would dominate 101 [1, 5, 0] but is infeasible; 4 dominates none
+    assert c["optimised_dominated"] == {"count": 0, "of": 3, "share": 0.0, "ids": []}
+    assert c["acceptance"] == {"sobol_dominated_half": False, "optimised_hard_feasible": False,
+                               "optimised_covered": False}
+    assert c["optimised"]["hard_feasible"] == 2 and c["optimised"]["hard_feasible_runs"] == 5
+    assert c["optimised"]["runs"] == 6 and c["optimised"]["designs"] == 3
+    assert c["optimised"]["bounds_ok"] == {"drag": 3, "bending": 2, "directional": 3}
+    assert c["sobol"]["hard_feasible"] == 4 and c["sobol"]["bounds_ok"] == {"drag": 5, "bending": 5, "directional": 5}
+    assert c["sobol"]["covered"] and not c["optimised"]["covered"]
+    assert c["optimised"]["realised"]["J_B"] == [5.0, 3.0, 0.0] and c["optimised"]["bound"]["J_D"] == [2.0, 4.0, 1.0]
+    assert c["optimised"]["realised_hard_feasible"] == [True, True, False] and c["shared_designs"] == []
+    # one more feasible optimised design [0.4, 3.5, 0] dominates 4 and 5 as well: 4 of 5
+    opt2 = _verified([101, 102, 104], [[1, 5, 0], [3, 3, 0], [0.4, 3.5, 0]], np.ones((3, 3)), np.ones((3, 2)))
+    c2 = realised_comparison(opt2, sob)
+    assert c2["sobol_dominated"]["ids"] == [1, 3, 4, 5] and c2["sobol_dominated"]["share"] == 0.8
+    assert c2["acceptance"] == {"sobol_dominated_half": True, "optimised_hard_feasible": True,
+                                "optimised_covered": True}
+    # a design frozen from both fronts is listed as shared and does not dominate itself
+    c3 = realised_comparison(_verified([2], [[3, 3, 0]], np.ones((1, 3)), np.ones((1, 2))), sob)
+    assert c3["shared_designs"] == [2] and c3["sobol_dominated"]["ids"] == [3]

@@ -152,6 +152,8 @@ def call_stage(stage: StageDef, inputs: dict, preset: Preset, ctx: Context) -> d
     out = {name: getattr(result, name) for name in contract.outputs.model_fields}
     for o in stage.outputs:
         expected = pa.Table if o.kind == "table" else dict
+        if o.optional and out[o.name] is None:
+            continue
         if not isinstance(out[o.name], expected):
             raise PipelineError(f"stage '{stage.name}' output '{o.name}' is {type(out[o.name]).__name__}, "
                                 f"declared {o.kind}")

@@ -54,6 +54,10 @@ class OutputDef(_Strict):
     #: Partitions whose labels this output holds; None: the union of the inputs' labels.
     labels: list[str] | None = None
     unseal: str | None = None
+    #: Written only under some settings (the stage returns None otherwise): an absent
+    #: optional output is neither written nor recorded, and a stage that declares it as
+    #: an input gets None (issue 22: the Sobol front of an optimiser study only).
+    optional: bool = False
 
     @model_validator(mode="after")
     def _unseal_only_when_sealed(self):
@@ -90,8 +94,11 @@ class StageDef(_Strict):
 
     def definition_hash(self) -> str:
         """Hash of the whole definition: a change of function, inputs, access or seals
-        makes the stage stale."""
-        return params_hash(self.model_dump(mode="json"))
+        makes the stage stale. ``optional`` enters only where it is set, so the stages
+        without optional outputs keep the hashes they had before it existed."""
+        d = self.model_dump(mode="json")
+        d["outputs"] = [{k: v for k, v in o.items() if k != "optional" or v} for o in d["outputs"]]
+        return params_hash(d)
 
     def output(self, name: str) -> OutputDef:
         return next(o for o in self.outputs if o.name == name)

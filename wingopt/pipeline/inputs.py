@@ -53,8 +53,18 @@ class Sources:
         return rows.lineage_rows(self.workspace, declassifier)
 
 
+def absent_optional(defs: Definitions, lock: lf.Lock, artifact: str) -> bool:
+    """Whether ``artifact`` is an optional output (``OutputDef.optional``) that its
+    producer's recorded run did not write: its consumers get None and no dep for it."""
+    producer, local = artifact.split(".", 1)
+    e = lock.stages.get(producer)
+    return (defs.producer(artifact).output(local).optional and e is not None
+            and all(o.artifact != artifact for o in e.outs))
+
+
 def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
-    """Inputs, deps and seals of stage ``s``; every seal found for a file is checked."""
+    """Inputs, deps and seals of stage ``s``; every seal found for a file is checked. An
+    optional input its producer did not write (``absent_optional``) arrives as None."""
     states, records = src.states, src.lock.outputs()
     unknown = sorted(set(overrides) - {i.split(".", 1)[1] for i in s.inputs})
     if unknown:
@@ -65,6 +75,9 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
     for a in s.inputs:
         local = a.split(".", 1)[1]
         kind = src.definitions.producer(a).output(local).kind
+        if local not in overrides and ext is None and absent_optional(src.definitions, src.lock, a):
+            inputs[local] = None
+            continue
         if local in overrides:
             obj, found, dep = _read_handed(src, Path(overrides[local]), kind, a, records)
         elif ext is not None:

@@ -32,12 +32,16 @@ def write_outputs(workspace: Path, stage, outputs: Mapping[str, object], seals: 
     """Write every declared output of ``stage`` (a ``StageDef``) with its seal and ``run``
     digest (``lockfile.run_digest``) and return the lock records. A ``metrics`` JSON gets
     the run's start time and wall time in its ``timing`` block (excluded from the content
-    hash)."""
+    hash). An optional output the stage did not return is not written, and a file an
+    earlier run left for it is removed (it belongs to no lock entry)."""
     outs = []
     for o in stage.outputs:
         seal = seals[o.name]
         path = artifact_path(workspace, stage.name, o)
         obj = outputs[o.name]
+        if obj is None and o.optional:
+            store.remove_tree(Path(workspace), path)
+            continue
         if o.kind == "table":
             content = store.write_table(obj, path, seal, run, workspace=workspace)
         else:

@@ -24,6 +24,7 @@ from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, Preset, StageDef
 from wingopt.pipeline.errors import LockfileError, PipelineError
 from wingopt.pipeline.hashing import params_hash, sha256_file
+from wingopt.pipeline.inputs import absent_optional
 from wingopt.pipeline.outputs import on_disk
 
 #: Why a recorded output no longer matches the lock, as ``states`` and ``check`` say it.
@@ -76,11 +77,14 @@ class StageStates:
         value = self.preset.section(section).get(key)
         return Path(value).expanduser().resolve() if value else None
 
-    def input_ids(self, stage: StageDef) -> list[str]:
-        """Declared inputs, or ``source:`` ids when the stage reads an external folder."""
+    def input_ids(self, stage: StageDef, lock: lf.Lock | None = None) -> list[str]:
+        """Declared inputs, or ``source:`` ids when the stage reads an external folder; with
+        ``lock``, less the optional inputs that their producer's recorded run did not write."""
         if self.external_dir(stage) is not None:
             return [f"source:{i.split('.', 1)[1]}" for i in stage.inputs]
-        return list(stage.inputs)
+        if lock is None:
+            return list(stage.inputs)
+        return [a for a in stage.inputs if not absent_optional(self.definitions, lock, a)]
 
     def needed(self) -> list[StageDef]:
         """Stages ``run all`` runs: all of them, except a stage whose every consumer reads
@@ -191,7 +195,7 @@ class StageStates:
             changed = sorted(f"{sec}.{k}" for sec, vals in params.items() for k, v in vals.items()
                              if e.params.get(sec, {}).get(k, object()) != v)
             return StageState(s.name, "stale", "parameters changed: " + (", ".join(changed) or "sections"), e)
-        wanted = self.input_ids(s)
+        wanted = self.input_ids(s, lock)
         deps = {d.artifact: d for d in e.deps}
         if sorted(deps) != sorted(wanted):
             return StageState(s.name, "stale", "its inputs changed: " + ", ".join(sorted(set(wanted) ^ set(deps))), e)

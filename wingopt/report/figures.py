@@ -552,6 +552,62 @@ def realised_pareto(s: Study) -> Plot:
                 "joined; crosses: dominated among the frozen designs in all three realised objectives.", fig)
 
 
+# ------------------------------------------------------------------ optimiser (issue 22)
+
+def optimiser_fronts(s: Study) -> Plot | None:
+    """The Sobol and the optimised fronts in (J_D, J_B): predicted (the certified fronts
+    of ``search.sobol_candidates`` and ``search.candidates``, the frozen designs ringed)
+    and, after ``verify``, realised (``verify.metrics.comparison``: the solver's objectives
+    of both sets of frozen designs, the Sobol designs a realised optimised design dominates
+    crossed). None in a faithful study, which has no Sobol front of its own to compare."""
+    if s.m("search").get("comparison") is None or s.table("search.sobol_candidates") is None:
+        return None
+    colour = {"sobol": "#8c8c8c", "optimised": COLOURS["global_joint"]}
+    name = {"sobol": "Sobol", "optimised": "NSGA-II"}
+    v = s.m("verify").get("comparison") if s.has("verify") else None
+    fig = _figure(9.6 if v else 6.4, 4.2)
+    ax = fig.add_subplot(1, 2 if v else 1, 1)
+    for key, artifact, frozen in (("sobol", "search.sobol_candidates", "freeze.sobol_designs"),
+                                  ("optimised", "search.candidates", "freeze.designs")):
+        c = s.table(artifact).to_pydict()
+        nd = np.asarray(c["nondominated"], bool)
+        D, B = np.asarray(c["J_D"], float)[nd], np.asarray(c["J_B"], float)[nd] * 1e-3
+        ax.scatter(D, B, s=12, color=colour[key], label=f"{name[key]} front ({nd.sum():,})", zorder=2)
+        f = s.table(frozen) if s.has("freeze") else None
+        if f is not None:
+            d = f.to_pydict()
+            ax.scatter(d["J_D"], np.asarray(d["J_B"], float) * 1e-3, s=60, facecolors="none",
+                       edgecolors=colour[key], lw=1.2, label=f"{name[key]} frozen ({f.num_rows})", zorder=3)
+    ax.set(xlabel="weighted drag J_D [N]", ylabel="worst root bending J_B [kN m]",
+           title="Predicted: certified (conservative) fronts")
+    ax.legend(loc="upper right", fontsize=7)
+    caption = ("Left: the certified fronts of the Sobol search and of the optimiser (the front freeze takes), "
+               "conservative objectives; rings: the frozen designs of each.")
+    if v:
+        ax2 = fig.add_subplot(1, 2, 2)
+        dominated = set(v["sobol_dominated"]["ids"])
+        for key in ("sobol", "optimised"):
+            r = v[key]
+            D, B = np.asarray(r["realised"]["J_D"]), np.asarray(r["realised"]["J_B"]) * 1e-3
+            ok = np.asarray(r["realised_hard_feasible"], bool)
+            ax2.scatter(D[ok], B[ok], s=22, color=colour[key], label=f"{name[key]} realised ({ok.sum()} feasible)",
+                        zorder=2)
+            if (~ok).any():
+                ax2.scatter(D[~ok], B[~ok], s=22, facecolors="none", edgecolors=colour[key],
+                            label=f"{name[key]} realised, infeasible ({(~ok).sum()})", zorder=2)
+            if key == "sobol":
+                hit = np.isin(r["candidate_id"], sorted(dominated))
+                ax2.scatter(D[hit], B[hit], s=70, marker="x", color="red", zorder=3,
+                            label=f"Sobol dominated ({hit.sum()}/{len(hit)})")
+        ax2.set(xlabel="weighted drag J_D [N]", ylabel="worst root bending J_B [kN m]",
+                title="Realised: the solver at the frozen designs")
+        ax2.legend(loc="upper right", fontsize=7)
+        caption += (" Right: the realised objectives of both sets of frozen designs (new solver runs in this study); "
+                    "crosses: Sobol designs that a hard-feasible realised optimised design dominates in all three "
+                    "realised objectives.")
+    return Plot("optimiser_fronts", "Sobol and optimised fronts, predicted and realised", caption, fig)
+
+
 # ------------------------------------------------------------------------ always
 
 def naca2412(s: Study) -> Plot:
@@ -598,8 +654,11 @@ FIGURES = (
     (lift_error, ("verify", "freeze")),
     (realised_vs_bound, ("verify",)),
     (realised_pareto, ("verify",)),
+    (optimiser_fronts, ("search",)),
 )
 FIGURE_KEYS = tuple(b.__name__ for b, _ in FIGURES)
+#: Figures of an optimiser study only (a builder returns None otherwise).
+OPTIMISER_FIGURES = ("optimiser_fronts",)
 
 
 def style():

@@ -42,6 +42,8 @@ SECTIONS = (
      ("external_targets", "external_nrmse", "dimensional", "parity", "external_coverage",
       "external_coverage_bars", "external_misses", "constraints", "lift_error", "named_objectives", "objective_bounds",
       "realised_vs_bound", "realised_pareto")),
+    ("optimiser", "Certified optimisation against the Sobol front (beyond the paper)",
+     ("optimiser_comparison", "optimiser_fronts")),
 )
 
 
@@ -66,7 +68,9 @@ class Report:
 
 def _attempt(rep: Report, key: str, needs: tuple[str, ...], make):
     """``make()``, or None with the reason recorded: a stage has not run, or its locked
-    artifacts lack what the item needs (e.g. written by another wingopt version)."""
+    artifacts lack what the item needs (e.g. written by another wingopt version). A
+    builder returns None itself for an item that does not apply to the study (the
+    optimiser's, in a faithful study): it is left out, not listed as missing."""
     lacking = [n for n in needs if not rep.study.has(n)]
     if lacking:
         rep.unavailable[key] = "needs stage(s) " + ", ".join(lacking)
@@ -245,14 +249,22 @@ def _html_rows(rows, head, mono: tuple[int, ...] = ()) -> str:
     return f"<table><thead><tr>{h}</tr></thead><tbody>{b}</tbody></table>"
 
 
+def _sections(rep: Report):
+    """The page's sections that hold anything for this study (an optimiser section is
+    empty, and left out, in a faithful study)."""
+    shown = set(rep.tables) | set(rep.images) | set(rep.unavailable)
+    return [sec for sec in SECTIONS if shown.intersection(sec[2])]
+
+
 def to_html(rep: Report) -> str:
     s = rep.study
+    sections = _sections(rep)
     parts = [f"<!DOCTYPE html><html lang=en><head><meta charset=utf-8><title>wingopt study report: {_E(str(s.workspace))}"
              '</title><link rel="icon" href="data:,"><meta name=viewport content="width=device-width,initial-scale=1">'
              f"<style>{CSS}</style></head><body>",
              f"<header><h1>wingopt design-study report</h1><div>{_E(str(s.workspace))} · preset {_E(s.preset)} · "
              f"wingopt {_E(__version__)}</div></header><nav>"
-             + "".join(f'<a href="#{a}">{_E(t)}</a>' for a, t, _ in SECTIONS)
+             + "".join(f'<a href="#{a}">{_E(t)}</a>' for a, t, _ in sections)
              + '<a href="#differences">Differences</a><a href="#provenance">Provenance</a></nav><main>']
     parts.append('<section id="summary"><h2>Summary</h2><dl class="head">'
                  + "".join(f"<dt>{_E(k)}</dt><dd>{_E(v)}</dd>" for k, v in rep.headline) + "</dl>")
@@ -262,7 +274,7 @@ def to_html(rep: Report) -> str:
     parts.append('<p class="note">Columns shaded beige hold the paper\'s published values. Every number comes '
                  "from the locked artifacts of this workspace (lock check passed when the page was written).</p>"
                  "</section>")
-    for anchor, title, keys in SECTIONS:
+    for anchor, title, keys in sections:
         parts.append(f'<section id="{anchor}"><h2>{_E(title)}</h2>')
         for k in keys:
             if k in rep.tables:
@@ -323,7 +335,7 @@ def to_markdown(rep: Report) -> str:
     note = rep.status_note
     if note:
         out += ["", f"> {note}"]
-    for _, title, keys in SECTIONS:
+    for _, title, keys in _sections(rep):
         out += ["", f"## {title}"]
         for k in keys:
             if k in rep.tables:

@@ -497,6 +497,51 @@ def objective_bounds(s: Study) -> Table:
                   note + " Cells: realised / frozen upper bound.")
 
 
+# ------------------------------------------------------------------ optimiser (issue 22)
+
+def optimiser_comparison(s: Study) -> Table | None:
+    """The Sobol and the optimised fronts, predicted (``search.metrics.comparison``) and,
+    after ``verify``, realised (``verify.metrics.comparison``); None in a faithful study
+    (``search.optimizer = "sobol"``), which has neither."""
+    c = s.m("search").get("comparison")
+    if c is None:
+        return None
+    runs = ("sobol", "optimised", "optimised_4x")
+    gain = {"sobol": None, **c["hypervolume_gain"]}
+    rows = [["Predicted: surrogate evaluations", *(count(c["evaluations"][k]) for k in runs)],
+            ["Predicted: hard-feasible geometries", *(count(c["feasible"][k]) for k in runs)],
+            ["Predicted: nondominated geometries", *(count(c["nondominated"][k]) for k in runs)],
+            [f"Predicted: hypervolume (reference {c['reference_point']:g})",
+             *(num(c["hypervolume"][k]) for k in runs)],
+            ["Predicted: hypervolume gain over Sobol", DASH, *(DASH if gain[k] is None else f"{100 * gain[k]:+.1f}%"
+                                                              for k in runs[1:])],
+            ["Predicted: share of the Sobol front dominated", DASH, pct(c["dominated_share_same_budget"], 1),
+             pct(c["dominated_share"], 1)]]
+    v = s.m("verify").get("comparison")
+    note = (f"Objectives normalised by the Sobol front's range; {c['budget_multiple']}x: the optimised front that "
+            f"freeze takes. Front d20 at most {num(c['front_d20_max'])} against the support limit "
+            f"{num(c['support_limit'])}.")
+    if v is not None:
+        o, b = v["sobol"], v["optimised"]
+        frac = lambda a, n: f"{a}/{n}"  # noqa: E731
+        for label, key in (("hard-feasible designs", "hard_feasible"), ("hard-feasible runs", "hard_feasible_runs")):
+            n = "designs" if key == "hard_feasible" else "runs"
+            rows.append([f"Realised: {label}", frac(o[key], o[n]), DASH, frac(b[key], b[n])])
+        for obj in ("drag", "bending", "directional"):
+            rows.append([f"Realised: {obj} bound met", frac(o["bounds_ok"][obj], o["designs"]), DASH,
+                         frac(b["bounds_ok"][obj], b["designs"])])
+        d, e = v["sobol_dominated"], v["optimised_dominated"]
+        rows.append(["Realised: designs dominated by the other set", frac(d["count"], d["of"]), DASH,
+                     frac(e["count"], e["of"])])
+        note += (f" Realised: the frozen designs of each front verified by the solver in this study; "
+                 f"{d['count']} of the {d['of']} Sobol designs ({pct(d['share'], 0)}) are dominated by a "
+                 "hard-feasible realised optimised design (issue 22 asks for at least half); optimised bounds "
+                 + ("all met." if v["acceptance"]["optimised_covered"] else "NOT all met."))
+    return _table("optimiser_comparison", "Certified optimisation against the Sobol front",
+                  "none: beyond the paper, issue 22",
+                  ["Quantity", "Sobol", "NSGA-II, same budget", f"NSGA-II, {c['budget_multiple']}x"], rows, note)
+
+
 #: builder -> the stages it needs, in the order of the paper.
 TABLES = {
     partitions: ("split",),
@@ -514,7 +559,10 @@ TABLES = {
     constraints: ("verify",),
     named_objectives: ("freeze", "verify"),
     objective_bounds: ("verify",),
+    optimiser_comparison: ("search",),
 }
+#: Tables of an optimiser study only (a builder returns None otherwise).
+OPTIMISER_TABLES = ("optimiser_comparison",)
 
 #: Table keys and titles, for tests and the page's contents, without a study.
 TABLE_KEYS = tuple(b.__name__ for b in TABLES)

@@ -12,7 +12,10 @@ Plain functions on arrays; the solver's outputs at the ``m = n K`` frozen operat
 * ``hard_constraints`` -- each hard screen on the truth, support on the frozen inputs
   (paper Table 11);
 * ``objective_check`` -- realised objectives against the frozen upper bounds and
-  realised nondominance among the frozen designs (paper Table 12, §4.5.4).
+  realised nondominance among the frozen designs (paper Table 12, §4.5.4);
+* ``realised_comparison`` -- an optimiser study's frozen Sobol and optimised designs,
+  both verified here: realised objectives, how many realised Sobol designs a realised
+  hard-feasible optimised design dominates, feasibility and bounds of both (issue 22).
 """
 
 from __future__ import annotations
@@ -203,3 +206,73 @@ def constraints_columns(run_pass: dict) -> dict:
     return {"constraint": list(CONSTRAINTS), "passing": [int(run_pass[c].sum()) for c in CONSTRAINTS],
             "n": [int(run_pass[c].size) for c in CONSTRAINTS],
             "success": [float(run_pass[c].mean()) for c in CONSTRAINTS]}
+
+
+@dataclass(frozen=True)
+class VerifiedSet:
+    """One set of frozen designs after the solver: ``ids[n]``, the frozen upper bounds
+    ``J_bound[n, 3]``, the objective check and the hard-constraint pass mask of every run
+    ``run_ok[n, K]`` (all screens together)."""
+
+    ids: np.ndarray
+    J_bound: np.ndarray
+    check: ObjectiveCheck
+    run_ok: np.ndarray
+
+    @property
+    def feasible(self) -> np.ndarray:
+        """Designs ``[n]`` that pass every hard constraint at every speed."""
+        return self.run_ok.all(axis=1)
+
+
+def dominated_by(J_ref, J_new) -> np.ndarray:
+    """Mask ``[n]`` of the rows of ``J_ref[n, 3]`` that some row of ``J_new[m, 3]``
+    dominates (no worse in every objective, better in one; minimised). Equal rows do not
+    dominate each other, so a design in both sets does not dominate itself."""
+    J_ref, J_new = np.asarray(J_ref, float), np.asarray(J_new, float)
+    if len(J_ref) == 0 or len(J_new) == 0:
+        return np.zeros(len(J_ref), bool)
+    le = (J_new[None, :, :] <= J_ref[:, None, :]).all(axis=2)
+    lt = (J_new[None, :, :] < J_ref[:, None, :]).any(axis=2)
+    return (le & lt).any(axis=1)
+
+
+def _set_record(v: VerifiedSet) -> dict:
+    return {
+        "designs": len(v.ids), "runs": int(v.run_ok.size),
+        "hard_feasible": int(v.feasible.sum()), "hard_feasible_runs": int(v.run_ok.sum()),
+        "bounds_ok": dict(zip(("drag", "bending", "directional"), (int(c) for c in v.check.ok.sum(axis=0)))),
+        "covered": bool(v.check.ok.all()),
+        "candidate_id": [int(i) for i in v.ids],
+        "bound": {o: v.J_bound[:, j].tolist() for j, o in enumerate(OBJECTIVES)},
+        "realised": {o: v.check.J_real[:, j].tolist() for j, o in enumerate(OBJECTIVES)},
+        "realised_hard_feasible": [bool(f) for f in v.feasible],
+    }
+
+
+def realised_comparison(optimised: VerifiedSet, sobol: VerifiedSet) -> dict:
+    """``verify.metrics.comparison`` of an optimiser study (issue 22): both sets of frozen
+    designs verified in this study, each with its feasibility, bounds met, frozen bounds
+    and realised objectives, and the realised Sobol designs that a realised optimised
+    design dominates. Only a design that passes every hard constraint at every speed on
+    the solver's outputs may dominate (an infeasible wing is no better design), so the
+    count can only be lower than by the objectives alone. The issue's acceptance:
+    ``sobol_dominated.share >= 0.5``, optimised ``hard_feasible`` = all and ``covered``."""
+    by_opt = dominated_by(sobol.check.J_real, optimised.check.J_real[optimised.feasible])
+    by_sobol = dominated_by(optimised.check.J_real, sobol.check.J_real[sobol.feasible])
+
+    def record(mask, ids):
+        return {"count": int(mask.sum()), "of": len(mask), "share": float(mask.mean()) if len(mask) else 0.0,
+                "ids": [int(i) for i in ids[mask]]}
+
+    dom = record(by_opt, sobol.ids)
+    return {
+        "rule": "dominated: some realised design of the other set that is hard-feasible at every speed is no "
+                "worse in every realised objective and better in one",
+        "optimised": _set_record(optimised), "sobol": _set_record(sobol),
+        "shared_designs": sorted(int(i) for i in np.intersect1d(optimised.ids, sobol.ids)),
+        "sobol_dominated": dom, "optimised_dominated": record(by_sobol, optimised.ids),
+        "acceptance": {"sobol_dominated_half": dom["share"] >= 0.5,
+                       "optimised_hard_feasible": bool(optimised.feasible.all()),
+                       "optimised_covered": bool(optimised.check.ok.all())},
+    }

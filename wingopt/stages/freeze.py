@@ -10,6 +10,11 @@ limits, directional scales). Its decisions rest on ``search.certificate`` (valid
 read), not on the search's metrics. The numerics are in ``wingopt.search.frozen``. Once
 they are written, nothing upstream of ``freeze`` may run again in this study (rule
 ``no-upstream-rerun-after-freeze``).
+
+In an optimiser study (``search.optimizer != "sobol"``, issue 22) the search also hands
+over its Sobol candidates and front; the same rule freezes their designs as
+``sobol_designs``, ``sobol_operating_points`` and ``sobol_bounds`` (frozen as well), so
+that ``verify`` can compare the realised Sobol and optimised designs in this study.
 """
 
 from __future__ import annotations
@@ -39,6 +44,9 @@ class FreezeInputs(StageInputs):
     front: pa.Table
     certificate: dict
     intervals: dict
+    #: the Sobol search's candidates and front; an optimiser study only (issue 22)
+    sobol_candidates: pa.Table | None = None
+    sobol_front: pa.Table | None = None
 
 
 class FreezeParams(StageParams):
@@ -51,6 +59,10 @@ class FreezeOutputs(StageOutputs):
     bounds: pa.Table
     certificate: dict
     metrics: dict
+    #: the designs frozen from the Sobol front; an optimiser study only (issue 22)
+    sobol_designs: pa.Table | None = None
+    sobol_operating_points: pa.Table | None = None
+    sobol_bounds: pa.Table | None = None
 
 
 def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:
@@ -61,20 +73,38 @@ def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:
 
 
 def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutputs:
-    k = params.freeze.designs
-    cand = _columns(inputs.candidates, (CANDIDATE, "nondominated", *OBJECTIVES, *GEOMETRY_COLUMNS), "search.candidates")
     try:
         ci = ConformalIntervals.from_dict(inputs.intervals)
         cert = SearchCertificate.read(inputs.certificate)
     except ValueError as exc:
         raise PipelineError(f"freeze: {exc}") from None
+    k = params.freeze.designs
+    designs, points, bounds, metrics = _freeze(inputs.candidates, inputs.front, ci, cert, k, ctx, "search")
+    sobol = {}
+    if (inputs.sobol_candidates is None) != (inputs.sobol_front is None):
+        raise PipelineError("freeze: search wrote only one of sobol_candidates and sobol_front; rerun search")
+    if inputs.sobol_candidates is not None:
+        d, p, b, m = _freeze(inputs.sobol_candidates, inputs.sobol_front, ci, cert, k, ctx, "search.sobol")
+        sobol = {"sobol_designs": d, "sobol_operating_points": p, "sobol_bounds": b}
+        metrics = {**metrics, "sobol": m}
+    return FreezeOutputs(designs=designs, operating_points=points, bounds=bounds,
+                         certificate=certificate_record(cert, ci), metrics=metrics, **sobol)
+
+
+def _freeze(candidates: pa.Table, front_table: pa.Table, ci: ConformalIntervals, cert: SearchCertificate, k: int,
+            ctx: Context, prefix: str) -> tuple[pa.Table, pa.Table, pa.Table, dict]:
+    """The representatives of one front (``prefix``: ``search`` or ``search.sobol``, whose
+    ``_candidates`` and ``_front`` they come from): designs, operating points, bounds and
+    metrics."""
+    what = f"{prefix}.candidates" if prefix == "search" else f"{prefix}_candidates"
+    cand = _columns(candidates, (CANDIDATE, "nondominated", *OBJECTIVES, *GEOMETRY_COLUMNS), what)
     is_front = cand["nondominated"].astype(bool)
     if not is_front.any():
         raise PipelineError("freeze: the search found no geometry that passes every hard screen, so there is "
                             "nothing to freeze (see search's metrics: counts)")
     ids_all = cand[CANDIDATE]
     if len(np.unique(ids_all)) != len(ids_all):
-        raise PipelineError("freeze: search.candidates holds a candidate id twice")
+        raise PipelineError(f"freeze: {what} holds a candidate id twice")
     J_all = np.column_stack([cand[o] for o in OBJECTIVES])
     chosen = representatives(J_all[is_front], ids_all[is_front], k)
     if len(chosen) < k:
@@ -86,7 +116,7 @@ def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutpu
     # operating points and their frozen bounds (from the search's stored mean and spread)
     K = cert.n_speeds
     names = (CANDIDATE, "point", "d20", "alpha", "V", *(f"{p}_{t}" for p in ("mu", "sigma") for t in TARGET_COLUMNS))
-    front = _columns(inputs.front, names, "search.front")
+    front = _columns(front_table, names, what.replace("candidates", "front"))
     try:
         pts = design_point_rows(front[CANDIDATE], front["point"], order, K)
     except ValueError as exc:
@@ -100,11 +130,9 @@ def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutpu
     # the frozen objectives are the search's, recomputed from the frozen bounds
     J = frozen_objectives(*frozen[(cert.method, cert.level)], x, K, cert)
     if not np.allclose(J, J_all[rows], rtol=OBJECTIVE_RTOL, atol=0.0):
-        raise PipelineError("freeze: the objectives recomputed from search.front differ from search.candidates; "
-                            "the search's artifacts do not belong together")
-    return FreezeOutputs(
-        designs=designs_table(order, roles, G, J, J_all[is_front], ids_all[is_front]),
-        operating_points=operating_points_table(order, front["point"][pts], x, d20, ci.support_thresholds_, K),
-        bounds=bounds_table(front[CANDIDATE][pts], front["point"][pts], mu, sigma, frozen),
-        certificate=certificate_record(cert, ci),
-        metrics=freeze_metrics(order, roles, J_all[is_front], len(mu)))
+        raise PipelineError(f"freeze: the objectives recomputed from {what.replace('candidates', 'front')} differ "
+                            f"from {what}; the search's artifacts do not belong together")
+    return (designs_table(order, roles, G, J, J_all[is_front], ids_all[is_front]),
+            operating_points_table(order, front["point"][pts], x, d20, ci.support_thresholds_, K),
+            bounds_table(front[CANDIDATE][pts], front["point"][pts], mu, sigma, frozen),
+            freeze_metrics(order, roles, J_all[is_front], len(mu)))

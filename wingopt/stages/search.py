@@ -18,6 +18,10 @@ leaves as ``search.certificate`` (``wingopt.search.certificate``).
 With ``search.optimizer = "nsga2"`` (beyond the paper, issue 22) the Sobol search is
 followed by the certified NSGA-II search of ``wingopt.search.optimise``, whose archive
 (the Sobol sample first) becomes the tables, and ``metrics.comparison`` compares the two.
+The Sobol search's own candidates and front leave as the optional ``sobol_candidates``
+and ``sobol_front`` (the tables a faithful study with these settings writes as
+``candidates`` and ``front``), so that ``freeze`` can freeze the Sobol designs of the
+realised comparison by the same rule; with ``"sobol"`` they are not written.
 """
 
 from __future__ import annotations
@@ -62,6 +66,9 @@ class SearchOutputs(StageOutputs):
     front: pa.Table
     certificate: dict
     metrics: dict
+    #: the Sobol search's candidates and front; an optimiser study only (issue 22)
+    sobol_candidates: pa.Table | None = None
+    sobol_front: pa.Table | None = None
 
 
 def _load(inputs: SearchInputs, s: SearchSettings):
@@ -122,13 +129,16 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
     ops = OperatingPoints.evaluate(sur, alpha, reach, mission.alpha_range[0], support, ctx.execution.workers)
     t2 = time.perf_counter()
     scr = ops.screen(ci, s.method, s.level, base, mission, scales)
-    calls, extra, opt_timing = sur.calls + 1, {}, {}
+    calls, extra, opt_timing, sobol = sur.calls + 1, {}, {}, {}
     if s.optimizer != "sobol":
         ev = DesignEvaluator(bundle, mission, support, ci, s.method, s.level, base, scales, s.bisection_steps,
                              ctx.execution.workers)
         final, comparison, opt_timing = optimised_search(ev, ops, scr, s, params.study.seed,
                                                          time.perf_counter() - t0,
                                                          lambda i, n: ctx.progress("optimiser", i, n))
+        # the Sobol search's own tables, for freeze's Sobol designs (after its timing ends)
+        sobol = {"sobol_candidates": candidates_table(ops, scr, ops.lift_error(scr, mission.weight)),
+                 "sobol_front": front_table(ops, scr.front)}
         ops, scr, calls, extra = final.ops, final.screening, calls + ev.calls, {"comparison": comparison}
     sens = sensitivity(ops, ci, scenarios(ci, s, base, scales), mission, scales)
     t3 = time.perf_counter()
@@ -144,4 +154,4 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
                                     mission=mission_record(mission, s.bisection_steps))
     return SearchOutputs(candidates=candidates_table(ops, scr, err), points=points_table(ops, err),
                          front=front_table(ops, scr.front), certificate=certificate.model_dump(mode="json"),
-                         metrics=metrics)
+                         metrics=metrics, **sobol)

@@ -15,6 +15,12 @@ the new outputs with the frozen predictions, bounds and objectives
 * per design: realised objectives against their frozen upper bounds, feasibility at
   every speed, and nondominance among the frozen designs (paper Table 12, §4.5.4).
 
+In an optimiser study (issue 22) freeze also froze designs of the Sobol front by the same
+rule; they are verified here too, in the same study (``sobol_truth``,
+``sobol_objectives``), and ``metrics.comparison`` compares the realised Sobol and
+optimised designs (``wingopt.search.verification.realised_comparison``). The metrics of
+the other sections stay those of the optimised designs.
+
 Every output is an external result: no stage may read them, and nothing upstream may run
 again in this study (rules ``external-results-are-not-inputs`` and
 ``no-upstream-rerun-after-verify``).
@@ -38,7 +44,7 @@ from wingopt.search.screening import CANDIDATE
 from wingopt.search.verification import (constraints_columns, coverage_by_method, coverage_misses,
                                          dimensional_accuracy, error_table, frozen_bound_arrays, hard_constraints,
                                          input_mismatch, minima, objective_check, objectives_columns,
-                                         target_coverage, verify_metrics)
+                                         VerifiedSet, realised_comparison, target_coverage, verify_metrics)
 from wingopt.solver.batch import check_backend, solve_on_executor
 
 #: Largest relative difference allowed between the frozen and the solver's S, AR, mac, q.
@@ -51,6 +57,10 @@ class VerifyInputs(StageInputs):
     operating_points: pa.Table
     bounds: pa.Table
     certificate: dict
+    #: the designs frozen from the Sobol front; an optimiser study only (issue 22)
+    sobol_designs: pa.Table | None = None
+    sobol_operating_points: pa.Table | None = None
+    sobol_bounds: pa.Table | None = None
 
 
 class VerifyParams(StageParams):
@@ -65,6 +75,9 @@ class VerifyOutputs(StageOutputs):
     constraints: pa.Table
     objectives: pa.Table
     metrics: dict
+    #: the frozen Sobol designs' solver outputs and objective check; an optimiser study only
+    sobol_truth: pa.Table | None = None
+    sobol_objectives: pa.Table | None = None
 
 
 def _col(table: pa.Table, *names: str) -> list[np.ndarray]:
@@ -113,18 +126,10 @@ def _frozen(bounds: pa.Table, ids, pt, cert: dict) -> tuple[dict, tuple]:
     return frozen, frozen[c_key]
 
 
-def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutputs:
-    designs, points, cert = inputs.designs, inputs.operating_points, inputs.certificate
-    check_backend("verify", params.solver)
-    K = len(cert["mission"]["speeds"])
-    ids, pt, order = _check_points(designs, points, K)
-    out, pids, solve_seconds, mismatch = _solve(points, params, ctx)
-    y = np.column_stack([out[t] for t in TARGET_COLUMNS])
-    frozen, (lo_c, hi_c, mu) = _frozen(inputs.bounds, ids, pt, cert)
-
-    err = error_table(y, mu)
+def _checks(designs: pa.Table, points: pa.Table, y, cert: dict, K: int):
+    """Decoding factors, hard-constraint pass masks, objective check and worst lift error
+    of one set of frozen designs on the solver's outputs ``y[m, 16]``."""
     factor = decoding_factors(*_col(points, "q", "S", "b", "mac"))
-    cov = coverage_by_method(y, frozen)
     limits = Limits(**cert["limits"])
     y3, qS = y.reshape(-1, K, len(TARGET_COLUMNS)), factor["qS"].reshape(-1, K)
     run_pass = hard_constraints(y3, points.column("d20").to_numpy().reshape(-1, K), qS, limits)
@@ -132,6 +137,35 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
     check = objective_check(y3, qS, factor["qSB"].reshape(-1, K), J_bound, cert["mission"]["speed_weights"],
                             Directional.of(cert["scales"]))
     lift_max = lift_error(y3, y3, qS, limits.weight).max(axis=1)
+    return factor, run_pass, J_bound, check, lift_max
+
+
+def _truth(ids, pt, points: pa.Table, out: dict) -> pa.Table:
+    return pa.table({CANDIDATE: ids, "point": pt, **dict(zip(INPUT_COLUMNS, _col(points, *INPUT_COLUMNS))),
+                     **{c: out[c] for c in _SOLVED}})
+
+
+def _objectives(designs: pa.Table, J_bound, check, run_pass, lift_max) -> pa.Table:
+    return pa.table(objectives_columns({c: designs.column(c) for c in ("rank", CANDIDATE, "roles")}, J_bound,
+                                       check, run_pass["all"].all(axis=1), lift_max))
+
+
+def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutputs:
+    designs, points, cert = inputs.designs, inputs.operating_points, inputs.certificate
+    check_backend("verify", params.solver)
+    K = len(cert["mission"]["speeds"])
+    ids, pt, order = _check_points(designs, points, K)
+    sobol_in = (inputs.sobol_designs, inputs.sobol_operating_points, inputs.sobol_bounds)
+    if any(t is None for t in sobol_in) and not all(t is None for t in sobol_in):
+        raise PipelineError("verify: freeze wrote only some of sobol_designs, sobol_operating_points and "
+                            "sobol_bounds; rerun freeze")
+    out, pids, solve_seconds, mismatch = _solve(points, params, ctx)
+    y = np.column_stack([out[t] for t in TARGET_COLUMNS])
+    frozen, (lo_c, hi_c, mu) = _frozen(inputs.bounds, ids, pt, cert)
+
+    err = error_table(y, mu)
+    cov = coverage_by_method(y, frozen)
+    factor, run_pass, J_bound, check, lift_max = _checks(designs, points, y, cert, K)
     metrics = {
         **verify_metrics(err, cov, run_pass, check, order, designs.column("roles").to_pylist(), lift_max),
         "bound_minima": minima(order, J_bound),
@@ -141,14 +175,30 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
         "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solver_pids": pids,
                    "stage_pid": os.getpid(), "solve_seconds": round(solve_seconds, 3)},
     }
+    sobol = {}
+    if inputs.sobol_designs is not None:
+        s_designs, s_points, s_bounds = sobol_in
+        s_ids, s_pt, s_order = _check_points(s_designs, s_points, K)
+        s_out, s_pids, s_seconds, s_mismatch = _solve(s_points, params, ctx)
+        s_y = np.column_stack([s_out[t] for t in TARGET_COLUMNS])
+        s_frozen, _ = _frozen(s_bounds, s_ids, s_pt, cert)
+        _, s_pass, s_bound, s_check, s_lift = _checks(s_designs, s_points, s_y, cert, K)
+        comparison = realised_comparison(VerifiedSet(order, J_bound, check, run_pass["all"]),
+                                         VerifiedSet(s_order, s_bound, s_check, s_pass["all"]))
+        s_cov = coverage_by_method(s_y, s_frozen)
+        comparison["joint_coverage"] = {"optimised": metrics["joint_coverage"],
+                                        "sobol": dict(zip(s_cov["method"], s_cov["joint_coverage"]))}
+        metrics["comparison"] = comparison
+        metrics["input_mismatch_max"] = max(mismatch, s_mismatch)
+        metrics["timing"].update({"sobol_solver_pids": s_pids, "sobol_solve_seconds": round(s_seconds, 3)})
+        sobol = {"sobol_truth": _truth(s_ids, s_pt, s_points, s_out),
+                 "sobol_objectives": _objectives(s_designs, s_bound, s_check, s_pass, s_lift)}
     return VerifyOutputs(
-        truth=pa.table({CANDIDATE: ids, "point": pt, **dict(zip(INPUT_COLUMNS, _col(points, *INPUT_COLUMNS))),
-                        **{c: out[c] for c in _SOLVED}}),
+        truth=_truth(ids, pt, points, out),
         targets=pa.table({"target": list(TARGET_COLUMNS), "unit": [OUTPUT_UNITS[t] for t in TARGET_COLUMNS],
                           **err, "coverage": target_coverage(y, lo_c, hi_c)}),
         dimensional=pa.table(dimensional_accuracy(out, mu, lo_c, hi_c, factor)),
         coverage=pa.table(cov),
         constraints=pa.table(constraints_columns(run_pass)),
-        objectives=pa.table(objectives_columns({c: designs.column(c) for c in ("rank", CANDIDATE, "roles")}, J_bound,
-                                               check, run_pass["all"].all(axis=1), lift_max)),
-        metrics=metrics)
+        objectives=_objectives(designs, J_bound, check, run_pass, lift_max),
+        metrics=metrics, **sobol)
