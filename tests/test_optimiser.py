@@ -148,6 +148,17 @@ def _search(ws, **kw):
     return inputs, search.run(inputs, search.SearchParams(study=StudySettings(seed=20260612), search=s), Ctx())
 
 
+def _same(a, b) -> bool:
+    """Two tables hold the same columns and values (NaN equal to NaN, unlike ``Table.equals``)."""
+    if a.column_names != b.column_names or a.num_rows != b.num_rows:
+        return False
+    for name in a.column_names:
+        x, y = (t.column(name).to_numpy(zero_copy_only=False) for t in (a, b))
+        if not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+            return False
+    return True
+
+
 def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front(smoke):
     from wingopt.pipeline.definitions import FreezeSettings
     from wingopt.stages import freeze
@@ -173,7 +184,7 @@ def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front
     assert c["front_d20_max"] is None or c["front_d20_max"] <= c["support_limit"]
     # the Sobol search's own tables travel beside the archive (issue 22), only here
     assert sobol.sobol_candidates is None and sobol.sobol_front is None
-    assert opt.sobol_candidates.equals(sobol.candidates) and opt.sobol_front.equals(sobol.front)
+    assert _same(opt.sobol_candidates, sobol.candidates) and _same(opt.sobol_front, sobol.front)
     if front.any():
         fp = freeze.FreezeParams(freeze=FreezeSettings(designs=4))
         out = freeze.run(freeze.FreezeInputs(candidates=opt.candidates, front=opt.front, certificate=opt.certificate,
@@ -186,8 +197,8 @@ def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front
                                                    certificate=sobol.certificate, intervals=inputs.intervals),
                                fp, Ctx())
             assert alone.sobol_designs is None and "sobol" not in alone.metrics
-            assert out.sobol_designs.equals(alone.designs) and out.sobol_bounds.equals(alone.bounds)
-            assert out.sobol_operating_points.equals(alone.operating_points)
+            assert _same(out.sobol_designs, alone.designs) and _same(out.sobol_bounds, alone.bounds)
+            assert _same(out.sobol_operating_points, alone.operating_points)
             assert out.metrics["sobol"] == alone.metrics
     # same seed, same search
     _, again = _search(smoke, optimizer="nsga2", optimizer_population=16, optimizer_budget=2)
@@ -203,7 +214,7 @@ def _art(ws, artifact):
     import pyarrow.parquet as pq
 
     stage, name = artifact.split(".")
-    return pq.read_table(ws / "artifacts" / stage / f"{name}.parquet").replace_schema_metadata(None)
+    return pq.read_table(ws / "artifacts" / stage / f"{name}.parquet")
 
 
 def test_smoke_opt_verifies_both_fronts_and_compares_them(smoke_opt, smoke):
@@ -222,7 +233,7 @@ def test_smoke_opt_verifies_both_fronts_and_compares_them(smoke_opt, smoke):
     for mine, theirs in (("search.sobol_candidates", "search.candidates"), ("search.sobol_front", "search.front"),
                          ("freeze.sobol_designs", "freeze.designs"), ("freeze.sobol_bounds", "freeze.bounds"),
                          ("verify.sobol_truth", "verify.truth"), ("verify.sobol_objectives", "verify.objectives")):
-        assert _art(smoke_opt, mine).equals(_art(smoke, theirs)), mine
+        assert _same(_art(smoke_opt, mine), _art(smoke, theirs)), mine
     m = json.loads((smoke_opt / "artifacts/verify/metrics.json").read_text())
     c = m["comparison"]
     sobol_obj = _art(smoke_opt, "verify.sobol_objectives").to_pydict()

@@ -70,7 +70,8 @@ def _attempt(rep: Report, key: str, needs: tuple[str, ...], make):
     """``make()``, or None with the reason recorded: a stage has not run, or its locked
     artifacts lack what the item needs (e.g. written by another wingopt version). A
     builder returns None itself for an item that does not apply to the study (the
-    optimiser's, in a faithful study): it is left out, not listed as missing."""
+    optimiser's, when search wrote no comparison): it is left out, not listed as missing;
+    ``build`` leaves the optimiser's items out of a faithful study altogether."""
     lacking = [n for n in needs if not rep.study.has(n)]
     if lacking:
         rep.unavailable[key] = "needs stage(s) " + ", ".join(lacking)
@@ -85,13 +86,18 @@ def _attempt(rep: Report, key: str, needs: tuple[str, ...], make):
 def build(study: Study) -> Report:
     """Every table and figure the study's locked stages allow."""
     rep = Report(study)
+    skip = set(T.OPTIMISER_TABLES) | set(F.OPTIMISER_FIGURES) if study.optimizer == "sobol" else set()
     for builder, needs in T.TABLES.items():
+        if builder.__name__ in skip:
+            continue
         table = _attempt(rep, builder.__name__, needs, lambda: builder(study))
         if table is not None:
             rep.tables[builder.__name__] = table
     with F.style():
         for builder, needs in F.FIGURES:
             key = builder.__name__
+            if key in skip:
+                continue
             plot = _attempt(rep, key, needs, lambda: builder(study))
             if plot is not None:
                 rep.images[key] = (plot, F.png(plot))

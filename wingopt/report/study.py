@@ -40,6 +40,9 @@ class Study:
     states: dict[str, str]
     stage_order: list[str]
     metrics: dict[str, dict]
+    #: ``search.optimizer`` of the study's settings: an optimiser study's report has the
+    #: Sobol/optimised comparison (issue 22), a faithful one's has not, even before search runs
+    optimizer: str = "sobol"
     _cache: dict = field(default_factory=dict, repr=False)
 
     @staticmethod
@@ -67,7 +70,8 @@ class Study:
         return cls(workspace=workspace, lock=lf.load(workspace), preset=runner.preset_name,
                    overrides=list(runner.overrides), lineage=runner.lineage,
                    states={k: v.state for k, v in states.items()},
-                   stage_order=[s.name for s in runner.definitions.stages], metrics=runner.metrics())
+                   stage_order=[s.name for s in runner.definitions.stages], metrics=runner.metrics(),
+                   optimizer=runner.preset.search.optimizer)
 
     # ----------------------------------------------------------------- stages
 

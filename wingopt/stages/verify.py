@@ -188,8 +188,8 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
         s_cov = coverage_by_method(s_y, s_frozen)
         comparison["joint_coverage"] = {"optimised": metrics["joint_coverage"],
                                         "sobol": dict(zip(s_cov["method"], s_cov["joint_coverage"]))}
+        comparison["sobol"]["input_mismatch_max"] = s_mismatch
         metrics["comparison"] = comparison
-        metrics["input_mismatch_max"] = max(mismatch, s_mismatch)
         metrics["timing"].update({"sobol_solver_pids": s_pids, "sobol_solve_seconds": round(s_seconds, 3)})
         sobol = {"sobol_truth": _truth(s_ids, s_pt, s_points, s_out),
                  "sobol_objectives": _objectives(s_designs, s_bound, s_check, s_pass, s_lift)}
