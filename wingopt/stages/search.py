@@ -24,6 +24,11 @@ With ``search.method`` one of the shift-aware methods (issue 21, beyond the pape
 the target distribution certified is the search's own operating points: the density
 ratio is fitted to their features against the calibration features, travels in
 ``search.certificate``, and a geometry with a non-certifiable point fails the screens.
+
+The Sobol search's own candidates and front leave as the optional ``sobol_candidates``
+and ``sobol_front`` (the tables a faithful study with these settings writes as
+``candidates`` and ``front``), so that ``freeze`` can freeze the Sobol designs of the
+realised comparison by the same rule; with ``"sobol"`` they are not written.
 """
 
 from __future__ import annotations
@@ -69,6 +74,9 @@ class SearchOutputs(StageOutputs):
     front: pa.Table
     certificate: dict
     metrics: dict
+    #: the Sobol search's candidates and front; an optimiser study only (issue 22)
+    sobol_candidates: pa.Table | None = None
+    sobol_front: pa.Table | None = None
 
 
 def _load(inputs: SearchInputs, s: SearchSettings):
@@ -159,13 +167,16 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
     ci, ratio, shift = _shift_target(ci, s, sur, ops, mission.alpha_range[0])
     t2 = time.perf_counter()
     scr = ops.screen(ci, s.method, s.level, base, mission, scales)
-    calls, extra, opt_timing = sur.calls + 1, {}, {}
+    calls, extra, opt_timing, sobol = sur.calls + 1, {}, {}, {}
     if s.optimizer != "sobol":
         ev = DesignEvaluator(bundle, mission, support, ci, s.method, s.level, base, scales, s.bisection_steps,
                              ctx.execution.workers)
         final, comparison, opt_timing = optimised_search(ev, ops, scr, s, params.study.seed,
                                                          time.perf_counter() - t0,
                                                          lambda i, n: ctx.progress("optimiser", i, n))
+        # the Sobol search's own tables, for freeze's Sobol designs (after its timing ends)
+        sobol = {"sobol_candidates": candidates_table(ops, scr, ops.lift_error(scr, mission.weight)),
+                 "sobol_front": front_table(ops, scr.front)}
         ops, scr, calls, extra = final.ops, final.screening, calls + ev.calls, {"comparison": comparison}
     sens = sensitivity(ops, ci, scenarios(ci, s, base, scales), mission, scales)
     t3 = time.perf_counter()
@@ -181,4 +192,4 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
                                     mission=mission_record(mission, s.bisection_steps), density_ratio=ratio)
     return SearchOutputs(candidates=candidates_table(ops, scr, err), points=points_table(ops, err),
                          front=front_table(ops, scr.front), certificate=certificate.record(),
-                         metrics=metrics)
+                         metrics=metrics, **sobol)
