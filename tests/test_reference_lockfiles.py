@@ -82,10 +82,13 @@ def test_committed_paper_studies_are_one_run(lock_name, metrics_dir, summary):
     """Lock, metrics and summary.md of each committed paper-scale study come from one run:
     every metrics file hashes to its lock entry, and the summary's provenance table names
     exactly the lock's content hashes (so its tables were written from those artifacts)."""
-    outs = lf.load_file(LOCKS / lock_name).outputs()
-    assert {k.split(".", 1)[0] for k in outs} == STAGES
+    lock = lf.load_file(LOCKS / lock_name)
+    outs = lock.outputs()
+    # a sibling ingests the faithful study's solver tables (ingest.source): no generate of its own
+    expected = STAGES if lock_name == "paper-full-study.lock" else STAGES - {"generate"}
+    assert set(lock.stages) == {k.split(".", 1)[0] for k in outs} == expected
     files = sorted((LOCKS / metrics_dir).glob("*.json"))
-    assert {p.stem for p in files} == STAGES
+    assert {p.stem for p in files} == expected
     for p in files:
         assert read_json(p)[2] == outs[f"{p.stem}.metrics"][1].content_hash, p.name
     text = (LOCKS / summary).read_text()

@@ -25,7 +25,7 @@ from wingopt.report.figures import FIGURE_KEYS, OPTIMISER_FIGURES, optimiser_fro
 
 #: a faithful study's page: every figure and table but the optimiser's (issue 22)
 FIGURES_ON_PAGE = tuple(k for k in FIGURE_KEYS if k not in OPTIMISER_FIGURES)
-TABLES_ON_PAGE = tuple(k for k in T.TABLE_KEYS if k not in T.OPTIMISER_TABLES)
+TABLES_ON_PAGE = tuple(k for k in T.TABLE_KEYS if k not in T.OPTIMISER_TABLES + T.SHIFT_TABLES)
 IMG = re.compile(r'data-figure="([a-z0-9_]+)"><img alt="[^"]*" src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
 
@@ -310,7 +310,7 @@ def test_incomplete_study_renders_what_exists_and_names_the_missing_stages(copy)
     missing = dict(re.findall(r'data-missing="([a-z0-9_]+)">[^<]*needs stage\(s\) ([a-z, ]+)<', html))
     assert missing["screening"] == "search" and missing["benchmark"] == "evaluate"
     assert missing["parity"] == "verify, freeze"
-    assert set(missing) == (set(T.TABLE_KEYS) | set(FIGURES_ON_PAGE)) - {"partitions", "naca2412", "history"}
+    assert set(missing) == (set(TABLES_ON_PAGE) | set(FIGURES_ON_PAGE)) - {"partitions", "naca2412", "history"}
 
 
 def test_never_reads_sealed_labels(reported):
@@ -376,7 +376,7 @@ def reported_opt(smoke_opt, tmp_path_factory) -> Path:
 
 def test_optimiser_study_adds_the_front_comparison_predicted_and_realised(reported_opt):
     html = page(reported_opt)
-    assert sorted(re.findall(r'data-table="([a-z_]+)"', html)) == sorted(T.TABLE_KEYS)
+    assert sorted(re.findall(r'data-table="([a-z_]+)"', html)) == sorted(set(T.TABLE_KEYS) - set(T.SHIFT_TABLES))
     images = dict(IMG.findall(html))
     assert sorted(images) == sorted(FIGURE_KEYS)
     assert 'id="optimiser"' in html and "data-missing" not in html

@@ -15,7 +15,7 @@ from PIL import Image
 
 from conftest import invoke
 from wingopt.report.figures import FIGURE_KEYS, OPTIMISER_FIGURES
-from wingopt.report.tables import OPTIMISER_TABLES, TABLE_KEYS
+from wingopt.report.tables import OPTIMISER_TABLES, SHIFT_TABLES, TABLE_KEYS
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = Path(os.environ.get("WINGOPT_TEST_ARTIFACTS", Path(__file__).resolve().parents[1] / "test-artifacts"))
@@ -43,7 +43,7 @@ def test_report_page_renders_in_chromium(study, request, tmp_path):
     shutil.copytree(request.getfixturevalue(study), ws)
     only_opt = study == "smoke_opt"
     figure_keys = [k for k in FIGURE_KEYS if only_opt or k not in OPTIMISER_FIGURES]
-    table_keys = [k for k in TABLE_KEYS if only_opt or k not in OPTIMISER_TABLES]
+    table_keys = [k for k in TABLE_KEYS if (only_opt or k not in OPTIMISER_TABLES) and k not in SHIFT_TABLES]
     assert invoke("report", "--workspace", ws).exit_code == 0
     index = ws / "report" / "index.html"
 

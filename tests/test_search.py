@@ -433,7 +433,7 @@ def test_the_search_certificate_is_validated_on_read():
                         "alpha_range": [-2.5, 7.5], "bisection_steps": 15}}
     cert = SearchCertificate.read(good)
     assert cert.n_speeds == 2 and cert.limits.limits() == Limits(5886.0, 0.05, 0.4, 0.1, None)
-    assert cert.model_dump(mode="json") == good  # round trip
+    assert cert.record() == good  # round trip (the stored form: no density_ratio without weighted_joint)
     for bad, msg in (({**good, "method": "raw"}, "method"),
                      ({k: v for k, v in good.items() if k != "scales"}, "scales"),
                      ({**good, "mission": {**good["mission"], "speed_weights": [0.6, 0.6]}}, "sum to 1")):

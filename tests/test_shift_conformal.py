@@ -313,3 +313,14 @@ def test_smoke_study_with_the_shift_certificates_runs_through_verify(tmp_path):
     assert frozen["certificate"]["method"] == "weighted_joint" and "weighted_joint_95" in frozen["methods"]
     verify = art("verify", "metrics.json")
     assert "weighted_joint_95" in verify["joint_coverage"]
+    # the report shows both shift-aware methods beside the paper's four, overall and per
+    # OOD category, with the numbers of evaluate.metrics (issue 21)
+    assert invoke("report", "--workspace", ws).exit_code == 0
+    html = (ws / "report" / "index.html").read_text()
+    assert 'data-table="shift_coverage"' in html and 'data-table="shift_categories"' in html
+    summary = (ws / "report" / "summary.md").read_text()
+    block = summary.split("### Shift-aware certificates", 1)[1].split("###", 1)[0]
+    row = next(r for r in block.splitlines() if r.startswith("| Weighted joint"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert float(cells[3]) == pytest.approx(cov["weighted_joint"]["by_level"]["95"]["ood"], abs=5e-5)
+    assert cells[4] == f"{100 * cov['weighted_joint']['by_level']['95']['ood_not_certifiable']:.2f}%"

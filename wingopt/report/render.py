@@ -93,6 +93,8 @@ def build(study: Study) -> Report:
     """Every table and figure the study's locked stages allow."""
     rep = Report(study)
     skip = set(T.OPTIMISER_TABLES) | set(F.OPTIMISER_FIGURES) if study.optimizer == "sobol" else set()
+    if not study.shift_methods:
+        skip |= set(T.SHIFT_TABLES)
     for builder, needs in T.TABLES.items():
         if builder.__name__ in skip:
             continue

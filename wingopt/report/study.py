@@ -43,6 +43,9 @@ class Study:
     #: ``search.optimizer`` of the study's settings: an optimiser study's report has the
     #: Sobol/optimised comparison (issue 22), a faithful one's has not, even before search runs
     optimizer: str = "sobol"
+    #: ``calibrate.shift_methods`` of the study's settings: the shift-aware certificates'
+    #: tables (issue 21) belong to a study that fits them, even before evaluate runs
+    shift_methods: tuple[str, ...] = ()
     _cache: dict = field(default_factory=dict, repr=False)
 
     @staticmethod
@@ -71,7 +74,8 @@ class Study:
                    overrides=list(runner.overrides), lineage=runner.lineage,
                    states={k: v.state for k, v in states.items()},
                    stage_order=[s.name for s in runner.definitions.stages], metrics=runner.metrics(),
-                   optimizer=runner.preset.search.optimizer)
+                   optimizer=runner.preset.search.optimizer,
+                   shift_methods=tuple(runner.preset.calibrate.shift_methods))
 
     # ----------------------------------------------------------------- stages
 

@@ -623,6 +623,8 @@ TABLES = {
 }
 #: Tables of an optimiser study only (a builder returns None otherwise).
 OPTIMISER_TABLES = ("optimiser_comparison",)
+#: Tables of a study with ``calibrate.shift_methods`` only (issue 21).
+SHIFT_TABLES = ("shift_coverage", "shift_categories")
 
 #: Table keys and titles, for tests and the page's contents, without a study.
 TABLE_KEYS = tuple(b.__name__ for b in TABLES)
