@@ -29,15 +29,20 @@ TABLES_ON_PAGE = tuple(k for k in T.TABLE_KEYS if k not in T.OPTIMISER_TABLES + 
 IMG = re.compile(r'data-figure="([a-z0-9_]+)"><img alt="[^"]*" src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
 
-@pytest.fixture(scope="module")
-def reported(smoke, tmp_path_factory) -> Path:
-    """A copy of the smoke study with its report written by the CLI."""
-    ws = tmp_path_factory.mktemp("report") / "ws"
-    shutil.copytree(smoke, ws)
+def reported_copy(study: Path, tmp_path_factory, name: str) -> Path:
+    """A copy of ``study`` with its report written by the CLI."""
+    ws = tmp_path_factory.mktemp(name) / "ws"
+    shutil.copytree(study, ws)
     res = invoke("report", "--workspace", ws)
     assert res.exit_code == 0, res.output
     assert f"{ws / 'report' / 'index.html'}" in res.output.replace("\n", "")
     return ws
+
+
+@pytest.fixture(scope="module")
+def reported(smoke, tmp_path_factory) -> Path:
+    """A copy of the smoke study with its report written by the CLI."""
+    return reported_copy(smoke, tmp_path_factory, "report")
 
 
 def page(ws: Path) -> str:
@@ -367,11 +372,7 @@ def test_an_item_its_artifacts_cannot_build_is_listed_not_raised(reported):
 @pytest.fixture(scope="module")
 def reported_opt(smoke_opt, tmp_path_factory) -> Path:
     """A copy of the smoke-opt study with its report written by the CLI."""
-    ws = tmp_path_factory.mktemp("report-opt") / "ws"
-    shutil.copytree(smoke_opt, ws)
-    res = invoke("report", "--workspace", ws)
-    assert res.exit_code == 0, res.output
-    return ws
+    return reported_copy(smoke_opt, tmp_path_factory, "report-opt")
 
 
 def test_optimiser_study_adds_the_front_comparison_predicted_and_realised(reported_opt):
