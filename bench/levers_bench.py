@@ -20,6 +20,7 @@ on the values).
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import time
 
 import numpy as np
@@ -52,7 +53,7 @@ def train_cost(epochs: int | None) -> dict[str, float]:
     y, yv = labels(x), labels(xv)
     cfg = FitConfig.from_settings(p.train, 0, "cpu")
     if epochs:
-        cfg = FitConfig(**{**cfg.__dict__, "epochs": epochs})
+        cfg = dataclasses.replace(cfg, epochs=epochs)
     out = {}
     for name, priors in (("faithful", ()), ("priors", tuple(GROUPS))):
         t = time.perf_counter()

@@ -206,6 +206,6 @@ def _stored_prior(groups: list[str] | None, stored: dict) -> PhysicsPrior | None
     """The ``prior`` rows as a fitted ``PhysicsPrior`` (None when the table has none)."""
     if groups is None:
         return None
-    prior = PhysicsPrior(groups)
-    coefficients = {t: stored[("prior", t)][0] for t in prior.targets}
-    return PhysicsPrior(groups, coefficients, centre=stored[("prior", "centre")][0])
+    prior = PhysicsPrior(groups, centre=stored[("prior", "centre")][0])
+    prior.coefficients = {t: stored[("prior", t)][0] for t in prior.targets}
+    return prior

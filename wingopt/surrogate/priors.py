@@ -173,7 +173,6 @@ class PhysicsPrior:
             gram = bs.T @ bs
             gram[np.diag_indices_from(gram)] += RIDGE * np.trace(gram) / len(gram)
             self.coefficients[t] = np.linalg.solve(gram, bs.T @ y[:, TARGET_COLUMNS.index(t)]) / rms
-        self.centre = None
         self.centre = self.predict(x).mean(axis=0)
         return self
 
