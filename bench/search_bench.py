@@ -166,10 +166,10 @@ def optimiser(inputs: dict, workers: int, log2: int) -> float:
 def _evaluator(inputs: dict, s: SearchSettings, workers: int):
     from wingopt.search.optimise import DesignEvaluator
     from wingopt.search.mission import Mission
-    from wingopt.search.screening import base_limits, load_percentiles, training_scales
+    from wingopt.search.screening import base_limits
 
     ci, bundle, y_train, support = search._load(search.SearchInputs(**inputs), s)
-    scales = training_scales(y_train, load_percentiles(s))
+    scales = search.search_scales(search.SearchInputs(**inputs), s, y_train)
     return DesignEvaluator(bundle, Mission.from_settings(s), support, ci, s.method, s.level,
                            base_limits(s, ci, scales), scales, s.bisection_steps, workers)
 

@@ -254,3 +254,19 @@ def test_smoke_opt_verifies_both_fronts_and_compares_them(smoke_opt, smoke):
     assert c["sobol"]["hard_feasible_runs"] == mf["hard_feasible_runs"] and c["sobol"]["bounds_ok"] == mf["bounds_ok"]
     assert c["acceptance"]["optimised_covered"] == all(all(opt_obj[f"{o}_ok"]) for o in ("J_D", "J_B", "J_dir"))
     assert "comparison" not in mf
+
+
+def test_challengers_take_the_widest_dominating_margin():
+    from wingopt.search.pareto import challengers
+
+    front = np.array([[1.0, 8.0], [4.0, 4.0], [8.0, 1.0], [3.0, 5.0]])
+    ids = np.array([40, 10, 30, 20])
+    ref = np.array([[5.0, 6.0],   # dominated by 10 (margins 1/7, 2/7) and 20 (2/7, 1/7): a tie, the smaller id
+                    [9.0, 2.0],   # by 30 only
+                    [0.5, 9.0],   # by none (no front J_1 <= 0.5)
+                    [4.0, 4.0],   # equal to 10: not dominated by it, by nothing else
+                    [4.0, 9.0]])  # by 40 (3/7, 1/7 -> 1/7), 10 (0, 5/7 -> 0) and 20 (1/7, 4/7 -> 1/7): 20 < 40
+    assert challengers(ref, front, ids).tolist() == [10, 30, -1, -1, 20]
+    assert challengers(ref, front[:0], ids[:0]).tolist() == [-1] * 5
+    with pytest.raises(ValueError, match="do not match"):
+        challengers(ref, front, ids[:2])

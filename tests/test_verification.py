@@ -181,3 +181,29 @@ def test_realised_comparison_counts_by_hand():
     # a design frozen from both fronts is listed as shared and does not dominate itself
     c3 = realised_comparison(_verified([2], [[3, 3, 0]], np.ones((1, 3)), np.ones((1, 2))), sob)
     assert c3["shared_designs"] == [2] and c3["sobol_dominated"]["ids"] == [3]
+
+
+def test_predicted_and_matched_dominance_by_hand():
+    # bounds are J_real + 1 (``_verified``): predicted and realised dominance agree here, so
+    # shift one challenger's realised objectives to break its claim
+    sob = _verified([1, 2, 3], [[2, 6, 0], [3, 3, 0], [0.5, 9, 0]], np.ones((3, 3)), np.ones((3, 2)))
+    opt = _verified([101], [[1, 5, 0]], np.ones((1, 3)), np.ones((1, 2)))
+    ch = _verified([201, 202], [[1.5, 2.5, -1], [0.4, 8, 0]], np.ones((2, 3)), [[1, 1], [1, 0]])
+    ch = VerifiedSet(ch.ids, np.array([[2.5, 3.5, 0], [1.4, 9, 1]]), ch.check, ch.run_ok)
+    c = realised_comparison(opt, sob, ch, {201: [1, 2], 202: [3]})
+    # predicted on the bounds [3, 7, 1], [4, 4, 1], [1.5, 10, 1]: 101's bound [2, 6, 1] dominates Sobol 1 only
+    assert c["predicted"]["sobol_dominated"]["ids"] == [1]
+    assert c["predicted"]["optimised_dominated"]["ids"] == []
+    m = c["challengers"]
+    assert m["pairs"] == {"1": 201, "2": 201, "3": 202}
+    # 201's bound [2.5, 3.5, 0] dominates 1's [3, 7, 1] and 2's [4, 4, 1]; 202's [1.4, 9, 1] dominates 3's [1.5, 10, 1]
+    assert m["sobol_dominated_predicted"]["ids"] == [1, 2, 3]
+    # realised: 201 [1.5, 2.5, -1] dominates 1 [2, 6, 0] and 2 [3, 3, 0]; 202 [0.4, 8, 0] would
+    # dominate 3 [0.5, 9, 0] but fails a constraint at its second speed, so it may not
+    assert m["sobol_dominated"] == {"count": 2, "of": 3, "share": 2 / 3, "ids": [1, 2]}
+    assert m["designs"] == 2 and m["hard_feasible"] == 1
+    # a Sobol design without a challenger is not dominated by the matching
+    c2 = realised_comparison(opt, sob, ch, {201: [1]})
+    assert c2["challengers"]["pairs"] == {"1": 201, "2": None, "3": None}
+    assert c2["challengers"]["sobol_dominated"]["ids"] == [1]
+    assert "challengers" not in realised_comparison(opt, sob)

@@ -589,12 +589,25 @@ def optimiser_comparison(s: Study) -> Table | None:
             rows.append([f"Realised: {obj} bound met", frac(o["bounds_ok"][obj], o["designs"]), DASH,
                          frac(b["bounds_ok"][obj], b["designs"])])
         d, e = v["sobol_dominated"], v["optimised_dominated"]
+        pd, pe = v["predicted"]["sobol_dominated"], v["predicted"]["optimised_dominated"]
+        rows.append(["Frozen bounds: designs dominated by the other set", frac(pd["count"], pd["of"]), DASH,
+                     frac(pe["count"], pe["of"])])
         rows.append(["Realised: designs dominated by the other set", frac(d["count"], d["of"]), DASH,
                      frac(e["count"], e["of"])])
+        ch = v.get("challengers")
+        if ch is not None:
+            cp, cr = ch["sobol_dominated_predicted"], ch["sobol_dominated"]
+            rows.append(["Challengers: Sobol designs dominated, frozen bounds / realised",
+                         f"{frac(cp['count'], cp['of'])} / {frac(cr['count'], cr['of'])}", DASH,
+                         f"{ch['designs']} challengers, {frac(ch['hard_feasible'], ch['designs'])} hard-feasible"])
         note += (f" Realised: the frozen designs of each front verified by the solver in this study; "
                  f"{d['count']} of the {d['of']} Sobol designs ({pct(d['share'], 0)}) are dominated by a "
                  "hard-feasible realised optimised design (issue 22 asks for at least half); optimised bounds "
                  + ("all met." if v["acceptance"]["optimised_covered"] else "NOT all met."))
+        if ch is not None:
+            note += (" Challengers: for each frozen Sobol design, the optimised front design that dominates its "
+                     "frozen bounds by the widest margin, verified by the solver too; realised, a challenger "
+                     "dominates only when it is hard-feasible at every speed.")
     return _table("optimiser_comparison", "Certified optimisation against the Sobol front",
                   "beyond the paper (issue 22)",
                   ["Quantity", "Sobol", "NSGA-II, same budget", f"NSGA-II, {c['budget_multiple']}x"], rows, note)

@@ -106,3 +106,35 @@ def representatives(J, ids, k: int = 20, roles=MINIMUM_ROLES) -> list[tuple[int,
         take(i, DIVERSE)
         dist = np.minimum(dist, np.linalg.norm(Z - Z[i], axis=1))
     return [(int(ids[i]), role_of[i]) for i in chosen]
+
+
+def challengers(J_ref, J_front, ids_front) -> np.ndarray:
+    """``ids[n]``: for each design ``J_ref[n, m]``, the front design ``J_front[f, m]``
+    (ids ``ids_front[f]``) that dominates it by the largest margin, ``-1`` where none does.
+
+    The margin of a dominating row is its smallest improvement over the objectives,
+    ``min_j (J_ref_j - J_front_j) / span_j``, with ``span`` the front's range (a constant
+    objective: 1): the challenger that is better in every objective by the widest
+    normalised gap, the one most likely to stay better once the solver replaces the
+    bounds. Dominance is no worse in every objective and better in one (minimised); equal
+    margins go to the smallest id. Beyond the paper (issue 22): the matched designs of the
+    realised comparison against the Sobol front.
+    """
+    J_ref, J_front = _objective_matrix(J_ref), _objective_matrix(J_front)
+    ids_front = np.asarray(ids_front, dtype=np.int64)
+    if J_ref.shape[1] != J_front.shape[1] or len(ids_front) != len(J_front):
+        raise ValueError(f"challengers: objectives of shapes {J_ref.shape} and {J_front.shape} with "
+                         f"{len(ids_front)} front ids do not match")
+    out = np.full(len(J_ref), -1, dtype=np.int64)
+    if len(J_front) == 0:
+        return out
+    span = np.ptp(J_front, axis=0)
+    span = np.where(span > 0, span, 1.0)
+    order = np.argsort(ids_front, kind="stable")  # the first maximum is then the smallest id
+    Jf, idf = J_front[order], ids_front[order]
+    for n, r in enumerate(J_ref):
+        dom = (Jf <= r).all(axis=1) & (Jf < r).any(axis=1)
+        if dom.any():
+            margin = np.where(dom, ((r - Jf) / span).min(axis=1), -np.inf)
+            out[n] = idf[int(np.argmax(margin))]
+    return out

@@ -250,14 +250,22 @@ def _set_record(v: VerifiedSet) -> dict:
     }
 
 
-def realised_comparison(optimised: VerifiedSet, sobol: VerifiedSet) -> dict:
+def realised_comparison(optimised: VerifiedSet, sobol: VerifiedSet, challengers: VerifiedSet | None = None,
+                        pairs: dict | None = None) -> dict:
     """``verify.metrics.comparison`` of an optimiser study (issue 22): both sets of frozen
     designs verified in this study, each with its feasibility, bounds met, frozen bounds
     and realised objectives, and the realised Sobol designs that a realised optimised
     design dominates. Only a design that passes every hard constraint at every speed on
     the solver's outputs may dominate (an infeasible wing is no better design), so the
     count can only be lower than by the objectives alone. The issue's acceptance:
-    ``sobol_dominated.share >= 0.5``, optimised ``hard_feasible`` = all and ``covered``."""
+    ``sobol_dominated.share >= 0.5``, optimised ``hard_feasible`` = all and ``covered``.
+
+    ``predicted`` holds the same counts on the frozen conservative bounds (what the
+    certificate claimed before the solver ran). With the ``challengers`` (freeze's matched
+    designs of the optimised front; ``pairs``: challenger id -> the Sobol ids it
+    challenges), ``challengers`` holds their set record and ``sobol_dominated``: the Sobol
+    designs whose own challenger dominates them once both are realised (the claim the
+    matching makes: predicted, every matched pair)."""
     by_opt = dominated_by(sobol.check.J_real, optimised.check.J_real[optimised.feasible])
     by_sobol = dominated_by(optimised.check.J_real, sobol.check.J_real[sobol.feasible])
 
@@ -266,13 +274,35 @@ def realised_comparison(optimised: VerifiedSet, sobol: VerifiedSet) -> dict:
                 "ids": [int(i) for i in ids[mask]]}
 
     dom = record(by_opt, sobol.ids)
-    return {
+    out = {
         "rule": "dominated: some realised design of the other set that is hard-feasible at every speed is no "
                 "worse in every realised objective and better in one",
         "optimised": _set_record(optimised), "sobol": _set_record(sobol),
         "shared_designs": sorted(int(i) for i in np.intersect1d(optimised.ids, sobol.ids)),
         "sobol_dominated": dom, "optimised_dominated": record(by_sobol, optimised.ids),
+        "predicted": {"sobol_dominated": record(dominated_by(sobol.J_bound, optimised.J_bound), sobol.ids),
+                      "optimised_dominated": record(dominated_by(optimised.J_bound, sobol.J_bound), optimised.ids)},
         "acceptance": {"sobol_dominated_half": dom["share"] >= 0.5,
                        "optimised_hard_feasible": bool(optimised.feasible.all()),
                        "optimised_covered": bool(optimised.check.ok.all())},
     }
+    if challengers is not None:
+        out["challengers"] = {**_set_record(challengers), **_matched(sobol, challengers, pairs or {}, record)}
+    return out
+
+
+def _matched(sobol: VerifiedSet, ch: VerifiedSet, pairs: dict, record) -> dict:
+    """Per Sobol design: does its challenger dominate it, predicted (bounds) and realised
+    (the challenger hard-feasible at every speed)."""
+    row = {int(i): r for r, i in enumerate(ch.ids)}
+    of = {int(s): int(c) for c, ss in pairs.items() for s in ss}
+    pred, real = np.zeros(len(sobol.ids), bool), np.zeros(len(sobol.ids), bool)
+    for n, s in enumerate(sobol.ids):
+        c = of.get(int(s))
+        if c is None:
+            continue
+        r = row[c]
+        pred[n] = dominated_by(sobol.J_bound[n:n + 1], ch.J_bound[r:r + 1])[0]
+        real[n] = bool(ch.feasible[r]) and dominated_by(sobol.check.J_real[n:n + 1], ch.check.J_real[r:r + 1])[0]
+    return {"pairs": {str(int(s)): of.get(int(s)) for s in sobol.ids},
+            "sobol_dominated_predicted": record(pred, sobol.ids), "sobol_dominated": record(real, sobol.ids)}

@@ -14,7 +14,14 @@ they are written, nothing upstream of ``freeze`` may run again in this study (ru
 In an optimiser study (``search.optimizer != "sobol"``, issue 22) the search also hands
 over its Sobol candidates and front; the same rule freezes their designs as
 ``sobol_designs``, ``sobol_operating_points`` and ``sobol_bounds`` (frozen as well), so
-that ``verify`` can compare the realised Sobol and optimised designs in this study.
+that ``verify`` can compare the realised Sobol and optimised designs in this study. It
+also freezes the *challengers*: for each frozen Sobol design, the optimised front's design
+that dominates its conservative objectives by the widest normalised margin
+(``wingopt.search.pareto.challengers``; ``challenger_designs``, ``challenger_operating_points``,
+``challenger_bounds``, each challenger with the Sobol ids it ``challenges``). The 20
+optimised representatives are spread along their own front, so they say little about
+whether the optimised front beats each Sobol design; the challengers are the designs that
+claim to, and ``verify`` tests that claim with the solver.
 """
 
 from __future__ import annotations
@@ -31,7 +38,7 @@ from wingopt.search.certificate import SearchCertificate
 from wingopt.search.frozen import (bounds_table, certificate_record, design_point_rows, designs_table,
                                    freeze_metrics, frozen_bounds, frozen_objectives, operating_points_table)
 from wingopt.search.mission import features
-from wingopt.search.pareto import representatives
+from wingopt.search.pareto import challengers, representatives
 from wingopt.search.robust import OBJECTIVES
 from wingopt.search.screening import CANDIDATE
 
@@ -63,6 +70,10 @@ class FreezeOutputs(StageOutputs):
     sobol_designs: pa.Table | None = None
     sobol_operating_points: pa.Table | None = None
     sobol_bounds: pa.Table | None = None
+    #: the optimised front's challengers of the frozen Sobol designs; an optimiser study only
+    challenger_designs: pa.Table | None = None
+    challenger_operating_points: pa.Table | None = None
+    challenger_bounds: pa.Table | None = None
 
 
 def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:
@@ -97,15 +108,40 @@ def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutpu
         d, p, b, m = _freeze(inputs.sobol_candidates, inputs.sobol_front, ci, cert, k, ctx, "search.sobol")
         sobol = {"sobol_designs": d, "sobol_operating_points": p, "sobol_bounds": b}
         metrics = {**metrics, "sobol": m}
+        matched, metrics["challengers"] = _challengers(inputs.candidates, d)
+        if matched:
+            cd, cp, cb, _ = _freeze(inputs.candidates, inputs.front, ci, cert, k, ctx, "search",
+                                    [(i, ["challenger"]) for i in matched])
+            challenged = metrics["challengers"]["pairs"]
+            cd = cd.append_column("challenges", pa.array([[int(s) for s, c in challenged.items() if c == i]
+                                                          for i in matched], type=pa.list_(pa.int64())))
+            sobol.update(challenger_designs=cd, challenger_operating_points=cp, challenger_bounds=cb)
     return FreezeOutputs(designs=designs, operating_points=points, bounds=bounds,
                          certificate=certificate_record(cert, ci), metrics=metrics, **sobol)
 
 
+def _challengers(candidates: pa.Table, sobol_designs: pa.Table) -> tuple[list[int], dict]:
+    """The distinct challengers (in the Sobol designs' rank order) and their record: each
+    Sobol design's challenger id (None: no optimised front design dominates it)."""
+    cand = _columns(candidates, (CANDIDATE, "nondominated", *OBJECTIVES), "search.candidates")
+    front = cand["nondominated"].astype(bool)
+    J_front = np.column_stack([cand[o][front] for o in OBJECTIVES])
+    s_ids = sobol_designs.column(CANDIDATE).to_numpy()
+    J_s = np.column_stack([sobol_designs.column(o).to_numpy() for o in OBJECTIVES])
+    ch = challengers(J_s, J_front, cand[CANDIDATE][front])
+    matched = list(dict.fromkeys(int(c) for c in ch if c >= 0))
+    return matched, {"rule": "for each frozen Sobol design, the optimised front design that dominates its "
+                             "conservative objectives by the widest margin min_j (J_sobol - J) / front range",
+                     "of": len(s_ids), "matched": int((ch >= 0).sum()), "distinct": len(matched),
+                     "pairs": {str(int(s)): (int(c) if c >= 0 else None) for s, c in zip(s_ids, ch)}}
+
+
 def _freeze(candidates: pa.Table, front_table: pa.Table, ci: ConformalIntervals, cert: SearchCertificate, k: int,
-            ctx: Context, prefix: str) -> tuple[pa.Table, pa.Table, pa.Table, dict]:
+            ctx: Context, prefix: str, chosen: list | None = None) -> tuple[pa.Table, pa.Table, pa.Table, dict]:
     """The representatives of one front (``prefix``: ``search`` or ``search.sobol``, whose
     ``_candidates`` and ``_front`` they come from): designs, operating points, bounds and
-    metrics."""
+    metrics. ``chosen``, ``[(id, roles)]`` of front designs, replaces the representatives
+    (the challengers)."""
     what = f"{prefix}.candidates" if prefix == "search" else f"{prefix}_candidates"
     cand = _columns(candidates, (CANDIDATE, "nondominated", *OBJECTIVES, *GEOMETRY_COLUMNS), what)
     is_front = cand["nondominated"].astype(bool)
@@ -116,8 +152,10 @@ def _freeze(candidates: pa.Table, front_table: pa.Table, ci: ConformalIntervals,
     if len(np.unique(ids_all)) != len(ids_all):
         raise PipelineError(f"freeze: {what} holds a candidate id twice")
     J_all = np.column_stack([cand[o] for o in OBJECTIVES])
-    chosen = representatives(J_all[is_front], ids_all[is_front], k)
-    if len(chosen) < k:
+    representative = chosen is None
+    if representative:
+        chosen = representatives(J_all[is_front], ids_all[is_front], k)
+    if representative and len(chosen) < k:
         ctx.log(f"freeze: the front holds {len(chosen)} designs, fewer than freeze.designs = {k}; all are frozen")
     order, roles = [i for i, _ in chosen], dict(chosen)
     row_of = {int(i): r for r, i in enumerate(ids_all)}

@@ -143,15 +143,21 @@ def check_memory(s: SearchSettings, members: int) -> None:
                             "lower search.log2_geometries")
 
 
+def search_scales(inputs: SearchInputs, s: SearchSettings, y_train: np.ndarray) -> dict:
+    """The training load limits, the directional scales and the declared directional margins."""
+    scales = training_scales(y_train, load_percentiles(s))
+    scales["directional"] = directional_margins(y_train, features_matrix(inputs.train_features), s,
+                                                scales["s_n_beta"], scales["s_n_r"])
+    scales.update({k: scales["directional"][k] for k in ("tau_beta", "tau_r")})
+    return scales
+
+
 def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutputs:
     s = params.search
     mission = Mission.from_settings(s)
     ci, bundle, y_train, support = _load(inputs, s)
     check_memory(s, bundle.ensemble.members)
-    scales = training_scales(y_train, load_percentiles(s))
-    scales["directional"] = directional_margins(y_train, features_matrix(inputs.train_features), s,
-                                                scales["s_n_beta"], scales["s_n_r"])
-    scales.update({k: scales["directional"][k] for k in ("tau_beta", "tau_r")})
+    scales = search_scales(inputs, s, y_train)
     try:
         base = base_limits(s, ci, scales)
     except ValueError as exc:

@@ -61,6 +61,10 @@ class VerifyInputs(StageInputs):
     sobol_designs: pa.Table | None = None
     sobol_operating_points: pa.Table | None = None
     sobol_bounds: pa.Table | None = None
+    #: the optimised front's challengers of the Sobol designs; an optimiser study only
+    challenger_designs: pa.Table | None = None
+    challenger_operating_points: pa.Table | None = None
+    challenger_bounds: pa.Table | None = None
 
 
 class VerifyParams(StageParams):
@@ -78,6 +82,9 @@ class VerifyOutputs(StageOutputs):
     #: the frozen Sobol designs' solver outputs and objective check; an optimiser study only
     sobol_truth: pa.Table | None = None
     sobol_objectives: pa.Table | None = None
+    #: the challengers' solver outputs and objective check; an optimiser study only
+    challenger_truth: pa.Table | None = None
+    challenger_objectives: pa.Table | None = None
 
 
 def _col(table: pa.Table, *names: str) -> list[np.ndarray]:
@@ -150,15 +157,47 @@ def _objectives(designs: pa.Table, J_bound, check, run_pass, lift_max) -> pa.Tab
                                        check, run_pass["all"].all(axis=1), lift_max))
 
 
+def _set_inputs(inputs: VerifyInputs, name: str):
+    """``(designs, operating_points, bounds)`` of the extra set ``name``, or None; all or none."""
+    tables = tuple(getattr(inputs, f"{name}_{a}") for a in ("designs", "operating_points", "bounds"))
+    if all(t is None for t in tables):
+        return None
+    if any(t is None for t in tables):
+        raise PipelineError(f"verify: freeze wrote only some of {name}_designs, {name}_operating_points and "
+                            f"{name}_bounds; rerun freeze")
+    return tables
+
+
+class _Solved:
+    """One extra set of frozen designs (Sobol or challengers) through the solver and its checks."""
+
+    def __init__(self, tables, params: VerifyParams, ctx: Context, cert: dict, K: int):
+        self.designs, self.points, bounds = tables
+        ids, pt, self.order = _check_points(self.designs, self.points, K)
+        self.out, self.pids, self.seconds, self.mismatch = _solve(self.points, params, ctx)
+        y = np.column_stack([self.out[t] for t in TARGET_COLUMNS])
+        frozen, _ = _frozen(bounds, ids, pt, cert)
+        _, self.run_pass, self.J_bound, self.check, self.lift = _checks(self.designs, self.points, y, cert, K)
+        self.coverage = coverage_by_method(y, frozen)
+        self.truth = _truth(ids, pt, self.points, self.out)
+
+    @property
+    def verified(self) -> VerifiedSet:
+        return VerifiedSet(self.order, self.J_bound, self.check, self.run_pass["all"])
+
+    @property
+    def objectives(self) -> pa.Table:
+        return _objectives(self.designs, self.J_bound, self.check, self.run_pass, self.lift)
+
+
 def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutputs:
     designs, points, cert = inputs.designs, inputs.operating_points, inputs.certificate
     check_backend("verify", params.solver)
     K = len(cert["mission"]["speeds"])
     ids, pt, order = _check_points(designs, points, K)
-    sobol_in = (inputs.sobol_designs, inputs.sobol_operating_points, inputs.sobol_bounds)
-    if any(t is None for t in sobol_in) and not all(t is None for t in sobol_in):
-        raise PipelineError("verify: freeze wrote only some of sobol_designs, sobol_operating_points and "
-                            "sobol_bounds; rerun freeze")
+    sobol_in, challenger_in = _set_inputs(inputs, "sobol"), _set_inputs(inputs, "challenger")
+    if challenger_in is not None and sobol_in is None:
+        raise PipelineError("verify: freeze wrote challengers without the Sobol designs they challenge; rerun freeze")
     out, pids, solve_seconds, mismatch = _solve(points, params, ctx)
     y = np.column_stack([out[t] for t in TARGET_COLUMNS])
     frozen, (lo_c, hi_c, mu) = _frozen(inputs.bounds, ids, pt, cert)
@@ -176,23 +215,25 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
                    "stage_pid": os.getpid(), "solve_seconds": round(solve_seconds, 3)},
     }
     sobol = {}
-    if inputs.sobol_designs is not None:
-        s_designs, s_points, s_bounds = sobol_in
-        s_ids, s_pt, s_order = _check_points(s_designs, s_points, K)
-        s_out, s_pids, s_seconds, s_mismatch = _solve(s_points, params, ctx)
-        s_y = np.column_stack([s_out[t] for t in TARGET_COLUMNS])
-        s_frozen, _ = _frozen(s_bounds, s_ids, s_pt, cert)
-        _, s_pass, s_bound, s_check, s_lift = _checks(s_designs, s_points, s_y, cert, K)
-        comparison = realised_comparison(VerifiedSet(order, J_bound, check, run_pass["all"]),
-                                         VerifiedSet(s_order, s_bound, s_check, s_pass["all"]))
-        s_cov = coverage_by_method(s_y, s_frozen)
+    if sobol_in is not None:
+        s = _Solved(sobol_in, params, ctx, cert, K)
+        ch = _Solved(challenger_in, params, ctx, cert, K) if challenger_in is not None else None
+        pairs = None if ch is None else dict(zip(ch.order.tolist(), ch.designs.column("challenges").to_pylist()))
+        comparison = realised_comparison(VerifiedSet(order, J_bound, check, run_pass["all"]), s.verified,
+                                         None if ch is None else ch.verified, pairs)
         comparison["joint_coverage"] = {"optimised": metrics["joint_coverage"],
-                                        "sobol": dict(zip(s_cov["method"], s_cov["joint_coverage"]))}
-        comparison["sobol"]["input_mismatch_max"] = s_mismatch
+                                        "sobol": dict(zip(s.coverage["method"], s.coverage["joint_coverage"]))}
+        comparison["sobol"]["input_mismatch_max"] = s.mismatch
+        metrics["timing"].update({"sobol_solver_pids": s.pids, "sobol_solve_seconds": round(s.seconds, 3)})
+        sobol = {"sobol_truth": s.truth, "sobol_objectives": s.objectives}
+        if ch is not None:
+            comparison["joint_coverage"]["challengers"] = dict(zip(ch.coverage["method"],
+                                                                   ch.coverage["joint_coverage"]))
+            comparison["challengers"]["input_mismatch_max"] = ch.mismatch
+            metrics["timing"].update({"challenger_solver_pids": ch.pids,
+                                      "challenger_solve_seconds": round(ch.seconds, 3)})
+            sobol.update(challenger_truth=ch.truth, challenger_objectives=ch.objectives)
         metrics["comparison"] = comparison
-        metrics["timing"].update({"sobol_solver_pids": s_pids, "sobol_solve_seconds": round(s_seconds, 3)})
-        sobol = {"sobol_truth": _truth(s_ids, s_pt, s_points, s_out),
-                 "sobol_objectives": _objectives(s_designs, s_bound, s_check, s_pass, s_lift)}
     return VerifyOutputs(
         truth=_truth(ids, pt, points, out),
         targets=pa.table({"target": list(TARGET_COLUMNS), "unit": [OUTPUT_UNITS[t] for t in TARGET_COLUMNS],
