@@ -165,3 +165,37 @@ def test_the_prior_carries_a_linear_trend_beyond_the_training_box():
         pred = b.members(x[outside]).mean(axis=0)[:, cl]
         errors[groups] = np.sqrt(np.mean((pred - y[outside, cl]) ** 2)) / sy.std[cl]
     assert errors[("lift_slope",)] < 0.25 * errors[()], errors
+
+
+def test_the_extra_groups_add_columns_to_a_base_basis_or_stand_alone_with_a_constant():
+    from wingopt.surrogate.priors import CAMBER_BASES, EXTRA_BASES, TAIL_BASES, target_basis
+
+    x = features(50, 11)
+    k = quantities(x)
+    f = dict(zip(FEATURE_COLUMNS, x.T))
+    # the fin's lever arm about the root quarter chord enters as q c_r; its side force as q/V
+    tail = TAIL_BASES["N_beta"](k)
+    np.testing.assert_allclose(tail[0], f["q"] * f["c_r"], rtol=1e-14)
+    np.testing.assert_allclose(TAIL_BASES["F_YV"](k)[0], f["q"] / f["V"] * np.radians(f["dihedral"]), rtol=1e-14)
+    # the camber lift a alpha_0 in the induced drag: (a alpha + a alpha_0)^2 / (pi AR) expands
+    # into the a cl_a / (pi AR) and a^2 / (pi AR) columns
+    a = k["a"]
+    np.testing.assert_allclose(CAMBER_BASES["CD"](k)[2], a**2 / (np.pi * f["AR"]), rtol=1e-14)
+    np.testing.assert_allclose(CAMBER_BASES["CD"](k)[0], a * a * np.radians(f["alpha"]) / (np.pi * f["AR"]),
+                               rtol=1e-12)
+    # composition: base basis, then each extra group's columns in GROUPS order; alone: a constant first
+    both = target_basis(k, "N_beta", ("dimensional", "tail"))
+    assert len(both) == len(BASES["N_beta"](k)) + len(tail)
+    np.testing.assert_array_equal(both[-len(tail)], tail[0])
+    alone = target_basis(k, "N_beta", ("tail",))
+    assert len(alone) == 1 + len(tail) and (alone[0] == 1).all()
+    assert target_basis(k, "N_r", ("tail",)) == []  # not a tail target
+    cm = target_basis(k, "Cm", ("lever_arm", "camber"))
+    assert len(cm) == len(BASES["Cm"](k)) + len(CAMBER_BASES["Cm"](k))
+    for g, bases in EXTRA_BASES.items():
+        assert set(bases) == set(GROUPS[g]), g
+    # a prior with only extra groups fits and predicts those targets only
+    y = np.random.default_rng(12).normal(size=(len(x), 16))
+    prior = PhysicsPrior(["tail"]).fit(x, y)
+    assert set(prior.targets) == {"F_YV", "L_p", "N_beta"}
+    assert prior.coefficients["N_beta"].shape == (1 + len(tail),)

@@ -248,7 +248,7 @@ class TrainSettings(_Strict):
     device: Literal["cpu", "cuda", "auto"] = "cpu"
     #: Beyond the paper (issue 21): closed-form baselines the surrogates learn the correction
     #: to (``wingopt.surrogate.priors.GROUPS``); empty is the paper's models.
-    priors: list[Literal["lift_slope", "induced_drag", "lever_arm", "root_loads", "dimensional"]] = Field(
+    priors: list[Literal["lift_slope", "induced_drag", "lever_arm", "root_loads", "dimensional", "tail", "camber"]] = Field(
         [], description="physics priors (residual baselines) of the surrogates")
 
     @model_validator(mode="after")

@@ -43,6 +43,32 @@ and ``mac = 2/3 c_r (1 + lam + lam^2)/(1 + lam)``. The groups and their bases:
                   N_r:       q S (2b)^2 / V (cl_a^2, cl_a cl_t, cl_t^2, 1), 1
                   F_YV:      q S / V (a G^2, cl_a^2, 1), 1
 
+Two groups add columns to the bases above (``EXTRA_BASES``; alone, with a constant):
+
+``tail``          the fixed fin of the aircraft derivatives (``docs/solver.md``: the whole
+                  aircraft about the wing root quarter chord, so the fin's lever arm is
+                  ``l = x_fin - c_r / 4``), and the wing's sidewash at it:
+                  N_beta:    q (c_r, G, cl_a, cl_t),              the fin's weathercock moment
+                             q S 2b (cl_a, cl_t) G,               q S_f a_f l (1 + ds/db): the
+                             q S 2b tan L (cl_a^2, cl_a cl_t, cl_t^2)   sidewash of dihedral and
+                                                                  lift; the swept wing's own
+                  F_YV:      q / V (G, cl_a, cl_t, c_r)           the fin's side force
+                  L_p:       q / V (1, c_r)                       the tails' roll damping
+``camber``        the cambered section's zero-lift lift ``a alpha_0`` (a column ``a`` wherever
+                  the lift enters) with its induced drag and moment about the root quarter
+                  chord, the dihedral's couplings, and the moment slopes' dependence on alpha:
+                  CD:        a (cl_a, cl_t, a) / (pi AR)
+                  Cm, C_twist: a (arm, m_lam, 1), G (cl_a, cl_t, a, cl_a arm)
+                  C_shear:   a, G^2 (cl_a, a)
+
+How these were chosen (``docs/calibration.md``, "Physics priors"): on the paper study's
+development holdout (``bench/dev_holdout.py``; no sealed label), the least-squares
+baseline alone (no network) falls from 0.61 to 0.045 training sd on dev-OOD for N_beta,
+0.10 to 0.034 for F_YV, 0.22 to 0.047 for CD, 0.30 to 0.098 for Cm and 0.33 to 0.19 for
+Cm_alpha. Fin columns for M_alpha, F_ZW, N_r and L_beta also lowered their baseline's error
+but raised the trained ensemble's dev-OOD error (M_alpha 0.019 -> 0.028, N_r 0.026 -> 0.032),
+so the group leaves them out.
+
 Linear aerodynamics makes the lift-like outputs linear and the drag-like ones quadratic in
 ``(alpha, twist)``, so these forms are exact in the angles and approximate only in the
 planform dependence. The coefficients are stored with the model; a bundle without priors
@@ -64,6 +90,8 @@ GROUPS: dict[str, tuple[str, ...]] = {
     "lever_arm": ("Cm", "C_twist", "Cm_alpha", "Cm_q"),
     "root_loads": ("C_shear", "C_bend", "Cl_p"),
     "dimensional": ("F_ZW", "M_alpha", "L_p", "L_beta", "N_beta", "N_r", "F_YV"),
+    "tail": ("L_p", "N_beta", "F_YV"),
+    "camber": ("CD", "Cm", "C_twist", "C_shear"),
 }
 #: Ridge penalty of the coefficient fit, relative to the mean diagonal of ``B^T B``: keeps
 #: nearly collinear bases (a and a*arm at small sweep) well conditioned; negligible otherwise.
@@ -91,6 +119,7 @@ def quantities(x: np.ndarray) -> dict[str, np.ndarray]:
         "pi_ar": np.pi * ar, "qS": q_s, "qSB": q_s * span, "qSc": q_s * f["mac"],
         "qSBB_V": q_s * span**2 / f["V"], "qS_V": q_s / f["V"],
         "q": f["q"], "q_V": f["q"] / f["V"], "one": np.ones(len(x)),
+        "c_r": f["c_r"], "alpha": alpha,
     }
 
 
@@ -126,6 +155,46 @@ BASES: dict[str, Callable[[dict], list[np.ndarray]]] = {
 }
 
 
+#: target -> the ``tail`` group's columns (no constant: ``target_basis`` adds one when
+#: no other group gives the target a basis).
+TAIL_BASES: dict[str, Callable[[dict], list[np.ndarray]]] = {
+    "N_beta": lambda k: [k["q"] * k["c_r"], k["q"] * k["G"], k["q"] * k["cl_a"], k["q"] * k["cl_t"],
+                         k["qSB"] * k["cl_a"] * k["G"], k["qSB"] * k["cl_t"] * k["G"],
+                         *_quadratic(k, k["qSB"] * k["tan"])],
+    "F_YV": lambda k: [k["q_V"] * k["G"], k["q_V"] * k["cl_a"], k["q_V"] * k["cl_t"], k["q_V"] * k["c_r"]],
+    "L_p": lambda k: [k["q_V"], k["q_V"] * k["c_r"]],
+}
+
+
+#: target -> the ``camber`` group's columns (no constant).
+CAMBER_BASES: dict[str, Callable[[dict], list[np.ndarray]]] = {
+    "CD": lambda k: [k["a"] * k["cl_a"] / k["pi_ar"], k["a"] * k["cl_t"] / k["pi_ar"], k["a"] ** 2 / k["pi_ar"]],
+    "Cm": lambda k: _camber_moment(k),
+    "C_twist": lambda k: _camber_moment(k),
+    "C_shear": lambda k: [k["a"], k["cl_a"] * k["G"] ** 2, k["a"] * k["G"] ** 2],
+}
+
+
+def _camber_moment(k: dict) -> list[np.ndarray]:
+    return [k["a"] * k["arm"], k["a"] * k["m_lam"], k["a"], k["cl_a"] * k["G"], k["cl_t"] * k["G"], k["a"] * k["G"],
+            k["cl_a"] * k["arm"] * k["G"]]
+
+
+#: group -> the columns it adds to a target another group already gives a basis.
+EXTRA_BASES = {"tail": TAIL_BASES, "camber": CAMBER_BASES}
+
+
+def target_basis(k: dict, target: str, groups) -> list[np.ndarray]:
+    """The columns of ``target``'s basis from the ``quantities`` ``k`` under ``groups``:
+    the base group's basis (``BASES``; a constant alone where no base group is on), then
+    the columns of each extra group (``EXTRA_BASES``) that covers the target."""
+    cols = list(BASES[target](k)) if any(target in GROUPS[g] for g in groups if g not in EXTRA_BASES) else []
+    extra = [c for g in groups if g in EXTRA_BASES and target in EXTRA_BASES[g] for c in EXTRA_BASES[g][target](k)]
+    if extra and not cols:
+        cols = [k["one"]]
+    return cols + extra
+
+
 def check_groups(names) -> tuple[str, ...]:
     """``names`` as a tuple in ``GROUPS`` order; ``ValueError`` naming an unknown or repeated group."""
     names = list(names)
@@ -137,9 +206,9 @@ def check_groups(names) -> tuple[str, ...]:
     return tuple(g for g in GROUPS if g in names)
 
 
-def basis(x: np.ndarray, target: str) -> np.ndarray:
-    """``B_j(x)[n, k]`` of one target (one with a basis in ``BASES``)."""
-    return np.column_stack(BASES[target](quantities(np.asarray(x, dtype=np.float64))))
+def basis(x: np.ndarray, target: str, groups=tuple(GROUPS)) -> np.ndarray:
+    """``B_j(x)[n, k]`` of one target under ``groups`` (default: every group)."""
+    return np.column_stack(target_basis(quantities(np.asarray(x, dtype=np.float64)), target, groups))
 
 
 class PhysicsPrior:
@@ -166,7 +235,7 @@ class PhysicsPrior:
         k = quantities(x)
         self.coefficients = {}
         for t in self.targets:
-            b = np.column_stack(BASES[t](k))
+            b = np.column_stack(target_basis(k, t, self.groups))
             rms = np.sqrt(np.mean(b**2, axis=0))
             rms[rms == 0] = 1.0
             bs = b / rms
@@ -191,5 +260,5 @@ class PhysicsPrior:
         out = np.zeros((len(x), len(TARGET_COLUMNS)))
         k = quantities(x)
         for t in self.targets:
-            out[:, TARGET_COLUMNS.index(t)] = np.column_stack(BASES[t](k)) @ self.coefficients[t]
+            out[:, TARGET_COLUMNS.index(t)] = np.column_stack(target_basis(k, t, self.groups)) @ self.coefficients[t]
         return out
