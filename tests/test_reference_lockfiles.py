@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from wingopt.pipeline import lockfile as lf
@@ -111,3 +112,38 @@ def test_paper_reference_acceptance_of_issue_20():
     assert verify["hard_feasible_runs"] == verify["n_runs"] == 60
     assert verify["n_designs"] == 20
     assert all(v == 20 for v in verify["bounds_ok"].values()), verify["bounds_ok"]
+
+
+def test_paper_opt_realised_comparison_follows_from_its_own_objectives():
+    """The committed paper-opt sibling (issue 22): every dominance count of
+    ``verify.metrics.comparison`` recomputed from the frozen bounds and realised objectives
+    it lists, for the frozen representatives and for the challengers."""
+    if not (LOCKS / "paper-opt/summary.md").is_file():
+        pytest.skip("the paper-opt sibling is not committed")
+    c = read_json(LOCKS / "paper-opt/metrics/verify.json")[0]["comparison"]
+    J = lambda rec, kind: np.column_stack([rec[kind][o] for o in ("J_D", "J_B", "J_dir")])  # noqa: E731
+    dom = lambda a, b: bool((a <= b).all() and (a < b).any())  # noqa: E731
+
+    def dominated(ref, new, feasible):
+        return [int(i) for i, r in zip(ref["candidate_id"], J(ref, "realised"))
+                if any(dom(n, r) for n, f in zip(J(new, "realised"), feasible) if f)]
+
+    s, o, ch = c["sobol"], c["optimised"], c["challengers"]
+    assert dominated(s, o, o["realised_hard_feasible"]) == c["sobol_dominated"]["ids"]
+    pred = [int(i) for i, r in zip(s["candidate_id"], J(s, "bound")) if any(dom(n, r) for n in J(o, "bound"))]
+    assert pred == c["predicted"]["sobol_dominated"]["ids"]
+    # each Sobol design against its own challenger only
+    row = {i: k for k, i in enumerate(ch["candidate_id"])}
+    real, claimed = [], []
+    for k, sid in enumerate(s["candidate_id"]):
+        cid = ch["pairs"][str(sid)]
+        if cid is None:
+            continue
+        r = row[cid]
+        claimed += [sid] if dom(J(ch, "bound")[r], J(s, "bound")[k]) else []
+        real += [sid] if ch["realised_hard_feasible"][r] and dom(J(ch, "realised")[r], J(s, "realised")[k]) else []
+    assert claimed == ch["sobol_dominated_predicted"]["ids"] and real == ch["sobol_dominated"]["ids"]
+    # the figures the closing note of issue 22 quotes
+    assert (c["predicted"]["sobol_dominated"]["count"], c["sobol_dominated"]["count"]) == (6, 5)
+    assert (ch["sobol_dominated_predicted"]["count"], ch["sobol_dominated"]["count"]) == (19, 12)
+    assert ch["hard_feasible"] == ch["designs"] == 19 and ch["covered"]
