@@ -16,6 +16,10 @@ ensemble's mean NRMSE (training sd) on dev-ID and dev-OOD, per OOD category and,
     python bench/dev_holdout.py --workspace W --preset quick \\
         --config none --config lever_arm --config lift_slope,induced_drag,lever_arm,root_loads,dimensional
 
+``--prior-only`` prints, for each configuration, the least-squares baselines alone (no
+network, in seconds): per target with a prior, the NRMSE by the dev-train sd on dev-ID and
+dev-OOD.
+
 ``--loo`` adds, after the given configurations, all five groups and each leave-one-out
 combination (all but one group), so each prior's marginal effect is measured.
 """
@@ -94,6 +98,19 @@ def evaluate(groups: tuple[str, ...], x, y, rows, preset, seed: int, epochs: int
             "seconds": seconds}
 
 
+def prior_only(groups: tuple[str, ...], x, y, rows) -> dict:
+    """The least-squares baseline alone (no network): NRMSE by the dev-train sd, per target
+    with a prior, on dev-ID and dev-OOD."""
+    tr = rows["train"]
+    prior = PhysicsPrior(groups).fit(x[tr], y[tr])
+    sd = y[tr].std(axis=0)
+    out = {}
+    for k in ("id", "ood"):
+        err = nrmse_train_sd(y[rows[k]], prior.predict(x[rows[k]]), sd)
+        out[k] = {t: round(float(err[TARGET_COLUMNS.index(t)]), 4) for t in prior.targets}
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workspace", required=True)
@@ -106,11 +123,24 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, help="override the preset's train.epochs (a cheaper ablation)")
     ap.add_argument("--per-target", action="store_true")
     ap.add_argument("--json", help="also write the results here")
+    ap.add_argument("--prior-only", action="store_true",
+                    help="only the least-squares baselines (no network): per target, dev-ID and dev-OOD")
     a = ap.parse_args()
     x, y, cols, part = pool(a.workspace)
     rows = carve(cols, part, a.ood_share, a.seed)
     print(f"dev-train {rows['train'].sum()}, dev-validation {rows['validation'].sum()}, dev-ID {rows['id'].sum()}, "
           f"dev-OOD {rows['ood'].sum()} (from {len(part)} training + validation rows of {a.workspace})")
+    if a.prior_only:
+        results = {}
+        for config in a.config:
+            r = results[config] = prior_only(tuple(config.split(",")), x, y, rows)
+            print(config)
+            for t in r["id"]:
+                print(f"    {t:9s} dev-ID {r['id'][t]:.4f}  dev-OOD {r['ood'][t]:.4f}")
+        if a.json:
+            with open(a.json, "w") as fh:
+                json.dump(results, fh, indent=1)
+        return
     configs = list(a.config)
     if a.loo:
         configs += [",".join(GROUPS)] + [",".join(g for g in GROUPS if g != left) for left in GROUPS]
