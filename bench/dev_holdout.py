@@ -73,11 +73,14 @@ def carve(cols: dict, part: np.ndarray, ood_share: float, seed: int) -> dict[str
             "ood": cat >= 0, "category": cat}
 
 
-def evaluate(groups: tuple[str, ...], x, y, rows, preset, seed: int, epochs: int | None = None) -> dict:
+def evaluate(groups: tuple[str, ...], x, y, rows, preset, seed: int, epochs: int | None = None,
+             prior_scaling: str = "label") -> dict:
     p = load_preset(preset, [f"train.epochs={epochs}"] if epochs else [])
     tr, va = rows["train"], rows["validation"]
     sx, sy = Standardizer.fit(x[tr]), Standardizer.fit(y[tr])
     prior = PhysicsPrior(groups).fit(x[tr], y[tr]) if groups else None
+    if prior is not None and prior_scaling == "residual":
+        prior.scale_residuals(sy.transform(y[tr]), x[tr], sy.std)
     cfg = FitConfig.from_settings(p.train, seed, "cpu")
     t0 = time.perf_counter()
     fit = fit_networks(sx.transform(x[tr]), learned_targets(y[tr], x[tr], sy, prior), sx.transform(x[va]),
@@ -122,6 +125,8 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--epochs", type=int, help="override the preset's train.epochs (a cheaper ablation)")
     ap.add_argument("--per-target", action="store_true")
+    ap.add_argument("--prior-scaling", choices=("label", "residual"), default="label",
+                    help="train.prior_scaling of every configuration with priors")
     ap.add_argument("--json", help="also write the results here")
     ap.add_argument("--prior-only", action="store_true",
                     help="only the least-squares baselines (no network): per target, dev-ID and dev-OOD")
@@ -147,7 +152,7 @@ def main() -> None:
     results, base = {}, None
     for config in configs:
         groups = () if config == "none" else tuple(config.split(","))
-        r = evaluate(groups, x, y, rows, a.preset, a.seed, a.epochs)
+        r = evaluate(groups, x, y, rows, a.preset, a.seed, a.epochs, a.prior_scaling)
         base = base or r["seconds"]
         results[config] = r
         n = r["nrmse"]

@@ -199,3 +199,44 @@ def test_the_extra_groups_add_columns_to_a_base_basis_or_stand_alone_with_a_cons
     prior = PhysicsPrior(["tail"]).fit(x, y)
     assert set(prior.targets) == {"F_YV", "L_p", "N_beta"}
     assert prior.coefficients["N_beta"].shape == (1 + len(tail),)
+
+
+def test_residual_scaling_learns_each_correction_at_unit_scale_and_round_trips():
+    """``train.prior_scaling = residual``: the prior targets' learned corrections have unit
+    training sd, the others are the standardised labels unchanged; restoring a learned
+    target gives the labels back; the bundle stores the scale and reloads bit for bit, and
+    the member spread is the scaled correction's."""
+    from wingopt.pipeline.definitions import LightGBMSettings
+    from wingopt.surrogate.suite import fit_suite
+
+    x, xv = features(400, 13), features(100, 14)
+    rng = np.random.default_rng(15)
+    y, yv = rng.normal(size=(400, 16)), rng.normal(size=(100, 16))
+    cl = TARGET_COLUMNS.index("CL")
+    make = lambda xx, n: basis(xx, "CL", ("lift_slope",)) @ [1.0, -0.5, 0.01, 0.0] + 1e-3 * rng.normal(size=n)  # noqa: E731
+    y[:, cl], yv[:, cl] = make(x, 400), make(xv, 100)
+    cfg = FitConfig(members=2, epochs=2, batch_size=128, seed=0)
+    suite = fit_suite(x, y, xv, yv, cfg, 1e-4, LightGBMSettings(n_trees=3), priors=("lift_slope",),
+                      prior_scaling="residual")
+    b = suite.bundle
+    sy, prior = b.y_scaler, b.prior
+    z = learned_targets(y, x, sy, prior)
+    assert z[:, cl].std() == pytest.approx(1.0, rel=1e-9)
+    others = [j for j in range(16) if j != cl]
+    np.testing.assert_array_equal(prior.scale[others], 1.0)
+    np.testing.assert_allclose(z[:, others], sy.transform(y)[:, others], rtol=0, atol=1e-12)
+    # the CL correction is the noise: its sd is far below the labels' (1e-3 of a unit-order CL)
+    assert prior.scale[cl] < 0.01
+    np.testing.assert_allclose(prior.restore(z, x, sy.std), sy.transform(y), rtol=0, atol=1e-12)
+    again = Bundle.from_table(b.to_table())
+    np.testing.assert_array_equal(again.prior.scale, prior.scale)
+    for model in ("physics_ensemble", "compact_mlp", "ridge", "lightgbm"):
+        np.testing.assert_array_equal(again.predict(xv, model), b.predict(xv, model))
+    label = Bundle(b.x_scaler, sy, b.ensemble, b.compact, b.ridge, b.lightgbm,
+                   prior=PhysicsPrior(prior.groups, prior.coefficients, prior.centre))
+    np.testing.assert_allclose(b.members(xv).std(axis=0)[:, cl], label.members(xv).std(axis=0)[:, cl] * prior.scale[cl],
+                               rtol=1e-9)
+    # without the setting the table holds no scale row (the first extended runs' tables)
+    plain = fit_suite(x, y, xv, yv, cfg, 1e-4, LightGBMSettings(n_trees=3), priors=("lift_slope",)).bundle
+    assert plain.prior.scale is None
+    assert "scale" not in set(plain.to_table().column("tensor").to_pylist())

@@ -250,6 +250,12 @@ class TrainSettings(_Strict):
     #: to (``wingopt.surrogate.priors.GROUPS``); empty is the paper's models.
     priors: list[Literal["lift_slope", "induced_drag", "lever_arm", "root_loads", "dimensional", "tail", "camber"]] = Field(
         [], description="physics priors (residual baselines) of the surrogates")
+    #: With ``priors``: what the correction the models learn is scaled by. ``label``: the
+    #: labels' training sd (the first extended runs); ``residual``: each target's own
+    #: correction sd on the training rows, so every target's correction is learned at unit
+    #: scale (``docs/surrogate.md``). Without priors it changes nothing.
+    prior_scaling: Literal["label", "residual"] = Field(
+        "label", description="scale of the learned correction with train.priors: label sd or residual sd")
 
     @model_validator(mode="after")
     def _distinct_priors(self):

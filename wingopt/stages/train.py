@@ -124,7 +124,7 @@ def run(inputs: TrainInputs, params: TrainParams, ctx: Context) -> TrainOutputs:
     try:
         suite = fit_suite(xs["train"], y, xs["validation"], y_val, config, params.train.ridge_alpha, params.lightgbm,
                           threads=ctx.execution.workers, progress=ctx.progress,
-                          priors=tuple(params.train.priors))
+                          priors=tuple(params.train.priors), prior_scaling=params.train.prior_scaling)
     except DivergedError as exc:
         raise PipelineError(f"train: {exc}") from None
     predicted = _predict(suite.bundle, inputs, xs, ctx)

@@ -71,10 +71,10 @@ class Bundle:
     # ------------------------------------------------------------- prediction
 
     def _with_prior(self, z: np.ndarray, x: np.ndarray, index=slice(None)) -> np.ndarray:
-        """Standardised outputs ``z[..., n, k]`` plus the prior's offset of those targets."""
+        """Standardised outputs from the models' ``z[..., n, k]``: the prior's ``restore`` of those targets."""
         if self.prior is None:
             return z
-        return z + self.prior.offset(x, self.y_scaler.std)[:, index]
+        return self.prior.restore(z, x, self.y_scaler.std, index)
 
     def members(self, x: np.ndarray) -> np.ndarray:
         """Every ensemble member's prediction ``y[M, n, 16]``."""
@@ -142,6 +142,8 @@ class Bundle:
         if self.prior is not None:
             rows.append(("prior", 0, "groups", [0], [], ",".join(self.prior.groups)))
             add("prior", 0, "centre", self.prior.centre)
+            if self.prior.scale is not None:  # train.prior_scaling = residual only: older tables hold none
+                add("prior", 0, "scale", self.prior.scale)
             for t in self.prior.targets:
                 add("prior", 0, t, self.prior.coefficients[t])
         cols = list(zip(*rows))
@@ -206,6 +208,7 @@ def _stored_prior(groups: list[str] | None, stored: dict) -> PhysicsPrior | None
     """The ``prior`` rows as a fitted ``PhysicsPrior`` (None when the table has none)."""
     if groups is None:
         return None
-    prior = PhysicsPrior(groups, centre=stored[("prior", "centre")][0])
+    scale = stored.get(("prior", "scale"))
+    prior = PhysicsPrior(groups, centre=stored[("prior", "centre")][0], scale=None if scale is None else scale[0])
     prior.coefficients = {t: stored[("prior", t)][0] for t in prior.targets}
     return prior

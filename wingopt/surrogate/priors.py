@@ -218,7 +218,7 @@ class PhysicsPrior:
     >>> base = prior.predict(x)       # [n, 16], physical units; 0 where no prior
     """
 
-    def __init__(self, groups, coefficients: dict[str, np.ndarray] | None = None, centre=None):
+    def __init__(self, groups, coefficients: dict[str, np.ndarray] | None = None, centre=None, scale=None):
         self.groups = check_groups(groups)
         if not self.groups:
             raise ValueError("a physics prior needs at least one group")
@@ -227,6 +227,9 @@ class PhysicsPrior:
                                                              for t, c in coefficients.items()}
         #: the baselines' training mean [16]: ``offset`` is centred so the residual targets are too
         self.centre = None if centre is None else np.asarray(centre, np.float64)
+        #: ``[16]``: what the learned correction is divided by, in standardised label units
+        #: (``train.prior_scaling = "residual"``; None: 1, the labels' own sd)
+        self.scale = None if scale is None else np.asarray(scale, np.float64)
 
     def fit(self, x: np.ndarray, y: np.ndarray) -> "PhysicsPrior":
         """Least-squares coefficients of each target's basis on ``x[n, 12]``, ``y[n, 16]``
@@ -251,6 +254,27 @@ class PhysicsPrior:
         if self.centre is None:
             raise ValueError("the physics prior is not fitted")
         return (self.predict(x) - self.centre) / std
+
+    def scale_residuals(self, z: np.ndarray, x: np.ndarray, std: np.ndarray) -> "PhysicsPrior":
+        """Set ``scale``: the training sd of each prior target's correction
+        ``z - offset(x, std)`` (standardised training labels ``z``), 1 for the others."""
+        r = np.ones(len(TARGET_COLUMNS))
+        sd = (z - self.offset(x, std)).std(axis=0)
+        for t in self.targets:
+            j = TARGET_COLUMNS.index(t)
+            r[j] = sd[j] if sd[j] > 0 else 1.0
+        self.scale = r
+        return self
+
+    def learned(self, z: np.ndarray, x: np.ndarray, std: np.ndarray) -> np.ndarray:
+        """What the models learn from standardised labels ``z[n, 16]``: the scaled correction."""
+        c = z - self.offset(x, std)
+        return c if self.scale is None else c / self.scale
+
+    def restore(self, c: np.ndarray, x: np.ndarray, std: np.ndarray, index=slice(None)) -> np.ndarray:
+        """Standardised outputs from the models' corrections ``c[..., n, k]`` (targets ``index``)."""
+        s = 1.0 if self.scale is None else self.scale[index]
+        return c * s + self.offset(x, std)[:, index]
 
     def predict(self, x: np.ndarray) -> np.ndarray:
         """The baselines ``[n, 16]`` in ``TARGET_COLUMNS`` order (physical units)."""

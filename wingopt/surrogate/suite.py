@@ -41,12 +41,13 @@ class FittedSuite:
 def learned_targets(y: np.ndarray, x: np.ndarray, sy: Standardizer, prior: PhysicsPrior | None) -> np.ndarray:
     """What the models learn: the standardised targets, less the prior's offset when there is one."""
     z = sy.transform(y)
-    return z if prior is None else z - prior.offset(x, sy.std)
+    return z if prior is None else prior.learned(z, x, sy.std)
 
 
 def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray, config: FitConfig,
               ridge_alpha: float, lightgbm: LightGBMSettings, threads: int = 1,
-              progress: Progress = lambda task, done, total: None, priors=()) -> FittedSuite:
+              progress: Progress = lambda task, done, total: None, priors=(),
+              prior_scaling: str = "label") -> FittedSuite:
     """Fit all five surrogates on the training rows; the validation rows only pick the
     networks' best epochs.
 
@@ -68,6 +69,9 @@ def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray
         Groups of ``wingopt.surrogate.priors.GROUPS`` (``train.priors``, issue 21): their
         closed-form baselines are fitted on the training rows and every model learns the
         standardised correction to them. Empty: the paper's models.
+    prior_scaling : str
+        ``train.prior_scaling``: ``residual`` divides each prior target's correction by its
+        training sd (``PhysicsPrior.scale_residuals``); ``label`` keeps the labels' sd.
 
     Raises
     ------
@@ -76,6 +80,8 @@ def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray
     """
     sx, sy = Standardizer.fit(x), Standardizer.fit(y)
     prior = PhysicsPrior(priors).fit(x, y) if priors else None
+    if prior is not None and prior_scaling == "residual":
+        prior.scale_residuals(sy.transform(y), x, sy.std)
     zx, zy, zy_val = sx.transform(x), learned_targets(y, x, sy, prior), learned_targets(y_val, x_val, sy, prior)
     networks = fit_networks(zx, zy, sx.transform(x_val), zy_val, config,
                             progress=lambda done, total: progress("training networks (epochs)", done, total))
