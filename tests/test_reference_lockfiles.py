@@ -61,8 +61,10 @@ def test_paper_profiles_cover_every_stage_under_the_memory_target(name):
 #: reference and its siblings on the same solver tables (issues 20-22).
 PAPER_STUDIES = [("paper-full-study.lock", "paper-metrics", "paper-report/summary.md"),
                  ("paper-ext/wingopt.lock", "paper-ext/metrics", "paper-ext/summary.md"),
-                 # the first extended configuration (five prior groups), kept for comparison
+                 # the earlier extended configurations (five, then seven prior groups with the
+                 # label-sd scaling), kept for comparison
                  ("paper-ext-five/wingopt.lock", "paper-ext-five/metrics", "paper-ext-five/summary.md"),
+                 ("paper-ext-seven/wingopt.lock", "paper-ext-seven/metrics", "paper-ext-seven/summary.md"),
                  ("paper-opt/wingopt.lock", "paper-opt/metrics", "paper-opt/summary.md")]
 COMMITTED = [s for s in PAPER_STUDIES if (LOCKS / s[2]).is_file()]
 
