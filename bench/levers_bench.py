@@ -3,8 +3,9 @@
 Both configurations run in this one process on the same synthetic data, so the ratios
 hold on a shared machine where absolute times do not:
 
-* ``train.priors`` (all five groups): ``fit_suite`` at quick scale (9,731 training and
-  2,000 validation rows, the quick preset's settings) with and without the priors;
+* ``train.priors`` with ``train.prior_scaling`` as the ``quick-ext`` preset sets them (all
+  seven groups, residual scaling): ``fit_suite`` at quick scale (9,731 training and 2,000
+  validation rows, the quick preset's settings) with and without them;
 * ``calibrate.shift_methods`` (support_normalised and weighted_joint) at paper scale:
   ``conformalize`` on 15,000 calibration rows alone, against it plus ``conformalize_shift``
   (g fitted on 15,000 validation rows) plus what evaluate and search then pay, the density
@@ -30,7 +31,6 @@ from wingopt.calibration.shift import ShiftIntervals
 from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, INPUT_COLUMNS, derived_features
 from wingopt.pipeline.definitions import load_preset
 from wingopt.surrogate.fit import FitConfig
-from wingopt.surrogate.priors import GROUPS
 from wingopt.surrogate.suite import fit_suite
 
 
@@ -55,9 +55,11 @@ def train_cost(epochs: int | None) -> dict[str, float]:
     if epochs:
         cfg = dataclasses.replace(cfg, epochs=epochs)
     out = {}
-    for name, priors in (("faithful", ()), ("priors", tuple(GROUPS))):
+    ext = load_preset("quick-ext").train
+    for name, priors in (("faithful", ()), ("priors", tuple(ext.priors))):
         t = time.perf_counter()
-        fit_suite(x, y, xv, yv, cfg, p.train.ridge_alpha, p.lightgbm, threads=2, priors=priors)
+        fit_suite(x, y, xv, yv, cfg, p.train.ridge_alpha, p.lightgbm, threads=2, priors=priors,
+                  prior_scaling=ext.prior_scaling)
         out[name] = time.perf_counter() - t
     return out
 
@@ -93,7 +95,7 @@ def main() -> None:
     ap.add_argument("--epochs", type=int, default=None, help="network epochs (default: the quick preset's 60)")
     a = ap.parse_args()
     tr = train_cost(a.epochs)
-    print(f"train (quick scale): faithful {tr['faithful']:.1f} s, with all five priors {tr['priors']:.1f} s "
+    print(f"train (quick scale): faithful {tr['faithful']:.1f} s, with the quick-ext priors {tr['priors']:.1f} s "
           f"-> x{tr['priors'] / tr['faithful']:.2f}")
     ca = calibrate_cost()
     total = ca["calibrate_shift"] + ca["evaluate_ood"] + ca["search_points"]
