@@ -12,7 +12,11 @@ with ``--population`` members and as many offspring per generation. Deterministi
 the study seed; it reads no label.
 
     python bench/hv_budget.py --workspace O --preset paper-opt [--algorithm nsga2|smsemoa]
-        [--population 256] [--multiples 4 8 16]
+        [--population 256] [--multiples 4 8 16] [--same-budget] [--seed-share-log2 2]
+
+``--same-budget`` runs the stage's same-budget comparison instead: a Sobol sample of
+``2**(log2_geometries - seed_share_log2)`` geometries (the study seed) seeds the optimiser,
+and offspring fill the Sobol search's budget (``--seed-share-log2 2`` is the stage's).
 """
 
 from __future__ import annotations
@@ -50,6 +54,8 @@ def main() -> None:
     ap.add_argument("--algorithm", choices=("nsga2", "smsemoa"), default="nsga2")
     ap.add_argument("--population", type=int, default=256)
     ap.add_argument("--multiples", type=int, nargs="+", default=[4, 8, 16])
+    ap.add_argument("--same-budget", action="store_true", help="the stage's same-budget run instead")
+    ap.add_argument("--seed-share-log2", type=int, default=2, help="same budget: 2**-k of it as Sobol seeds")
     a = ap.parse_args()
     from pymoo.core.evaluator import Evaluator
     from pymoo.core.problem import Problem
@@ -65,7 +71,8 @@ def main() -> None:
     c = json.loads((ws / "artifacts/search/metrics.json").read_text())["comparison"]
     lo, span, hv_sobol = np.array(c["normalisation"]["min"]), np.array(c["normalisation"]["span"]), c["hypervolume"]["sobol"]
     ev = search_bench._evaluator(inputs, p.search, 2)
-    ops0 = ev.operating_points(sobol_geometries(p.search.log2_geometries, p.study.seed))
+    log2 = p.search.log2_geometries - (a.seed_share_log2 if a.same_budget else 0)
+    ops0 = ev.operating_points(sobol_geometries(log2, p.study.seed))
     _, F0, G0 = ev.problem(ops0)
     rows = op.seed_rows(F0, G0, a.population)
     if a.algorithm == "smsemoa" and len(rows) > a.population:  # its survival is slow on thousands: the best ranks
@@ -81,15 +88,17 @@ def main() -> None:
 
     problem = Batch(n_var=6, n_obj=3, n_ieq_constr=G0.shape[1], xl=0.0, xu=1.0)
     algo = algorithm(a.algorithm, a.population, op.to_unit(ops0.G[rows]))
-    algo.setup(problem, termination=NoTermination(), seed=p.study.seed + 1)
+    # the stage seeds its same-budget run with the study seed, its final run with seed + 1
+    algo.setup(problem, termination=NoTermination(), seed=p.study.seed + (0 if a.same_budget else 1))
     pop = algo.ask()
     Evaluator().eval(StaticProblem(problem, F=F0[rows], G=G0[rows]), pop)
     algo.tell(infills=pop)
-    n, t0, used = ops0.n, time.perf_counter(), 0
-    print(f"{a.algorithm}, population {a.population}; Sobol: {n:,} geometries, hypervolume {hv_sobol:.4f}")
-    for k in sorted(a.multiples):
-        while n + used < k * n:
-            pop = algo.ask()[:k * n - n - used]
+    n, t0, used = 2 ** p.search.log2_geometries, time.perf_counter(), ops0.n
+    print(f"{a.algorithm}, population {a.population}; Sobol: {n:,} geometries, hypervolume {hv_sobol:.4f}; "
+          f"{ops0.n:,} Sobol seeds")
+    for k in [1] if a.same_budget else sorted(a.multiples):
+        while used < k * n:
+            pop = algo.ask()[:k * n - used]
             Evaluator().eval(problem, pop)
             algo.tell(infills=pop)
             used += len(pop)
@@ -97,7 +106,7 @@ def main() -> None:
         J = F[np.maximum(G, 0.0).sum(axis=1) <= 0]
         front = J[nondominated(J)]
         hv = op.hypervolume(front, lo, span)
-        print(f"{k}x ({n + used:,} evaluations): hypervolume {hv:.4f}, gain {100 * (hv / hv_sobol - 1):+.2f}%, "
+        print(f"{k}x ({used:,} evaluations): hypervolume {hv:.4f}, gain {100 * (hv / hv_sobol - 1):+.2f}%, "
               f"{len(front):,} nondominated, minima {np.round(front.min(axis=0), 4).tolist()}, "
               f"{time.perf_counter() - t0:.0f} s", flush=True)
 
