@@ -65,6 +65,10 @@ PAPER_STUDIES = [("paper-full-study.lock", "paper-metrics", "paper-report/summar
                  # label-sd scaling), kept for comparison
                  ("paper-ext-five/wingopt.lock", "paper-ext-five/metrics", "paper-ext-five/summary.md"),
                  ("paper-ext-seven/wingopt.lock", "paper-ext-seven/metrics", "paper-ext-seven/summary.md"),
+                 # the current paper-ext with search.method = weighted_joint (the search's own
+                 # target distribution), reported beside it
+                 ("paper-ext-weighted-search/wingopt.lock", "paper-ext-weighted-search/metrics",
+                  "paper-ext-weighted-search/summary.md"),
                  ("paper-opt/wingopt.lock", "paper-opt/metrics", "paper-opt/summary.md")]
 COMMITTED = [s for s in PAPER_STUDIES if (LOCKS / s[2]).is_file()]
 
