@@ -20,7 +20,8 @@ ensemble's mean NRMSE (training sd) on dev-ID and dev-OOD, per OOD category and,
 network, in seconds): per target with a prior, the NRMSE by the dev-train sd on dev-ID and
 dev-OOD.
 
-``--loo`` adds, after the given configurations, all five groups and each leave-one-out
+``--loo`` adds, after the given configurations, all the groups (seven since the ``tail`` and
+``camber`` groups were added; five in the first measurements) and each leave-one-out
 combination (all but one group), so each prior's marginal effect is measured.
 """
 
@@ -118,7 +119,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--workspace", required=True)
     ap.add_argument("--preset", default="quick")
-    ap.add_argument("--loo", action="store_true", help="also all five groups and every all-but-one combination")
+    ap.add_argument("--loo", action="store_true", help="also all the groups and every all-but-one combination")
     ap.add_argument("--config", action="append", default=[],
                     help="comma-separated train.priors groups, or 'none' (repeat for several)")
     ap.add_argument("--ood-share", type=float, default=0.08, help="share of the pool in dev-OOD (paper: 12k/150k)")
@@ -137,7 +138,7 @@ def main() -> None:
           f"dev-OOD {rows['ood'].sum()} (from {len(part)} training + validation rows of {a.workspace})")
     if a.prior_only:
         results = {}
-        for config in a.config:
+        for config in (c for c in a.config if c != "none"):  # no prior: nothing to fit
             r = results[config] = prior_only(tuple(config.split(",")), x, y, rows)
             print(config)
             for t in r["id"]:

@@ -52,7 +52,7 @@ def main() -> None:
     ap.add_argument("--workspace", type=Path, required=True)
     ap.add_argument("--preset", default="paper-opt")
     ap.add_argument("--algorithm", choices=("nsga2", "smsemoa"), default="nsga2")
-    ap.add_argument("--population", type=int, default=256)
+    ap.add_argument("--population", type=int, default=None, help="default: the preset's search.optimizer_population")
     ap.add_argument("--multiples", type=int, nargs="+", default=[4, 8, 16])
     ap.add_argument("--same-budget", action="store_true", help="the stage's same-budget run instead")
     ap.add_argument("--seed-share-log2", type=int, default=2, help="same budget: 2**-k of it as Sobol seeds")
@@ -64,6 +64,7 @@ def main() -> None:
     from pymoo.util.nds.non_dominated_sorting import NonDominatedSorting
 
     ws, p = a.workspace, load_preset(a.preset)
+    a.population = a.population or p.search.optimizer_population
     art = lambda s, o: pq.read_table(ws / "artifacts" / s / f"{o}.parquet")  # noqa: E731
     inputs = {"train_features": art("split", "train_features"), "train_labels": art("split", "train_labels"),
               "model": art("train", "model"),

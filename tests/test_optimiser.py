@@ -270,3 +270,37 @@ def test_challengers_take_the_widest_dominating_margin():
     assert challengers(ref, front[:0], ids[:0]).tolist() == [-1] * 5
     with pytest.raises(ValueError, match="do not match"):
         challengers(ref, front, ids[:2])
+
+
+def test_smoke_opt_freezes_and_verifies_the_challengers(smoke_opt):
+    """The challengers (issue 22): frozen and sealed like the representatives, each one an
+    optimised front design that dominates the frozen bounds of the Sobol designs it
+    challenges; verify's matched count recomputed from the two objectives tables."""
+    lock = json.loads((smoke_opt / "wingopt.lock").read_text())
+    seals = {o["artifact"]: o["seal"] for e in lock["stages"].values() for o in e["outs"]}
+    for name in ("challenger_designs", "challenger_operating_points", "challenger_bounds"):
+        assert seals[f"freeze.{name}"] == "frozen"
+    for name in ("challenger_truth", "challenger_objectives"):
+        assert seals[f"verify.{name}"] == "external-results"
+    cand = _art(smoke_opt, "search.candidates").to_pydict()
+    front = {i: (a, b, c) for i, a, b, c, nd in zip(cand["candidate_id"], cand["J_D"], cand["J_B"], cand["J_dir"],
+                                                     cand["nondominated"]) if nd}
+    ch = _art(smoke_opt, "freeze.challenger_designs").to_pydict()
+    sobol = _art(smoke_opt, "freeze.sobol_designs").to_pydict()
+    J_s = {i: (a, b, c) for i, a, b, c in zip(sobol["candidate_id"], sobol["J_D"], sobol["J_B"], sobol["J_dir"])}
+    dom = lambda a, b: all(x <= y for x, y in zip(a, b)) and any(x < y for x, y in zip(a, b))  # noqa: E731
+    assert ch["roles"] == ["challenger"] * len(ch["candidate_id"]) and len(set(ch["candidate_id"])) == len(ch["roles"])
+    for cid, claimed in zip(ch["candidate_id"], ch["challenges"]):
+        assert cid in front and claimed
+        assert all(dom(front[cid], J_s[s]) for s in claimed)
+    m = json.loads((smoke_opt / "artifacts/verify/metrics.json").read_text())["comparison"]["challengers"]
+    so = _art(smoke_opt, "verify.sobol_objectives").to_pydict()
+    co = _art(smoke_opt, "verify.challenger_objectives").to_pydict()
+    real = lambda t, k: tuple(t[f"{o}_realised"][k] for o in ("J_D", "J_B", "J_dir"))  # noqa: E731
+    row = {i: k for k, i in enumerate(co["candidate_id"])}
+    hit = []
+    for k, sid in enumerate(so["candidate_id"]):
+        cid = m["pairs"][str(sid)]
+        if cid is not None and co["hard_feasible"][row[cid]] and dom(real(co, row[cid]), real(so, k)):
+            hit.append(sid)
+    assert m["sobol_dominated"]["ids"] == hit and m["designs"] == len(ch["candidate_id"])

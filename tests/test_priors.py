@@ -240,3 +240,21 @@ def test_residual_scaling_learns_each_correction_at_unit_scale_and_round_trips()
     plain = fit_suite(x, y, xv, yv, cfg, 1e-4, LightGBMSettings(n_trees=3), priors=("lift_slope",)).bundle
     assert plain.prior.scale is None
     assert "scale" not in set(plain.to_table().column("tensor").to_pylist())
+
+
+def test_a_damaged_prior_scale_row_is_refused(tmp_path):
+    import pyarrow as pa
+
+    from wingopt.pipeline.definitions import LightGBMSettings
+    from wingopt.surrogate.suite import fit_suite
+
+    x, xv = features(200, 16), features(50, 17)
+    rng = np.random.default_rng(18)
+    y, yv = rng.normal(size=(200, 16)), rng.normal(size=(50, 16))
+    b = fit_suite(x, y, xv, yv, FitConfig(members=2, epochs=1, batch_size=64, seed=0), 1e-4,
+                  LightGBMSettings(n_trees=2), priors=("lift_slope",), prior_scaling="residual").bundle
+    d = b.to_table().to_pydict()
+    k = next(i for i, (m, n) in enumerate(zip(d["model"], d["tensor"])) if m == "prior" and n == "scale")
+    d["shape"][k], d["values"][k] = [1], [0.5]
+    with pytest.raises(ValueError, match="prior scale must be 16 positive finite values"):
+        Bundle.from_table(pa.table(d, schema=b.to_table().schema))

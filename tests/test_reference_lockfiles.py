@@ -155,3 +155,19 @@ def test_paper_opt_realised_comparison_follows_from_its_own_objectives():
     assert (c["predicted"]["sobol_dominated"]["count"], c["sobol_dominated"]["count"]) == (6, 5)
     assert (ch["sobol_dominated_predicted"]["count"], ch["sobol_dominated"]["count"]) == (19, 12)
     assert ch["hard_feasible"] == ch["designs"] == 19 and ch["covered"]
+
+
+@pytest.mark.parametrize("lock_name,preset", [("paper-full-study.lock", "paper"), ("paper-ext/wingopt.lock", "paper-ext"),
+                                               ("paper-opt/wingopt.lock", "paper-opt")])
+def test_committed_paper_studies_record_their_presets_settings(lock_name, preset):
+    """Every settings section a committed study's stages recorded equals what its preset
+    gives now (a sibling's ``ingest.source`` aside), so the params hashes still match: a new
+    setting at its default (``train.prior_scaling = label``) leaves them as they were."""
+    lock = json.loads((LOCKS / lock_name).read_text())
+    p = load_preset(preset)
+    for stage, entry in lock["stages"].items():
+        for section, recorded in entry["params"].items():
+            now = p.section(section)
+            if section == "ingest":
+                recorded, now = {**recorded, "source": ""}, {**now, "source": ""}
+            assert recorded == now, (stage, section)

@@ -207,3 +207,15 @@ def test_predicted_and_matched_dominance_by_hand():
     assert c2["challengers"]["pairs"] == {"1": 201, "2": None, "3": None}
     assert c2["challengers"]["sobol_dominated"]["ids"] == [1]
     assert "challengers" not in realised_comparison(opt, sob)
+
+
+def test_matched_comparison_refuses_inconsistent_pairs():
+    sob = _verified([1, 2], [[2, 6, 0], [3, 3, 0]], np.ones((2, 3)), np.ones((2, 2)))
+    opt = _verified([101], [[1, 5, 0]], np.ones((1, 3)), np.ones((1, 2)))
+    ch = _verified([201, 202], [[1, 2, 0], [1, 1, 0]], np.ones((2, 3)), np.ones((2, 2)))
+    with pytest.raises(ValueError, match="not challengers: \\[203\\]"):
+        realised_comparison(opt, sob, ch, {203: [1]})
+    with pytest.raises(ValueError, match="Sobol design 1 has two challengers, 201 and 202"):
+        realised_comparison(opt, sob, ch, {201: [1], 202: [1]})
+    with pytest.raises(ValueError, match="need their pairs"):
+        realised_comparison(opt, sob, ch)

@@ -23,7 +23,7 @@ from collections.abc import Iterable
 from pathlib import Path
 from typing import Literal
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_serializer, model_validator
 
 from wingopt.conventions import N_OOD_CATEGORIES, PAPER_CASES, PAPER_PARTITIONS
 from wingopt.pipeline.errors import ConfigError, first_error, printable
@@ -262,6 +262,15 @@ class TrainSettings(_Strict):
         if len(set(self.priors)) != len(self.priors):
             raise ValueError(f"train.priors names a prior twice: {self.priors}")
         return self
+
+    @model_serializer(mode="wrap")
+    def _omit_default_scaling(self, handler):
+        """``prior_scaling`` enters the dump (so the params hash) only away from its default:
+        studies made before it existed, every faithful one included, keep their hashes."""
+        d = handler(self)
+        if d.get("prior_scaling") == "label":
+            d.pop("prior_scaling")
+        return d
 
 
 class LightGBMSettings(_Strict):

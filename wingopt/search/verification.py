@@ -287,7 +287,9 @@ def realised_comparison(optimised: VerifiedSet, sobol: VerifiedSet, challengers:
                        "optimised_covered": bool(optimised.check.ok.all())},
     }
     if challengers is not None:
-        out["challengers"] = {**_set_record(challengers), **_matched(sobol, challengers, pairs or {}, record)}
+        if pairs is None:
+            raise ValueError("realised_comparison: challengers need their pairs (challenger id -> Sobol ids)")
+        out["challengers"] = {**_set_record(challengers), **_matched(sobol, challengers, pairs, record)}
     return out
 
 
@@ -295,7 +297,14 @@ def _matched(sobol: VerifiedSet, ch: VerifiedSet, pairs: dict, record) -> dict:
     """Per Sobol design: does its challenger dominate it, predicted (bounds) and realised
     (the challenger hard-feasible at every speed)."""
     row = {int(i): r for r, i in enumerate(ch.ids)}
-    of = {int(s): int(c) for c, ss in pairs.items() for s in ss}
+    unknown = sorted(int(c) for c in pairs if int(c) not in row)
+    if unknown:
+        raise ValueError(f"challenger pairs name designs that are not challengers: {unknown}")
+    of: dict[int, int] = {}
+    for c, ss in pairs.items():
+        for s in ss:
+            if of.setdefault(int(s), int(c)) != int(c):
+                raise ValueError(f"Sobol design {int(s)} has two challengers, {of[int(s)]} and {int(c)}")
     pred, real = np.zeros(len(sobol.ids), bool), np.zeros(len(sobol.ids), bool)
     for n, s in enumerate(sobol.ids):
         c = of.get(int(s))

@@ -218,6 +218,8 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
     if sobol_in is not None:
         s = _Solved(sobol_in, params, ctx, cert, K)
         ch = _Solved(challenger_in, params, ctx, cert, K) if challenger_in is not None else None
+        if ch is not None and "challenges" not in ch.designs.column_names:
+            raise PipelineError("verify: freeze.challenger_designs lacks the column challenges; rerun freeze")
         pairs = None if ch is None else dict(zip(ch.order.tolist(), ch.designs.column("challenges").to_pylist()))
         comparison = realised_comparison(VerifiedSet(order, J_bound, check, run_pass["all"]), s.verified,
                                          None if ch is None else ch.verified, pairs)

@@ -8,8 +8,10 @@ shape, values, text``):
 * ``compact_mlp``: its parameter tensors; ``ridge``: ``coef[12x16]``, ``intercept[16]``;
 * ``lightgbm``: one LightGBM model text per target (``member`` = target index);
 * ``prior`` (only with ``train.priors``, issue 21): ``groups`` (the group names, comma
-  separated, in ``text``), ``centre[16]`` and one coefficient vector per target with a
-  baseline; every model's standardised output is then a correction added to the baseline.
+  separated, in ``text``), ``centre[16]``, one coefficient vector per target with a
+  baseline and, with ``train.prior_scaling = residual``, ``scale[16]``; every model's
+  standardised output is then a correction, multiplied by ``scale`` and added to the
+  baseline.
 
 Weights are stored as float64 lists (exact copies of the float32 parameters), so the
 same weights give the same content hash and the table reloads bit for bit.
@@ -209,6 +211,10 @@ def _stored_prior(groups: list[str] | None, stored: dict) -> PhysicsPrior | None
     if groups is None:
         return None
     scale = stored.get(("prior", "scale"))
-    prior = PhysicsPrior(groups, centre=stored[("prior", "centre")][0], scale=None if scale is None else scale[0])
+    if scale is not None:
+        scale = scale[0]
+        if scale.shape != (len(TARGET_COLUMNS),) or not (np.isfinite(scale).all() and (scale > 0).all()):
+            raise ValueError(f"prior scale must be {len(TARGET_COLUMNS)} positive finite values, got shape {scale.shape}")
+    prior = PhysicsPrior(groups, centre=stored[("prior", "centre")][0], scale=scale)
     prior.coefficients = {t: stored[("prior", t)][0] for t in prior.targets}
     return prior

@@ -56,18 +56,19 @@ Two groups add columns to the bases above (``EXTRA_BASES``; alone, with a consta
                   L_p:       q / V (1, c_r)                       the tails' roll damping
 ``camber``        the cambered section's zero-lift lift ``a alpha_0`` (a column ``a`` wherever
                   the lift enters) with its induced drag and moment about the root quarter
-                  chord, the dihedral's couplings, and the moment slopes' dependence on alpha:
+                  chord, and the dihedral's couplings:
                   CD:        a (cl_a, cl_t, a) / (pi AR)
                   Cm, C_twist: a (arm, m_lam, 1), G (cl_a, cl_t, a, cl_a arm)
                   C_shear:   a, G^2 (cl_a, a)
 
-How these were chosen (``docs/calibration.md``, "Physics priors"): on the paper study's
-development holdout (``bench/dev_holdout.py``; no sealed label), the least-squares
-baseline alone (no network) falls from 0.61 to 0.045 training sd on dev-OOD for N_beta,
-0.10 to 0.034 for F_YV, 0.22 to 0.047 for CD, 0.30 to 0.098 for Cm and 0.33 to 0.19 for
-Cm_alpha. Fin columns for M_alpha, F_ZW, N_r and L_beta also lowered their baseline's error
-but raised the trained ensemble's dev-OOD error (M_alpha 0.019 -> 0.028, N_r 0.026 -> 0.032),
-so the group leaves them out.
+How these were chosen (``docs/surrogate.md``, "Physics priors"): on the paper study's
+development holdout (``bench/dev_holdout.py --prior-only``; no sealed label), the
+least-squares baseline alone (no network) falls from 0.61 to 0.045 training sd on dev-OOD
+for N_beta, 0.10 to 0.034 for F_YV, 0.22 to 0.047 for CD and 0.30 to 0.098 for Cm. Fin
+columns for M_alpha, F_ZW, N_r and L_beta, and alpha-dependent columns for Cm_alpha and
+Cm_q, also lowered their baselines' errors, but in a first try (label-sd scaling) the
+trained ensemble's dev-OOD error rose (M_alpha 0.019 -> 0.028, N_r 0.026 -> 0.032), so the
+groups leave them out.
 
 Linear aerodynamics makes the lift-like outputs linear and the drag-like ones quadratic in
 ``(alpha, twist)``, so these forms are exact in the angles and approximate only in the
@@ -98,6 +99,9 @@ GROUPS: dict[str, tuple[str, ...]] = {
 RIDGE = 1e-10
 
 _COL = {c: i for i, c in enumerate(FEATURE_COLUMNS)}
+#: Smallest correction sd (in label sd) that ``scale_residuals`` scales to unit: below it
+#: the prior is exact to rounding, and dividing would make the networks learn its noise.
+SCALE_FLOOR = 1e-6
 
 
 def quantities(x: np.ndarray) -> dict[str, np.ndarray]:
@@ -119,7 +123,7 @@ def quantities(x: np.ndarray) -> dict[str, np.ndarray]:
         "pi_ar": np.pi * ar, "qS": q_s, "qSB": q_s * span, "qSc": q_s * f["mac"],
         "qSBB_V": q_s * span**2 / f["V"], "qS_V": q_s / f["V"],
         "q": f["q"], "q_V": f["q"] / f["V"], "one": np.ones(len(x)),
-        "c_r": f["c_r"], "alpha": alpha,
+        "c_r": f["c_r"],
     }
 
 
@@ -262,7 +266,8 @@ class PhysicsPrior:
         sd = (z - self.offset(x, std)).std(axis=0)
         for t in self.targets:
             j = TARGET_COLUMNS.index(t)
-            r[j] = sd[j] if sd[j] > 0 else 1.0
+            # a prior exact to rounding leaves no correction to learn: keep the labels' scale
+            r[j] = sd[j] if sd[j] > SCALE_FLOOR else 1.0
         self.scale = r
         return self
 

@@ -39,7 +39,8 @@ class FittedSuite:
 
 
 def learned_targets(y: np.ndarray, x: np.ndarray, sy: Standardizer, prior: PhysicsPrior | None) -> np.ndarray:
-    """What the models learn: the standardised targets, less the prior's offset when there is one."""
+    """What the models learn: the standardised targets, less the prior's offset and divided
+    by its ``scale`` (``train.prior_scaling = residual``) when there is one."""
     z = sy.transform(y)
     return z if prior is None else prior.learned(z, x, sy.std)
 
