@@ -778,3 +778,34 @@ def test_status_is_a_typed_report(tmp_path):
     assert doc["sealed_by"]["external_results"] == ["verify"]
     assert doc["metrics"]["beta"]["bins"] == 4 and doc["stages"][3]["outputs"][0]["seal"] == "external-results"
     assert json.loads(json.dumps(doc)) == doc  # plain JSON types
+
+
+def test_optional_outputs_added_later_leave_studies_locked_before_them_current(tmp_path):
+    """``added_later``: a stage that gains an optional output (and a reader that gains the
+    input) stays current for a study locked before; without the declaration it is stale,
+    and an entry that names neither an optional output nor an input is refused."""
+    run_base(tmp_path)
+    grown = [dict(s) for s in ps.BASE]
+    grown[2] = dict(grown[2], inputs=grown[2]["inputs"] + ["beta.extra"],
+                    outputs=grown[2]["outputs"] + [{"name": "more", "kind": "json", "optional": True}])
+    grown[1] = dict(grown[1], outputs=grown[1]["outputs"] + [{"name": "extra", "kind": "json", "labels": [],
+                                                              "optional": True}])
+
+    def states(defs):
+        return Runner(tmp_path, preset="smoke", overrides=["study.seed=3"],
+                      definitions=Definitions.model_validate({"stages": defs}), clock=lambda: T0).states()
+
+    assert states(grown)["beta"].state == "stale" and states(grown)["gamma"].state == "stale"
+    declared = [dict(s) for s in grown]
+    declared[1] = dict(declared[1], added_later=["extra"])
+    declared[2] = dict(declared[2], added_later=["beta.extra", "more"])
+    st = states(declared)
+    assert st["beta"].state == "done" and st["gamma"].state == "done"
+    d = Definitions.model_validate({"stages": declared})
+    gamma = next(s for s in d.stages if s.name == "gamma")
+    assert gamma.definition_hash() != gamma.definition_hash(gamma.added_later)
+    assert gamma.compatible_hashes() == {gamma.definition_hash(), gamma.definition_hash(gamma.added_later)}
+    bad = [dict(s) for s in declared]
+    bad[2] = dict(bad[2], added_later=["model"])  # a required output
+    with pytest.raises(ValueError, match="added_later names 'model', neither an optional output nor an input"):
+        Definitions.model_validate({"stages": bad})

@@ -186,7 +186,7 @@ class StageStates:
             problem = self.out_problem(o, e)
             if problem:
                 return StageState(s.name, "tampered", _STATE_REASONS[problem].format(o.path), e)
-        if e.definition_hash != s.definition_hash():
+        if e.definition_hash not in s.compatible_hashes():
             return StageState(s.name, "stale", "its definition in stages.toml changed", e)
         if e.package_version != __version__:
             return StageState(s.name, "stale", f"wingopt {e.package_version} made it; this is {__version__}", e)
