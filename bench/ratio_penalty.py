@@ -21,7 +21,7 @@ import argparse
 import numpy as np
 import pyarrow.parquet as pq
 
-from wingopt.calibration.shift import DensityRatio
+from wingopt.calibration.shift import DensityRatio, weighted_quantile
 from wingopt.surrogate.bundle import features_matrix
 
 PENALTIES = (0.01, 0.1, 1.0, 10.0, 100.0, 1000.0, 10000.0)
@@ -41,10 +41,11 @@ def cv_log_loss(xc: np.ndarray, xt: np.ndarray, penalty: float, folds: int = 5, 
 
 
 def not_certifiable(xc: np.ndarray, xt: np.ndarray, penalty: float, alpha: float) -> float:
-    """Share of target rows whose own weight keeps the calibration mass below 1 - alpha."""
+    """Share of target rows whose own weight keeps the calibration mass below 1 - alpha:
+    where the library's weighted quantile is infinite (the scores do not matter for that)."""
     r = DensityRatio(penalty).fit(xc, xt)
-    W, wt = r.ratio(xc).sum(), r.ratio(xt)
-    return float(((1.0 - alpha) * (W + wt) > W).mean())
+    q = weighted_quantile(np.arange(len(xc), dtype=float), r.ratio(xc), r.ratio(xt), alpha)
+    return float(np.isinf(q).mean())
 
 
 def main() -> None:

@@ -35,8 +35,9 @@ from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageP
 from wingopt.pipeline.definitions import FreezeSettings
 from wingopt.pipeline.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
-from wingopt.search.frozen import (bounds_table, certificate_record, design_point_rows, designs_table,
-                                   freeze_metrics, frozen_bounds, frozen_objectives, operating_points_table)
+from wingopt.search.frozen import (ComparisonSets, bounds_table, certificate_record, design_point_rows,
+                                   designs_table, freeze_metrics, frozen_bounds, frozen_objectives,
+                                   operating_points_table)
 from wingopt.search.mission import features
 from wingopt.search.pareto import challengers, representatives
 from wingopt.search.robust import OBJECTIVES
@@ -60,20 +61,12 @@ class FreezeParams(StageParams):
     freeze: FreezeSettings
 
 
-class FreezeOutputs(StageOutputs):
+class FreezeOutputs(StageOutputs, ComparisonSets):
     designs: pa.Table
     operating_points: pa.Table
     bounds: pa.Table
     certificate: dict
     metrics: dict
-    #: the designs frozen from the Sobol front; an optimiser study only (issue 22)
-    sobol_designs: pa.Table | None = None
-    sobol_operating_points: pa.Table | None = None
-    sobol_bounds: pa.Table | None = None
-    #: the optimised front's challengers of the frozen Sobol designs; an optimiser study only
-    challenger_designs: pa.Table | None = None
-    challenger_operating_points: pa.Table | None = None
-    challenger_bounds: pa.Table | None = None
 
 
 def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:

@@ -39,6 +39,7 @@ from wingopt.conventions import DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLU
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.definitions import SolverSettings
 from wingopt.pipeline.errors import PipelineError
+from wingopt.search.frozen import ComparisonSets
 from wingopt.search.robust import OBJECTIVES, Directional, Limits, lift_error
 from wingopt.search.screening import CANDIDATE
 from wingopt.search.verification import (constraints_columns, coverage_by_method, coverage_misses,
@@ -52,19 +53,11 @@ INPUT_RTOL = 1e-9
 _SOLVED = DERIVED_COLUMNS + TARGET_COLUMNS + DIMENSIONAL_COLUMNS
 
 
-class VerifyInputs(StageInputs):
+class VerifyInputs(StageInputs, ComparisonSets):
     designs: pa.Table
     operating_points: pa.Table
     bounds: pa.Table
     certificate: dict
-    #: the designs frozen from the Sobol front; an optimiser study only (issue 22)
-    sobol_designs: pa.Table | None = None
-    sobol_operating_points: pa.Table | None = None
-    sobol_bounds: pa.Table | None = None
-    #: the optimised front's challengers of the Sobol designs; an optimiser study only
-    challenger_designs: pa.Table | None = None
-    challenger_operating_points: pa.Table | None = None
-    challenger_bounds: pa.Table | None = None
 
 
 class VerifyParams(StageParams):
@@ -169,17 +162,20 @@ def _set_inputs(inputs: VerifyInputs, name: str):
 
 
 class _Solved:
-    """One extra set of frozen designs (Sobol or challengers) through the solver and its checks."""
+    """One set of frozen designs (the representatives, the Sobol designs or the
+    challengers) through the solver and its checks."""
 
     def __init__(self, tables, params: VerifyParams, ctx: Context, cert: dict, K: int):
         self.designs, self.points, bounds = tables
-        ids, pt, self.order = _check_points(self.designs, self.points, K)
+        self.ids, self.pt, self.order = _check_points(self.designs, self.points, K)
         self.out, self.pids, self.seconds, self.mismatch = _solve(self.points, params, ctx)
-        y = np.column_stack([self.out[t] for t in TARGET_COLUMNS])
-        frozen, _ = _frozen(bounds, ids, pt, cert)
-        _, self.run_pass, self.J_bound, self.check, self.lift = _checks(self.designs, self.points, y, cert, K)
-        self.coverage = coverage_by_method(y, frozen)
-        self.truth = _truth(ids, pt, self.points, self.out)
+        self.y = np.column_stack([self.out[t] for t in TARGET_COLUMNS])
+        #: every frozen method's bounds, and the certificate's ``(lo, hi, mu)``
+        self.frozen, self.certified = _frozen(bounds, self.ids, self.pt, cert)
+        self.factor, self.run_pass, self.J_bound, self.check, self.lift = _checks(self.designs, self.points, self.y,
+                                                                                  cert, K)
+        self.coverage = coverage_by_method(self.y, self.frozen)
+        self.truth = _truth(self.ids, self.pt, self.points, self.out)
 
     @property
     def verified(self) -> VerifiedSet:
@@ -191,28 +187,24 @@ class _Solved:
 
 
 def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutputs:
-    designs, points, cert = inputs.designs, inputs.operating_points, inputs.certificate
+    cert = inputs.certificate
     check_backend("verify", params.solver)
     K = len(cert["mission"]["speeds"])
-    ids, pt, order = _check_points(designs, points, K)
     sobol_in, challenger_in = _set_inputs(inputs, "sobol"), _set_inputs(inputs, "challenger")
     if challenger_in is not None and sobol_in is None:
         raise PipelineError("verify: freeze wrote challengers without the Sobol designs they challenge; rerun freeze")
-    out, pids, solve_seconds, mismatch = _solve(points, params, ctx)
-    y = np.column_stack([out[t] for t in TARGET_COLUMNS])
-    frozen, (lo_c, hi_c, mu) = _frozen(inputs.bounds, ids, pt, cert)
-
-    err = error_table(y, mu)
-    cov = coverage_by_method(y, frozen)
-    factor, run_pass, J_bound, check, lift_max = _checks(designs, points, y, cert, K)
+    v = _Solved((inputs.designs, inputs.operating_points, inputs.bounds), params, ctx, cert, K)
+    lo_c, hi_c, mu = v.certified
+    err = error_table(v.y, mu)
     metrics = {
-        **verify_metrics(err, cov, run_pass, check, order, designs.column("roles").to_pylist(), lift_max),
-        "bound_minima": minima(order, J_bound),
-        "joint_misses": coverage_misses(y, frozen, ids, points.column("V").to_numpy()),
-        "input_mismatch_max": mismatch,
+        **verify_metrics(err, v.coverage, v.run_pass, v.check, v.order, v.designs.column("roles").to_pylist(),
+                         v.lift),
+        "bound_minima": minima(v.order, v.J_bound),
+        "joint_misses": coverage_misses(v.y, v.frozen, v.ids, v.points.column("V").to_numpy()),
+        "input_mismatch_max": v.mismatch,
         # how the runs were executed changes nothing in the results: volatile, not hashed
-        "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solver_pids": pids,
-                   "stage_pid": os.getpid(), "solve_seconds": round(solve_seconds, 3)},
+        "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solver_pids": v.pids,
+                   "stage_pid": os.getpid(), "solve_seconds": round(v.seconds, 3)},
     }
     sobol = {}
     if sobol_in is not None:
@@ -221,7 +213,7 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
         if ch is not None and "challenges" not in ch.designs.column_names:
             raise PipelineError("verify: freeze.challenger_designs lacks the column challenges; rerun freeze")
         pairs = None if ch is None else dict(zip(ch.order.tolist(), ch.designs.column("challenges").to_pylist()))
-        comparison = realised_comparison(VerifiedSet(order, J_bound, check, run_pass["all"]), s.verified,
+        comparison = realised_comparison(v.verified, s.verified,
                                          None if ch is None else ch.verified, pairs)
         comparison["joint_coverage"] = {"optimised": metrics["joint_coverage"],
                                         "sobol": dict(zip(s.coverage["method"], s.coverage["joint_coverage"]))}
@@ -237,11 +229,11 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
             sobol.update(challenger_truth=ch.truth, challenger_objectives=ch.objectives)
         metrics["comparison"] = comparison
     return VerifyOutputs(
-        truth=_truth(ids, pt, points, out),
+        truth=v.truth,
         targets=pa.table({"target": list(TARGET_COLUMNS), "unit": [OUTPUT_UNITS[t] for t in TARGET_COLUMNS],
-                          **err, "coverage": target_coverage(y, lo_c, hi_c)}),
-        dimensional=pa.table(dimensional_accuracy(out, mu, lo_c, hi_c, factor)),
-        coverage=pa.table(cov),
-        constraints=pa.table(constraints_columns(run_pass)),
-        objectives=_objectives(designs, J_bound, check, run_pass, lift_max),
+                          **err, "coverage": target_coverage(v.y, lo_c, hi_c)}),
+        dimensional=pa.table(dimensional_accuracy(v.out, mu, lo_c, hi_c, v.factor)),
+        coverage=pa.table(v.coverage),
+        constraints=pa.table(constraints_columns(v.run_pass)),
+        objectives=v.objectives,
         metrics=metrics, **sobol)
