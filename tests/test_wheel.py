@@ -3,9 +3,14 @@ package data, so a non-editable install has everything ``wingopt run`` needs.
 
 The module fixture builds a wheel from this checkout (``pip wheel --no-deps
 --no-build-isolation --no-index``: nothing is downloaded), installs it with ``pip install
---no-deps`` into a fresh virtual environment made with ``--system-site-packages`` (the
-installed dependencies are reused), and the tests run that environment's ``wingopt``
-console script from an unrelated temporary directory.
+--no-deps`` into a fresh virtual environment, and the tests run that environment's
+``wingopt`` console script from an unrelated temporary directory. The installed
+dependencies are reused through a ``.pth`` file in the new environment that lists the
+*running* interpreter's site-packages folders: that works whether the tests run inside a
+virtual environment or outside one (``--system-site-packages`` would see the base
+interpreter's folders, not an active venv's: issue 28). A plain folder line in a ``.pth``
+adds the folder to ``sys.path`` without running the ``.pth`` files inside it, so the
+running environment's editable install of wingopt is not activated in the new one.
 
 The build runs on a copy of ``pyproject.toml``, ``README.md`` and ``wingopt/`` (setuptools
 writes ``build/`` and ``*.egg-info`` next to the sources; the copy keeps them out of the
@@ -62,6 +67,16 @@ def _seed_numba_cache(checkout: Path, installed: Path) -> None:
         os.utime(dst, ns=(st.st_atime_ns, st.st_mtime_ns))
 
 
+def running_site_packages() -> list[str]:
+    """The site-packages folders of the interpreter running the tests (a venv's own when
+    the tests run in one), where the dependencies are installed."""
+    import site
+    import sysconfig
+
+    folders = [*site.getsitepackages(), sysconfig.get_path("purelib"), sysconfig.get_path("platlib")]
+    return list(dict.fromkeys(f for f in folders if Path(f).is_dir()))
+
+
 @pytest.fixture(scope="module")
 def installed(tmp_path_factory):
     """(venv, env, work dir, wheel path, the venv's site-packages) with the wheel installed."""
@@ -82,13 +97,14 @@ def installed(tmp_path_factory):
     wheels = list(dist.glob("wingopt-*.whl"))
     assert len(wheels) == 1, wheels
     venv = base / "venv"
-    _run([sys.executable, "-m", "venv", "--system-site-packages", "--without-pip", venv], cwd=base, env=env)
+    _run([sys.executable, "-m", "venv", "--without-pip", venv], cwd=base, env=env)
     py = venv / "bin" / "python"
-    # the system pip, run by the venv's interpreter, installs into the venv
-    _run([py, "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q", wheels[0]],
-         cwd=base, env=env)
     site = Path(_run([py, "-c", "import sysconfig; print(sysconfig.get_path('purelib'))"], cwd=base, env=env)
                 .stdout.strip())
+    (site / "_wingopt_test_running_env.pth").write_text("".join(f"{p}\n" for p in running_site_packages()))
+    # the running environment's pip, run by the venv's interpreter, installs into the venv
+    _run([py, "-m", "pip", "install", "--no-deps", "--no-index", "--ignore-installed", "-q", wheels[0]],
+         cwd=base, env=env)
     (site / "_wingopt_test_open_log.pth").write_text(AUDIT_PTH)
     _seed_numba_cache(ROOT / "wingopt", site / "wingopt")
     work = base / "elsewhere"  # unrelated to the repository

@@ -14,14 +14,12 @@ write that fails leaves the previous file, or none, never half of one.
 
 from __future__ import annotations
 
-import errno
-
 import typer
 from rich.console import Console
 from rich.markup import escape
 from typer.core import TyperGroup
 
-from wingopt.pipeline.errors import printable
+from wingopt.pipeline.errors import os_error_message, printable
 
 
 def shown(text: object) -> str:
@@ -34,11 +32,6 @@ def error_line(message: object, console: Console | None = None) -> None:
     (console or Console(stderr=True)).print(f"[bold red]error:[/] {shown(message)}", highlight=False, soft_wrap=True)
 
 
-def os_error_message(exc: OSError) -> str:
-    """``PATH: reason`` (``PATH -> PATH2: reason`` for a rename) of an ``OSError``."""
-    paths = [str(p) for p in (exc.filename, exc.filename2) if p is not None]
-    reason = exc.strerror or str(exc) or type(exc).__name__
-    return (" -> ".join(paths) + ": " if paths else "") + reason
 
 
 class Boundary(TyperGroup):
@@ -51,8 +44,6 @@ class Boundary(TyperGroup):
             raise  # click handles a closed pipe (``wingopt status | head``)
         except OSError as exc:
             message = os_error_message(exc)
-            if exc.errno == errno.ENAMETOOLONG:
-                message += " (a file name may have at most 255 bytes)"
         except MemoryError:
             message = "out of memory (use a smaller batch, lattice or study)"
         error_line(message)

@@ -22,11 +22,24 @@ if TYPE_CHECKING:
 err = Console(stderr=True)
 out = Console()
 
-WORKSPACE = typer.Option(Path("workspace"), "--workspace", "-w", help="Study folder (created if needed).")
+#: Taken as text (an empty ``-w ""`` is refused, not read as the current folder) and made
+#: absolute by :func:`_ws`, so a relative workspace behaves like an absolute one.
+WORKSPACE = typer.Option("workspace", "--workspace", "-w", help="Study folder (created if needed).")
 REPORT_LINES = 20
 
 lock_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Lockfile commands.")
 study_app = typer.Typer(add_completion=False, no_args_is_help=True, help="Study (lineage) commands.")
+
+
+def _ws(workspace: str) -> Path:
+    """The workspace the user named, absolute (``store.workspace_path``); an empty path is a
+    one-line error."""
+    from wingopt.pipeline.store import workspace_path
+
+    try:
+        return workspace_path(workspace)
+    except PipelineError as exc:
+        _fail(exc)
 
 
 def _fail(exc: PipelineError):
@@ -70,7 +83,7 @@ def register(app: typer.Typer) -> None:
 
 @study_app.command("new")
 def study_new_cmd(
-    workspace: Path = typer.Argument(..., help="An empty or new folder for the study."),
+    workspace: str = typer.Argument(..., help="An empty or new folder for the study."),
     preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper, or a .toml file (default: the parent's, else quick)."),
     set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
     parent: Path = typer.Option(None, "--from", help="The study this one follows (its settings are the defaults)."),
@@ -79,6 +92,7 @@ def study_new_cmd(
     evaluation, freeze and verification."""
     from wingopt.pipeline.study import start_study
 
+    workspace = _ws(workspace)
     try:
         record = start_study(workspace, preset, set_ or [], parent)
     except PipelineError as exc:
@@ -93,7 +107,7 @@ def study_new_cmd(
 
 def run_cmd(
     stage: str = typer.Argument(..., help="Stage name, or 'all' for every stage in order."),
-    workspace: Path = WORKSPACE,
+    workspace: str = WORKSPACE,
     preset: str = typer.Option(None, "--preset", "-p", help="smoke | quick | paper, or a .toml file (default: the study's, else quick)."),
     set_: list[str] = typer.Option(None, "--set", help="Override a parameter: section.key=value (repeatable)."),
     input_: list[str] = typer.Option(None, "--input", help="Hand a stage input by path: name=PATH (seals still apply)."),
@@ -106,6 +120,7 @@ def run_cmd(
     that are up to date)."""
     from wingopt.pipeline.runner import Runner
 
+    workspace = _ws(workspace)
     try:
         with _Bars() as bars:
             runner = Runner(workspace, preset=preset, overrides=set_ or None, progress=bars,
@@ -136,11 +151,12 @@ def run_cmd(
         out.print("everything is up to date")
 
 
-def status_cmd(workspace: Path = WORKSPACE,
+def status_cmd(workspace: str = WORKSPACE,
                as_json: bool = typer.Option(False, "--json", help="Print lock state and all metrics as JSON.")):
     """Table of stages: done / stale / missing / tampered, short hashes and seals."""
     from wingopt.pipeline.runner import Runner
 
+    workspace = _ws(workspace)
     try:
         report = Runner(workspace).status(metrics=as_json)
     except PipelineError as exc:
@@ -187,12 +203,13 @@ def _print_status(report: StatusReport) -> None:
 
 
 @lock_app.command("check")
-def lock_check_cmd(workspace: Path = WORKSPACE,
+def lock_check_cmd(workspace: str = WORKSPACE,
                    against: Path = typer.Option(None, "--against", help="Compare content hashes with this lockfile.")):
     """Re-hash every artifact against the lockfile (exit 1 naming each mismatch)."""
     from wingopt.pipeline import lockfile as lf
     from wingopt.pipeline.runner import Runner
 
+    workspace = _ws(workspace)
     try:
         runner = Runner(workspace)
         problems = runner.check(against)
@@ -207,10 +224,11 @@ def lock_check_cmd(workspace: Path = WORKSPACE,
                     + (f" and the content hashes of {against}" if against else "")), highlight=False)
 
 
-def report_cmd(workspace: Path = WORKSPACE):
+def report_cmd(workspace: str = WORKSPACE):
     """Write report/index.html (self-contained) and report/summary.md from the locked study."""
     from wingopt.report import write_report
 
+    workspace = _ws(workspace)
     try:
         page, summary, rep = write_report(workspace)
     except PipelineError as exc:

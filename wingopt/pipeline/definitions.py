@@ -42,7 +42,9 @@ def stages_dir() -> Path:
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    #: ``allow_inf_nan=False``: NaN and infinities (``--set train.ridge_alpha=Infinity``)
+    #: are refused when the settings are read, before anything is recorded or hashed.
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
 
 
 # ----------------------------------------------------------------------------- stages
@@ -190,7 +192,7 @@ class StudySettings(_Strict):
     """The study's seed and size; the defaults are the paper's (150,000 cases)."""
 
     seed: int = Field(20260612, ge=0)
-    n_cases: int = Field(150_000, ge=300, description="database size; partitions scale with it (paper Table 3)")
+    n_cases: int = Field(150_000, ge=300, le=10_000_000, description="database size; partitions scale with it (paper Table 3)")
 
 
 class SolverSettings(_Strict):
@@ -261,8 +263,8 @@ class TrainSettings(_Strict):
     batch_size_cuda: int = Field(8192, ge=8, le=1 << 20)
     lr: float = Field(2e-3, gt=0, le=1.0)
     weight_decay: float = Field(1e-5, ge=0, le=1.0)
-    smooth_l1_delta: float = Field(0.5, gt=0)
-    ridge_alpha: float = Field(1e-4, ge=0)
+    smooth_l1_delta: float = Field(0.5, gt=0, le=1e3)
+    ridge_alpha: float = Field(1e-4, ge=0, le=1e6)
     #: cpu | cuda | auto (CUDA when present). Results differ between devices in the last
     #: bits, so the device is a parameter, and the one used is recorded in the metrics.
     device: Literal["cpu", "cuda", "auto"] = "cpu"
@@ -299,9 +301,9 @@ class LightGBMSettings(_Strict):
     n_trees: int = Field(150, ge=1, le=100_000)
     learning_rate: float = Field(0.05, gt=0, le=1.0)
     num_leaves: int = Field(31, ge=2, le=131_072)
-    min_child_samples: int = Field(20, ge=1)
+    min_child_samples: int = Field(20, ge=1, le=1_000_000)
     feature_fraction: float = Field(0.9, gt=0, le=1.0)
-    lambda_l2: float = Field(1e-4, ge=0)
+    lambda_l2: float = Field(1e-4, ge=0, le=1e6)
 
 
 class CalibrateSettings(_Strict):
@@ -317,7 +319,7 @@ class CalibrateSettings(_Strict):
     # shift-aware interval methods also fitted; [] is the paper's calibration
     shift_methods: list[Literal["support_normalised", "weighted_joint"]] = Field(
         [], description="shift-aware methods fitted besides the paper's four")
-    ratio_penalty: float = Field(1.0, gt=0, description="L2 penalty of weighted_joint's density-ratio classifier")
+    ratio_penalty: float = Field(1.0, gt=0, le=1e6, description="L2 penalty of weighted_joint's density-ratio classifier")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -478,7 +480,10 @@ def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
             raise ConfigError(f"--set {item}: unknown parameter '{key}' (section {section} has {', '.join(fields)})")
         if fields[key].annotation is str:  # text parameters take the text as given
             value = item.split("=", 1)[1]
-        raw.setdefault(section, {})[key] = value
+        if not isinstance(raw.setdefault(section, {}), dict):
+            raise ConfigError(f"preset {path}: '{section}' must be a table of settings ([{section}]), "
+                              f"not {type(raw[section]).__name__} {printable(raw[section])!r:.40}")
+        raw[section][key] = value
     try:
         return Preset.model_validate(raw)
     except ValidationError as exc:

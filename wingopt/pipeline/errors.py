@@ -57,6 +57,20 @@ class StageFailed(PipelineError):
         self.report = list(report or [])
 
 
+def os_error_message(exc: OSError) -> str:
+    """``PATH: reason`` (``PATH -> PATH2: reason`` for a rename) of an ``OSError``, with a
+    word on what to do for a full disk or a name too long."""
+    import errno
+
+    paths = [printable(p) for p in (exc.filename, exc.filename2) if p is not None]
+    reason = exc.strerror or str(exc) or type(exc).__name__
+    if exc.errno == errno.ENAMETOOLONG:
+        reason += " (a file name may have at most 255 bytes)"
+    elif exc.errno in (errno.ENOSPC, errno.EDQUOT):
+        reason += " (free some space, then rerun: finished chunks are kept and the run resumes)"
+    return (" -> ".join(paths) + ": " if paths else "") + reason
+
+
 def first_error(exc) -> str:
     """A pydantic ValidationError as one line: ``'where.it.is': what is wrong``."""
     e = exc.errors()[0]

@@ -98,10 +98,22 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
     return inputs, deps, seals
 
 
+def _run_first(src: Sources, producer: str) -> str:
+    """What to do about a missing or stale input of ``producer``: run it first, or, where
+    a seal freezes it (that command would be refused), say so and point to a new study."""
+    from wingopt.pipeline.errors import SealError
+
+    try:
+        policy.refuse_rerun(src.definitions.get(producer), src.definitions, src.workspace, src.lock)
+    except SealError as exc:
+        return f"it cannot be remade in this study ({exc})"
+    return f"run `{command('run ' + producer, src.workspace)}` first"
+
+
 def _read_recorded(src: Sources, a: str, kind: str, records, states):
     producer = a.split(".", 1)[0]
     st = states[producer]
-    first = f"run `{command('run ' + producer, src.workspace)}` first"
+    first = _run_first(src, producer)
     if st.state == "missing":
         raise StaleError(f"input {a} does not exist yet: {first}")
     if st.state == "unrecorded":

@@ -33,7 +33,7 @@ from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import policy, store
 from wingopt.pipeline.contract import ChunkCache, Context, call_stage
 from wingopt.pipeline.definitions import Definitions, Preset, StageDef, load_definitions, load_preset
-from wingopt.pipeline.errors import PipelineError, TamperError, command
+from wingopt.pipeline.errors import PipelineError, TamperError, command, os_error_message
 from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.inputs import Sources, load_inputs
@@ -70,7 +70,7 @@ class Runner:
     def __init__(self, workspace: Path, preset: str | None = None, overrides: Iterable[str] | None = None,
                  definitions: Definitions | None = None, progress: Progress | None = None,
                  log: Callable[[str], None] | None = None, clock: Callable[[], float] = time.time):
-        self.workspace = Path(workspace)
+        self.workspace = store.workspace_path(workspace)
         self.definitions = definitions or load_definitions()
         self.explicit = preset is not None or overrides is not None
         self.preset_name, self.overrides = settings(self.workspace, self.definitions, preset, overrides)
@@ -209,6 +209,14 @@ class Runner:
         record_settings(self.workspace, self.preset_name, self.overrides, self.clock(), self.explicit, starting)
 
     def _run(self, s: StageDef, input_paths: Mapping[str, Path] | None) -> RunResult:
+        """:meth:`_run_stage`, with an operating-system failure (a full disk, a folder
+        made read-only) as one line that names the stage and the workspace."""
+        try:
+            return self._run_stage(s, input_paths)
+        except OSError as exc:
+            raise PipelineError(f"stage {s.name} in workspace {self.workspace}: {os_error_message(exc)}") from None
+
+    def _run_stage(self, s: StageDef, input_paths: Mapping[str, Path] | None) -> RunResult:
         lock = lf.load(self.workspace)
         policy.refuse_rerun(s, self.definitions, self.workspace, lock)
         params, resources = self.params(s), self.resources(s)

@@ -53,6 +53,19 @@ MANAGED_FILES = ("wingopt.lock", "study.json", "unsealed.json", ".wingopt-proces
 MANAGED_DIRS = ("artifacts", "cache", "report")
 
 
+def workspace_path(workspace: Path | str) -> Path:
+    """The workspace a user named, as an absolute path: ``~`` expanded, ``.``/``..`` and a
+    relative path taken from the current folder, a link at the root kept as named (it is
+    resolved where it is used, :func:`safe_path`). Every entry point (CLI, ``Runner``,
+    ``start_study``, the report) takes its workspace through here, so a relative
+    workspace and an absolute one behave the same everywhere below. An empty path is
+    refused: it would make the current folder a study without the user naming it."""
+    if workspace is None or not str(workspace).strip():
+        raise WorkspacePathError("the workspace path is empty (name a folder, e.g. -w workspace, or -w . for "
+                                 "the current folder)")
+    return Path(os.path.abspath(Path(workspace).expanduser()))
+
+
 def safe_path(workspace: Path, target: Path | str, action: str = "write") -> Path:
     """``target`` (inside ``workspace``, given relative to it or as a path under it) as a
     path wingopt may ``action`` (write, remove): the workspace root resolved once (it may

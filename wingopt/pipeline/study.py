@@ -138,12 +138,13 @@ def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[
     test labels or frozen or verified designs, the new study must use another
     ``study.seed``: the same seed would reproduce the same, already-seen test labels.
     """
-    ws = Path(workspace)
+    ws = store.workspace_path(workspace)
     if ws.exists() and (not ws.is_dir() or any(ws.iterdir())):
         raise ConfigError(f"{ws} is not an empty folder: a new study needs a fresh workspace")
     parent_record, base = None, []
     if parent is not None:
-        parent_record, old_preset, old_overrides = _parent_record(Path(parent))
+        parent = store.workspace_path(parent)
+        parent_record, old_preset, old_overrides = _parent_record(parent)
         preset = preset or old_preset
         base = old_overrides if preset == old_preset else []
     preset = absolute_preset(preset) or DEFAULT_PRESET

@@ -19,6 +19,7 @@ from wingopt import __version__
 from wingopt.conventions import method_key
 from wingopt.pipeline.errors import command
 from wingopt.pipeline.proclock import WorkspaceLock
+from wingopt.pipeline import store
 from wingopt.pipeline.store import write_text_atomic
 from wingopt.report import figures as F
 from wingopt.report import tables as T
@@ -119,7 +120,7 @@ def build(study: Study) -> Report:
 def write_report(workspace: Path) -> tuple[Path, Path, Report]:
     """Check the workspace's lock, build the report and write both files; returns their
     paths and the report. Holds the workspace lock so no stage writes meanwhile."""
-    workspace = Path(workspace)
+    workspace = store.workspace_path(workspace)
     Study.require(workspace)
     with WorkspaceLock(workspace):
         rep = build(Study.load(workspace))

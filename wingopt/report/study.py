@@ -61,7 +61,7 @@ class Study:
 
     @classmethod
     def load(cls, workspace: Path) -> "Study":
-        workspace = Path(workspace)
+        workspace = store.workspace_path(workspace)
         cls.require(workspace)
         runner = Runner(workspace)
         problems = runner.check()
