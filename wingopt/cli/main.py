@@ -165,9 +165,11 @@ def _print_cases(result: pa.Table, max_rows: int = 5) -> None:
         out.print(f"({result.num_rows - show} more case(s) not shown; use --output)")
 
 
+from wingopt.cli import compare as _compare  # noqa: E402
 from wingopt.cli import study as _study  # noqa: E402
 
 _study.register(app)
+_compare.register(_study.lock_app)  # wingopt lock compare
 
 
 def main() -> None:  # pragma: no cover

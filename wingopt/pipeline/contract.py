@@ -25,11 +25,14 @@ every stage in the tests).
 
 from __future__ import annotations
 
+import json
+import re
 import typing
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 from pydantic import BaseModel, ConfigDict, ValidationError
@@ -37,6 +40,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import ExecutionSettings, Preset, StageDef
 from wingopt.pipeline.errors import PipelineError, first_error
+from wingopt.pipeline.hashing import canonical_json, sha256_file, table_content_hash
 from wingopt.pipeline.executor import Executor
 
 Progress = Callable[[str, int, int], None]
@@ -64,26 +68,126 @@ class ChunkCache:
     """Resumable scratch space of one stage run: finished chunks survive an interruption.
 
     ``workspace``: the workspace the folder lies in; its writes are path-checked
-    (``store.safe_path``), and so is the folder when the cache is made."""
+    (``store.safe_path``), and so is the folder when the cache is made.
+
+    Each chunk ``<key>.parquet`` is written with a record ``<key>.record.json`` (issue 28):
+    the sha256 of the file's bytes, its content hash, its column names and types. A chunk
+    is reused only if its record is there and its bytes, content and schema match it, its
+    schema is the one the caller expects and its float columns are finite; anything else
+    is discarded (both files removed) and named in :attr:`discarded`, so the stage solves
+    it again. A chunk with non-finite values is never written.
+    """
+
+    RECORD = ".record.json"
+    #: the folders of a stage's caches: ``cache/<stage>/<16 hex digits>`` (the runner's names)
+    FOLDER_NAME = re.compile(r"[0-9a-f]{16}")
 
     def __init__(self, folder: Path, workspace: Path | None = None):
         self.workspace = workspace
         self.folder = folder if workspace is None else store.safe_path(workspace, folder)
+        #: ``(key, why)`` of every chunk found unfit for reuse and removed by :meth:`get`
+        self.discarded: list[tuple[str, str]] = []
 
-    def get(self, key: str) -> pa.Table | None:
-        path = self.folder / f"{key}.parquet"
-        if not path.is_file():
+    def _paths(self, key: str) -> tuple[Path, Path]:
+        return self.folder / f"{key}.parquet", self.folder / f"{key}{self.RECORD}"
+
+    def get(self, key: str, schema: pa.Schema | None = None) -> pa.Table | None:
+        """The chunk ``key`` if it may be reused (see the class), else None; ``schema``:
+        the column names and types the caller expects."""
+        path, record = self._paths(key)
+        if not path.is_file() and not record.is_file():
             return None
+        why = self._unfit(path, record, schema)
+        if why is None:
+            return self._table
+        self.discarded.append((key, why))
+        self._remove(key)
+        return None
+
+    def _unfit(self, path: Path, record: Path, schema: pa.Schema | None) -> str | None:
+        """Why the chunk at ``path`` may not be reused, or None (the table is left in ``_table``)."""
+        if not path.is_file():
+            return "its table is missing"
+        if not record.is_file():
+            return "it has no record of its hash"
         try:
-            return pq.read_table(path)
-        except (pa.ArrowInvalid, OSError):
-            return None  # unreadable scratch is recomputed, never trusted
+            rec = json.loads(record.read_text())
+            if sha256_file(path) != rec["sha256"]:
+                return "its bytes do not match the hash recorded when it was written"
+            table = pq.read_table(path)
+        except (pa.ArrowInvalid, OSError, ValueError, KeyError, TypeError):
+            return "it or its record is unreadable"
+        if table_content_hash(table) != rec.get("content_hash"):
+            return "its content does not match the hash recorded when it was written"
+        have = [[f.name, str(f.type)] for f in table.schema]
+        if have != rec.get("columns"):
+            return "its columns do not match its record"
+        if schema is not None and have != [[f.name, str(f.type)] for f in schema]:
+            return "its columns are not the ones this run writes"
+        bad = _non_finite(table)
+        if bad is not None:
+            return f"column '{bad}' holds a value that is not finite"
+        self._table = table
+        return None
 
     def put(self, key: str, table: pa.Table) -> None:
-        def write(tmp: Path):
-            pq.write_table(table, tmp, **store.PARQUET_OPTIONS)
+        bad = _non_finite(table)
+        if bad is not None:
+            raise PipelineError(f"refusing to cache chunk {key}: column '{bad}' holds a value that is not finite")
+        path, record = self._paths(key)
+        ws = self.workspace or self.folder
+        store.atomic_write(path, lambda tmp: pq.write_table(table, tmp, **store.PARQUET_OPTIONS), workspace=ws)
+        # the record goes last: a kill between the two leaves a chunk without one, discarded on reuse
+        rec = {"sha256": sha256_file(path), "content_hash": table_content_hash(table),
+               "columns": [[f.name, str(f.type)] for f in table.schema]}
+        store.atomic_write(record, lambda tmp: tmp.write_text(canonical_json(rec)), workspace=ws)
 
-        store.atomic_write(self.folder / f"{key}.parquet", write, workspace=self.workspace or self.folder)
+    def _remove(self, key: str) -> None:
+        for p in self._paths(key):
+            if self.workspace is None:
+                p.unlink(missing_ok=True)
+            else:
+                store.remove_tree(self.workspace, p)
+
+    @classmethod
+    def remove_stage(cls, workspace: Path, stage: str) -> None:
+        """Remove what the chunk caches of ``stage`` wrote under ``cache/<stage>/`` (issue 28):
+        the chunks, their records and interrupted writes in each ``<16 hex digits>`` folder,
+        then each such folder and ``cache/<stage>`` if they are empty. Anything else there
+        (a user's file or folder) is left, with the folders that hold it."""
+        top = store.safe_path(workspace, Path("cache") / stage, "remove")
+        if not top.is_dir() or top.is_symlink():
+            return
+        for folder in sorted(top.iterdir()):
+            if folder.is_symlink() or not folder.is_dir() or not cls.FOLDER_NAME.fullmatch(folder.name):
+                continue
+            for f in sorted(folder.iterdir()):
+                if f.is_symlink() or not f.is_file():
+                    continue
+                ours = (f.name.endswith(cls.RECORD) or f.name.endswith(".parquet")
+                        or (f.name.startswith(".") and f.name.endswith(".tmp")))
+                if ours:
+                    store.remove_tree(workspace, f)
+            _rmdir_if_empty(workspace, folder)
+        _rmdir_if_empty(workspace, top)
+
+
+def _rmdir_if_empty(workspace: Path, folder: Path) -> None:
+    path = store.safe_path(workspace, folder, "remove")
+    try:
+        path.rmdir()
+    except OSError:
+        pass  # not empty (or gone): what is left there is not ours
+
+
+def _non_finite(table: pa.Table) -> str | None:
+    """The first float column of ``table`` with a NaN or infinite value, or None."""
+    for name, col in zip(table.column_names, table.columns):
+        if pa.types.is_floating(col.type):
+            v = col.to_numpy(zero_copy_only=False)
+            if not np.all(np.isfinite(v)):
+                return name
+    return None
 
 
 @dataclass

@@ -32,8 +32,8 @@ from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import policy, store
 from wingopt.pipeline.contract import ChunkCache, Context, call_stage
-from wingopt.pipeline.definitions import Definitions, Preset, StageDef, load_definitions, load_preset
-from wingopt.pipeline.errors import PipelineError, TamperError, command, os_error_message
+from wingopt.pipeline.definitions import Definitions, Preset, StageDef, is_preset_file, load_definitions, load_preset
+from wingopt.pipeline.errors import ConfigError, PipelineError, TamperError, command, os_error_message
 from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.inputs import Sources, load_inputs
@@ -74,11 +74,23 @@ class Runner:
         self.definitions = definitions or load_definitions()
         self.explicit = preset is not None or overrides is not None
         self.preset_name, self.overrides = settings(self.workspace, self.definitions, preset, overrides)
-        self.preset: Preset = load_preset(self.preset_name, self.overrides)
+        self.preset: Preset = self._load_preset(preset)
         self.progress = progress or (lambda task, done, total: None)
         self.log = log or (lambda message: None)
         self.clock = clock
         self._judge = StageStates(self.workspace, self.definitions, self.preset)
+
+    def _load_preset(self, given: str | None) -> Preset:
+        """The settings; a recorded preset file that has moved since is a one-line error
+        that says how to record its new place (``wingopt study preset``)."""
+        try:
+            return load_preset(self.preset_name, self.overrides)
+        except ConfigError:
+            if given is None and is_preset_file(self.preset_name) and not Path(self.preset_name).is_file():
+                hint = command("study preset NEW_PLACE.toml", self.workspace)
+                raise ConfigError(f"the study's preset file {self.preset_name} (recorded in {STUDY_NAME}) is "
+                                  f"missing: restore it, or record where it is now with `{hint}`") from None
+            raise
 
     # ------------------------------------------------------- settings and state
 
@@ -223,7 +235,7 @@ class Runner:
         phash = params_hash(params)
         started = self.clock()
         src = Sources(self.workspace, self.definitions, lock, self.states(lock), self._judge.external_dir(s),
-                      self._judge.sha)
+                      self._judge.sha, stage=s.name, parent=self.preset.study.parent)
         inputs, deps, seals = load_inputs(s, src, dict(input_paths or {}))
         policy.record_unseal(self.workspace, s, self.definitions, seals, deps, self.clock, lock)
         # chunks of another wingopt version are not reused: the code that made them differs
@@ -252,5 +264,5 @@ class Runner:
                          finished=lf.utc(self.clock()))
         lf.save(self.workspace, lock.with_entry(entry))
         self._record_study()
-        store.remove_tree(self.workspace, f"cache/{s.name}")  # this run's and older chunks
+        ChunkCache.remove_stage(self.workspace, s.name)  # this run's and older chunks, nothing of the user's
         return RunResult(s.name, True, f"done in {seconds:.1f} s", seconds, [o.path for o in outs])

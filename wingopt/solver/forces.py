@@ -7,6 +7,22 @@ import numpy as np
 from wingopt.conventions import G2B
 
 
+def panel_sum(a):
+    """``a[B, N, ...]`` summed over its panels (axis 1) in one fixed order, panel 0 first.
+
+    Each case's sum is a left-to-right accumulation over its own panels, whatever the
+    batch size or the memory layout: ``ndarray.sum`` switches to pairwise summation when
+    the panel axis is the innermost one (a batch of one case), which changed the last
+    bits of the root loads with ``execution.batch_size`` (issue 28). The accumulation is
+    the one numpy does for a batch of two or more, so those results are unchanged.
+    """
+    a = np.asarray(a)
+    acc = a[:, 0].copy()
+    for i in range(1, a.shape[1]):
+        acc += a[:, i]
+    return acc
+
+
 def panel_forces(gamma, vel, bound, rho):
     """``F_i = rho Gamma_i (V_i x l_i)`` on each bound leg.
 
@@ -29,7 +45,7 @@ def resultant(F_g, points):
 
     F_g[B, N, k, 3], points[B, N, 3] -> (F[B, k, 3], M[B, k, 3]) in the geometry frame.
     """
-    return F_g.sum(axis=1), np.cross(points[:, :, None, :], F_g).sum(axis=1)
+    return panel_sum(F_g), panel_sum(np.cross(points[:, :, None, :], F_g))
 
 
 def root_loads(F_g, points):
@@ -41,7 +57,7 @@ def root_loads(F_g, points):
     """
     x, y, z = (points[:, :, None, c] for c in range(3))
     Fx, Fy, Fz = F_g[..., 0], F_g[..., 1], F_g[..., 2]
-    return Fz.sum(1), (y * Fz - z * Fy).sum(1), (z * Fx - x * Fz).sum(1)
+    return panel_sum(Fz), panel_sum(y * Fz - z * Fy), panel_sum(z * Fx - x * Fz)
 
 
 def body_coefficients(F_g, M_g, q, s_ref, c_ref, b_ref):

@@ -51,10 +51,18 @@ def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -
     key = lambda t: f"chunk-{chunk}-{t.index:05d}"  # noqa: E731
     done: dict[int, pa.Table] = {}
     for t in tasks:
-        cached = ctx.cache.get(key(t))
-        if cached is not None and cached.num_rows == len(t.case_id) and \
-                np.array_equal(cached.column(ID_COLUMN).to_numpy(), t.case_id):
+        # a chunk is reused only if it matches its recorded hash, has this run's columns,
+        # is finite (ChunkCache.get) and holds exactly this task's cases
+        schema = pa.schema([(ID_COLUMN, pa.int64())] + [(c, pa.float64()) for c in t.columns])
+        cached = ctx.cache.get(key(t), schema)
+        if cached is None:
+            continue
+        if cached.num_rows == len(t.case_id) and np.array_equal(cached.column(ID_COLUMN).to_numpy(), t.case_id):
             done[t.index] = cached
+        else:
+            ctx.log(f"generate: discarded cached chunk {key(t)} (it holds other cases); solving it again")
+    for k, why in getattr(ctx.cache, "discarded", []):
+        ctx.log(f"generate: discarded cached chunk {k} ({why}); solving it again")
     reused = len(done)
     if reused:
         ctx.log(f"generate: resuming, {reused} of {len(tasks)} chunks already solved")
@@ -81,6 +89,18 @@ def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -
     return done, timing
 
 
+def _refuse_non_finite(table: pa.Table) -> None:
+    """A one-line ``PipelineError`` naming the first case and column of ``table`` that is not finite."""
+    from wingopt.pipeline.errors import PipelineError
+
+    ids = table.column(ID_COLUMN).to_numpy()
+    for name in table.column_names:
+        v = table.column(name).to_numpy(zero_copy_only=False)
+        if v.dtype.kind == "f" and not np.all(np.isfinite(v)):
+            i = int(np.argmax(~np.isfinite(v)))
+            raise PipelineError(f"generate: case {ids[i]}, column '{name}' is not finite ({v[i]:g}); nothing written")
+
+
 def run(inputs: GenerateInputs, params: GenerateParams, ctx: Context) -> GenerateOutputs:
     study, solver = params.study, params.solver
     check_backend("generate", solver)
@@ -91,6 +111,7 @@ def run(inputs: GenerateInputs, params: GenerateParams, ctx: Context) -> Generat
     tasks = chunk_tasks(ids, x, chunk, solver, ctx.execution.batch_size)
     done, timing = _solve_resumable(tasks, chunk, n, ctx)
     results = pa.concat_tables([done[t.index] for t in tasks]).combine_chunks()
+    _refuse_non_finite(results)  # the last guard: no NaN or inf reaches an artifact, whatever its path here
     metrics = {
         "n_cases": n,
         "sampler": params.generate.sampler,
