@@ -2,15 +2,19 @@
 PYTHON ?= python3
 PIP := $(PYTHON) -m pip
 WORKSPACE ?= workspace
+# the preset of `make run` and `make profile`
+PRESET ?= quick
 
 .PHONY: install run test test-slow bench profile browser clean
 
 install:
 	$(PIP) install -q -e ".[dev]"
 
-# The default study (preset quick) in $(WORKSPACE); stages that are up to date are skipped.
+# The default study (preset quick, or the study's recorded settings) in $(WORKSPACE);
+# `make run PRESET=smoke` for a first look in a minute or two. Stages that are up to date
+# are skipped.
 run: install
-	$(PYTHON) -m wingopt run all --workspace $(WORKSPACE)
+	$(PYTHON) -m wingopt run all $(if $(filter command line environment,$(origin PRESET)),--preset $(PRESET)) --workspace $(WORKSPACE)
 	$(PYTHON) -m wingopt status --workspace $(WORKSPACE)
 	$(PYTHON) -m wingopt report --workspace $(WORKSPACE)
 
@@ -33,8 +37,7 @@ bench: install
 	$(PYTHON) bench/cli_startup.py
 
 # Stage-by-stage wall time, CPU time and peak memory of a whole study in a new, empty
-# workspace (PRESET=paper: 1 h 50 min on 2 cores). Writes bench/results/profile-$(PRESET).json.
-PRESET ?= quick
+# workspace (PRESET=paper: about 2 h 25 min on 2 cores). Writes bench/results/profile-$(PRESET).json.
 profile: install
 	$(PYTHON) bench/study_profile.py --preset $(PRESET) --workspace $(WORKSPACE)-profile-$(PRESET)
 

@@ -1,4 +1,5 @@
 import shutil
+from contextlib import chdir
 from pathlib import Path
 
 import numpy as np
@@ -34,11 +35,14 @@ def invoke(*args):
 
 @pytest.fixture(scope="session")
 def smoke(tmp_path_factory) -> Path:
-    """One smoke-preset study (``run all``), shared read-only by every test that needs it."""
-    ws = tmp_path_factory.mktemp("smoke") / "ws"
-    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke")
+    """One smoke-preset study (``run all``), shared read-only by every test that needs it.
+    It is run as a new user would, with a relative workspace (``-w ws``) from its folder
+    (issue 28: a relative workspace was nested in itself and every test used absolute paths)."""
+    base = tmp_path_factory.mktemp("smoke")
+    with chdir(base):
+        res = invoke("run", "all", "--workspace", "ws", "--preset", "smoke")
     assert res.exit_code == 0, res.output
-    return ws
+    return base / "ws"
 
 
 @pytest.fixture(scope="session")

@@ -105,6 +105,24 @@ def study_new_cmd(
     out.print(shown(f"run it with: {command('run all', workspace)}"), highlight=False, soft_wrap=True)
 
 
+@study_app.command("preset")
+def study_preset_cmd(
+    preset: str = typer.Argument(..., help="The study's preset file at its new place (.toml)."),
+    workspace: str = WORKSPACE,
+):
+    """Record where the study's preset file is now, after it was moved or renamed (the
+    recorded overrides and lineage are kept; `wingopt status` then says whether its
+    settings still match the lock)."""
+    from wingopt.pipeline.study import record_preset_place
+
+    workspace = _ws(workspace)
+    try:
+        record = record_preset_place(workspace, preset)
+    except PipelineError as exc:
+        _fail(exc)
+    out.print(shown(f"study in {workspace}: preset file {record['preset']}"), highlight=False, soft_wrap=True)
+
+
 def run_cmd(
     stage: str = typer.Argument(..., help="Stage name, or 'all' for every stage in order."),
     workspace: str = WORKSPACE,
@@ -204,15 +222,23 @@ def _print_status(report: StatusReport) -> None:
 
 @lock_app.command("check")
 def lock_check_cmd(workspace: str = WORKSPACE,
-                   against: Path = typer.Option(None, "--against", help="Compare content hashes with this lockfile.")):
+                   against: Path = typer.Option(None, "--against", help="Compare content hashes and seals with this "
+                                                "lockfile, which must record every artifact of the workspace."),
+                   partial: bool = typer.Option(False, "--partial", help="With --against: compare only the artifacts "
+                                                "both locks record (and say which).")):
     """Re-hash every artifact against the lockfile (exit 1 naming each mismatch)."""
     from wingopt.pipeline import lockfile as lf
     from wingopt.pipeline.runner import Runner
+    from wingopt.pipeline.state import StageStates
 
     workspace = _ws(workspace)
     try:
+        if partial and against is None:
+            raise PipelineError("--partial applies to --against only")
         runner = Runner(workspace)
-        problems = runner.check(against)
+        judge = StageStates(runner.workspace, runner.definitions, runner.preset)
+        comparison = judge.compare(against, partial) if against is not None else None  # an unreadable REF: exit 2
+        problems = judge.check() + (comparison.problems if comparison else [])
         n = len(lf.load(runner.workspace).outputs())
     except PipelineError as exc:
         _fail(exc)
@@ -220,8 +246,13 @@ def lock_check_cmd(workspace: str = WORKSPACE,
         for p in problems:
             err.print(f"[bold red]lock check failed:[/] {shown(p)}", highlight=False, soft_wrap=True)
         raise typer.Exit(1)
-    out.print(shown(f"lock check passed: all {n} recorded artifact(s) match their hashes"
-                    + (f" and the content hashes of {against}" if against else "")), highlight=False)
+    line = f"lock check passed: all {n} recorded artifact(s) match their hashes"
+    if comparison and comparison.absent:
+        line += (f"; compared {len(comparison.compared)} of them with {against} (--partial): "
+                 f"{', '.join(comparison.compared)}; not compared (not recorded there): {', '.join(comparison.absent)}")
+    elif comparison:
+        line += f" and the content hashes and seals that {against} records for all {len(comparison.compared)}"
+    out.print(shown(line), highlight=False, soft_wrap=True)
 
 
 def report_cmd(workspace: str = WORKSPACE):

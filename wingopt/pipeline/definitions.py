@@ -193,6 +193,16 @@ class StudySettings(_Strict):
 
     seed: int = Field(20260612, ge=0)
     n_cases: int = Field(150_000, ge=300, le=10_000_000, description="database size; partitions scale with it (paper Table 3)")
+    #: Where the parent study (``study.json`` lineage) is now, if its folder moved; read by
+    #: the lineage checks only (``wingopt.pipeline.rows``), so it is not hashed (``exclude``).
+    parent: str = Field("", exclude=True, description="absolute path of the parent study, if it moved")
+
+    @field_validator("parent")
+    @classmethod
+    def _absolute_parent(cls, v: str) -> str:
+        if v and not Path(v).expanduser().is_absolute():
+            raise ValueError(f"study.parent must be an absolute path, not {printable(v)!r}")
+        return v
 
 
 class SolverSettings(_Strict):

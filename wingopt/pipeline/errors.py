@@ -107,20 +107,38 @@ def printable(text: object) -> str:
     return "".join(out)
 
 
+def shell_quote(text: object) -> str:
+    """``text`` as one shell word that names exactly it when pasted: ``shlex.quote`` for
+    printable text; bash's ``$'...'`` with escapes where the text holds a newline or another
+    character :func:`printable` would show escaped (so the hint, shown as printed, still
+    names the same folder)."""
+    import shlex
+
+    text = str(text)
+    if text.isprintable():
+        return shlex.quote(text)
+    out = []
+    for ch in text:
+        if ch in ("\\", "'"):
+            out.append("\\" + ch)
+        elif ch.isprintable():
+            out.append(ch)
+        else:
+            code = ord(ch)
+            out.append(f"\\x{code:02x}" if code < 0x80 else f"\\u{code:04x}" if code < 0x10000 else f"\\U{code:08x}")
+    return "$'" + "".join(out) + "'"
+
+
 def command(args: str, workspace: Path | str | None = None) -> str:
     """A wingopt command line for a hint, as the user can type it: ``wingopt <args>``, with
     ``-w <workspace>`` when the workspace is not the default one (quoted for the shell)."""
-    import shlex
-
     line = f"wingopt {args}"
     if workspace is not None and Path(workspace).absolute() != Path(DEFAULT_WORKSPACE).absolute():
-        line += f" -w {shlex.quote(str(workspace))}"
+        line += f" -w {shell_quote(workspace)}"
     return line
 
 
 def new_study_command(parent: Path | str) -> str:
     """The command that starts a new study after the one in ``parent`` (a fresh folder,
     the parent's settings, a new seed: ``new-study-needs-new-seed``)."""
-    import shlex
-
-    return f"wingopt study new NEW_FOLDER --from {shlex.quote(str(parent))} --set study.seed=<new>"
+    return f"wingopt study new NEW_FOLDER --from {shell_quote(parent)} --set study.seed=<new>"

@@ -45,6 +45,26 @@ def _child_env(env: dict[str, str]):
                 os.environ[k] = v
 
 
+#: How often a local worker checks that the process that started it is alive [s].
+PARENT_POLL_SECONDS = 0.5
+
+
+def _watch_parent(parent: int, every: float = PARENT_POLL_SECONDS) -> None:
+    """Worker initializer: a daemon thread that ends this worker at once when its parent
+    is gone (killed with SIGKILL, which runs no clean-up, or crashed): the worker is then
+    re-parented, so ``os.getppid()`` changes. Without it, the workers of a killed
+    ``wingopt run`` would compute (and hold their memory) for ever."""
+    import threading
+    import time
+
+    def watch():
+        while os.getppid() == parent:
+            time.sleep(every)
+        os._exit(1)
+
+    threading.Thread(target=watch, name="wingopt-parent-watch", daemon=True).start()
+
+
 @dataclass(frozen=True)
 class Executor:
     kind: str = "inline"
@@ -75,7 +95,8 @@ class Executor:
 
     def _local(self, fn, tasks):
         with _child_env(_SINGLE_THREAD_ENV):
-            pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=mp.get_context("spawn"))
+            pool = ProcessPoolExecutor(max_workers=min(self.workers, len(tasks)), mp_context=mp.get_context("spawn"),
+                                       initializer=_watch_parent, initargs=(os.getpid(),))
         try:
             pending = {}
             queue = list(enumerate(tasks))[::-1]

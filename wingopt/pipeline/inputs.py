@@ -38,6 +38,10 @@ class Sources:
     states: dict
     external_dir: Path | None
     sha: Callable[[Path], str]
+    #: the stage that reads (named in a lineage error's hint) and where its parent study
+    #: is now, if it moved (``study.parent``; empty: where ``study.json`` records it)
+    stage: str | None = None
+    parent: str = ""
 
     @cached_property
     def sealed_fingerprints(self) -> dict[str, Seal]:
@@ -50,7 +54,7 @@ class Sources:
         """The sealed, verified and partitioned cases of this study and of every study up
         its lineage (read once per stage run, only when a source or a partition needs them)."""
         declassifier = next((x.name for x in self.definitions.stages if x.declassifies), None)
-        return rows.lineage_rows(self.workspace, declassifier)
+        return rows.lineage_rows(self.workspace, declassifier, self.parent or None, self.stage)
 
 
 def absent_optional(defs: Definitions, lock: lf.Lock, artifact: str) -> bool:

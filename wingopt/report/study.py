@@ -51,6 +51,8 @@ class Study:
     @staticmethod
     def require(workspace: Path) -> None:
         """Refuse a folder that holds no study (before anything is created in it)."""
+        if Path(workspace).exists() and not Path(workspace).is_dir():
+            raise ReportError(f"no report of {workspace}: it is a file, not a study folder")
         if not (Path(workspace) / lf.LOCK_NAME).is_file():
             if any(p.is_file() for p in (Path(workspace) / "artifacts").glob("*/*")):
                 raise ReportError(f"no report of {workspace}: its {lf.LOCK_NAME} is missing, although artifacts are "

@@ -3,9 +3,10 @@
 Reads three tables keyed by ``case_id`` — inputs, aerodynamics/loads, dynamics — from
 ``generate`` or from an external solver's folder (the runner hands either under the same
 input names; schema in docs/pipeline.md; the ``tornado`` format maps Tornado's axis signs,
-:mod:`wingopt.data.tornado`). The checks are :mod:`wingopt.data.validation`'s. Any failure
-refuses the whole ingest with a report of every bad id and its reasons; nothing is
-dropped or altered.
+:mod:`wingopt.data.tornado`). The checks are :mod:`wingopt.data.validation`'s, and no two
+rows may be the same case under two ids (``rows.TOLERANCE``, docs/pipeline.md "Case
+identity"). Any failure refuses the whole ingest with a report of every bad id and its
+reasons; nothing is dropped or altered.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ from wingopt.data.tornado import from_tornado
 from wingopt.data.validation import REQUIRED, check_tables, database_table, schema_errors
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.pipeline.definitions import IngestSettings
-from wingopt.pipeline.errors import StageFailed
+from wingopt.pipeline.errors import StageFailed, printable
+from wingopt.pipeline.rows import TOLERANCE, near_pairs, normalise
 
 
 class IngestInputs(StageInputs):
@@ -35,6 +37,19 @@ class IngestOutputs(StageOutputs):
     metrics: dict
 
 
+def _refuse_near_duplicates(cols: dict) -> None:
+    """Two rows that are the same case (every input within ``rows.TOLERANCE`` of its box
+    width) under two ids would be split into different partitions, one twin's labels
+    then standing in for the other's: refused, whatever the ids."""
+    n, pair, lower = near_pairs(normalise(cols))
+    if n:
+        ids = cols[ID_COLUMN].tolist()
+        a, b = (printable(repr(ids[k])) for k in pair)
+        raise StageFailed(f"ingest refused: {'at least ' if lower else ''}{n} pair(s) of near-identical cases "
+                          f"(every input within {TOLERANCE:g} of its design-box range), e.g. ids {a} and {b}; "
+                          "a case is one case whatever its id: keep one row of each")
+
+
 def run(inputs: IngestInputs, params: IngestParams, ctx: Context) -> IngestOutputs:
     p = params.ingest
     tables = {name: getattr(inputs, name) for name in REQUIRED}
@@ -49,6 +64,7 @@ def run(inputs: IngestInputs, params: IngestParams, ctx: Context) -> IngestOutpu
         n = len(set().union(*(set(tables[k].column(ID_COLUMN).to_pylist()) for k in REQUIRED)))
         report = [f"id {i}: {'; '.join(bad[i])}" for i in sorted(bad)]
         raise StageFailed(f"ingest refused: {len(bad)} bad case(s) of {n}; first: {report[0]}", report)
+    _refuse_near_duplicates(cols)
     database = database_table(cols)
     metrics = {
         "n_cases": database.num_rows,

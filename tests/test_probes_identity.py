@@ -1,0 +1,185 @@
+"""Issue 28, the identity probes: a case is the same case for the seals when its inputs
+are nudged (alpha + 1e-8 deg) or doubled under new ids, and a lineage whose parent moved
+is an error, not a silent pass. Each test reproduces a probe first."""
+
+from __future__ import annotations
+
+import json
+import shlex
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.compute as pc
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+import pytest
+
+from wingopt.conventions import BOUNDS, ID_COLUMN
+from wingopt.pipeline import policy, rows
+
+from conftest import invoke
+
+TABLES = ("inputs", "aero", "dynamics")
+
+
+def _source(folder: Path, tables: dict[str, pa.Table], fmt: str = "parquet") -> Path:
+    folder.mkdir()
+    for n, t in tables.items():
+        t = t.replace_schema_metadata(None)
+        pacsv.write_csv(t, folder / f"{n}.csv") if fmt == "csv" else pq.write_table(t, folder / f"{n}.parquet")
+    return folder
+
+
+def _generated(ws: Path) -> dict[str, pa.Table]:
+    return {n: pq.read_table(ws / f"artifacts/generate/{n}.parquet").replace_schema_metadata(None) for n in TABLES}
+
+
+def _rows(tables: dict[str, pa.Table], ids) -> dict[str, pa.Table]:
+    keep = pa.array(sorted(ids))
+    return {n: t.filter(pc.is_in(t.column(ID_COLUMN), value_set=keep)) for n, t in tables.items()}
+
+
+def _ids(ws: Path, partition: str) -> list:
+    return pq.read_table(ws / f"artifacts/split/{partition}_features.parquet").column(ID_COLUMN).to_pylist()
+
+
+def _nudged(tables: dict[str, pa.Table], shift: float = 1e-8) -> dict[str, pa.Table]:
+    """Every table with alpha moved by ``shift`` deg (inwards at the upper bound)."""
+    out = {}
+    for n, t in tables.items():
+        if "alpha" in t.column_names:
+            a = t.column("alpha").to_numpy()
+            a = np.where(a + shift <= BOUNDS["alpha"][1], a + shift, a - shift)
+            t = t.set_column(t.column_names.index("alpha"), "alpha", pa.array(a))
+        out[n] = t
+    return out
+
+
+def _one_line(res) -> str:
+    assert len(res.output.strip().splitlines()) == 1, res.output
+    return res.output.strip()
+
+
+@pytest.fixture
+def family(smoke, tmp_path) -> tuple[Path, Path]:
+    """A parent study (a copy of the smoke study, verified) and a new study started from
+    it, in a folder whose name needs quoting for the shell."""
+    parent, ws = tmp_path / "parent", tmp_path / "the child"
+    shutil.copytree(smoke, parent)
+    res = invoke("study", "new", ws, "--from", parent, "--set", "study.seed=11")
+    assert res.exit_code == 0, res.output
+    return parent, ws
+
+
+# ------------------------------------------------------------- nudged sealed cases
+
+@pytest.mark.parametrize("role", ["id_test", "hidden"])
+def test_a_sealed_row_of_the_parent_nudged_by_1e_8_deg_is_refused(family, tmp_path, role):
+    parent, ws = family
+    ids = _ids(parent, role)[:40] + _ids(parent, "train")[:200]
+    src = _source(tmp_path / "src", _nudged(_rows(_generated(parent), ids)))
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")
+    assert res.exit_code == 2, res.output
+    line = _one_line(res)
+    assert f"[{policy.RULE_SEALED_CASES}]" in line and f"40 {role}" in line, line
+    assert not (ws / "wingopt.lock").exists()
+
+
+@pytest.mark.parametrize("fmt", ["parquet", "csv"])
+def test_a_verification_result_nudged_by_1e_8_deg_is_refused(family, tmp_path, fmt):
+    parent, ws = family
+    truth = pq.read_table(parent / "artifacts/verify/truth.parquet").replace_schema_metadata(None)
+    truth = truth.append_column(ID_COLUMN, pa.array(range(truth.num_rows), pa.int64()))
+    gen = _generated(parent)
+    tables = {n: truth.select([ID_COLUMN] + [c for c in gen[n].column_names if c != ID_COLUMN]) for n in TABLES}
+    src = _source(tmp_path / "truth", _nudged(tables), fmt)
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")
+    assert res.exit_code == 2, res.output
+    line = _one_line(res)
+    assert f"[{policy.RULE_EXTERNAL}]" in line and f"holds {truth.num_rows} case(s)" in line, line
+
+
+def test_a_nudge_beyond_the_tolerance_is_a_new_case(family, tmp_path):
+    """The tolerance is declared, not open-ended: 3e-6 of the box away is another case."""
+    parent, ws = family
+    shift = 3 * rows.TOLERANCE * (BOUNDS["alpha"][1] - BOUNDS["alpha"][0])
+    src = _source(tmp_path / "src", _nudged(_rows(_generated(parent), _ids(parent, "hidden")[:40]), shift))
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={src}")
+    assert res.exit_code == 0, res.output
+
+
+# ------------------------------------------------------------ twins in one source
+
+@pytest.mark.parametrize("twin", ["exact", "nudged"])
+def test_a_source_holding_every_case_twice_under_new_ids_is_refused(smoke, tmp_path, twin):
+    gen = _rows(_generated(smoke), range(400))
+    first = {n: t.set_column(0, ID_COLUMN, pa.array(np.arange(t.num_rows) + 10_000)) for n, t in gen.items()}
+    second = _nudged(gen) if twin == "nudged" else gen
+    second = {n: t.set_column(0, ID_COLUMN, pa.array(np.arange(t.num_rows) + 20_000)) for n, t in second.items()}
+    assert all(t.column_names[0] == ID_COLUMN for t in gen.values())
+    src = _source(tmp_path / "src", {n: pa.concat_tables([first[n], second[n]]) for n in TABLES})
+    ws = tmp_path / "fresh"
+    res = invoke("run", "all", "--until", "split", "--workspace", ws, "--preset", "smoke",
+                 "--set", f"ingest.source={src}")
+    assert res.exit_code == 2, res.output
+    line = _one_line(res)
+    assert "400 pair(s) of near-identical cases" in line and "ids 10000 and 20000" in line, line
+    assert not (ws / "artifacts" / "split").exists()
+    # one of each twin is a fine source
+    ok = _source(tmp_path / "ok", first)
+    res = invoke("run", "all", "--until", "split", "--workspace", ws, "--set", f"ingest.source={ok}")
+    assert res.exit_code == 0, res.output
+
+
+def test_near_pairs_counts_pairs_and_finds_one_fast():
+    rng = np.random.default_rng(0)
+    x = rng.uniform(size=(50_000, 8))
+    assert rows.near_pairs(x) == (0, None, False)
+    twins = np.vstack([x, x + 0.5 * rows.TOLERANCE])
+    n, pair, lower = rows.near_pairs(twins)
+    assert (n, pair, lower) == (50_000, (0, 50_000), False)
+    idx = rows.CaseIndex(x)
+    assert (idx.match(x + 0.99 * rows.TOLERANCE) == np.arange(len(x))).all()
+    assert (idx.match(x + 1.01 * rows.TOLERANCE) == -1).all()
+
+
+# ------------------------------------------------------------- a parent that moved
+
+def test_a_moved_parent_is_an_error_and_the_new_place_can_be_given(family, tmp_path):
+    parent, ws = family
+    recorded = str(parent.resolve())
+    moved = tmp_path / "moved parent"
+    parent.rename(moved)
+    sealed = _source(tmp_path / "sealed", _rows(_generated(moved), _ids(moved, "hidden")))  # the exact rows
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={sealed}")
+    assert res.exit_code == 2, res.output
+    line = _one_line(res)
+    assert f"recorded at {recorded}" in line and "cannot be checked" in line, line
+    hint = f"wingopt run ingest --set study.parent=NEW_FOLDER -w {shlex.quote(str(ws.resolve()))}"
+    assert hint in line and "'" in hint, line
+    assert not (ws / "wingopt.lock").exists()
+    # pointed at the new place: the parent's sealed rows are found there
+    at = f"study.parent={moved.resolve()}"
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={sealed}", "--set", at)
+    assert res.exit_code == 2 and f"[{policy.RULE_SEALED_CASES}]" in _one_line(res), res.output
+    # pointed at another study: refused, not trusted
+    other = tmp_path / "other"
+    assert invoke("run", "generate", "--workspace", other, "--preset", "smoke", "--set", "study.n_cases=300").exit_code == 0
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={sealed}",
+                 "--set", f"study.parent={other.resolve()}")
+    assert res.exit_code == 2 and "another study" in _one_line(res), res.output
+    # and an open source goes through with the pointer, which the study records for the split
+    train = _source(tmp_path / "train", _rows(_generated(moved), _ids(moved, "train")))
+    res = invoke("run", "ingest", "--workspace", ws, "--set", f"ingest.source={train}", "--set", at)
+    assert res.exit_code == 0, res.output
+    assert at in json.loads((ws / "study.json").read_text())["overrides"]
+    res = invoke("run", "split", "--workspace", ws)
+    assert res.exit_code == 0, res.output
+
+
+def test_a_relative_parent_pointer_is_refused(family):
+    _, ws = family
+    res = invoke("run", "ingest", "--workspace", ws, "--set", "study.parent=moved")
+    assert res.exit_code == 2 and "absolute path" in _one_line(res), res.output
