@@ -249,18 +249,19 @@ def check_source_cases(local: str, table: pa.Table, studies: Iterable[rows.Study
     study of the lineage (``studies``: this workspace's first). A case of any study's
     external results is refused; so is a sealed case (hidden, ID-test or OOD labels),
     unless the table holds exactly that study's database: then the partitioner must give
-    every sealed case its sealed role again (:func:`check_partition_cases`)."""
+    every sealed case its sealed role again (:func:`check_partition_cases`). A case is
+    the same case within ``rows.TOLERANCE`` of the design box (a nudged copy is no new case)."""
     keys = rows.case_keys(table)
     if not keys:
         return
-    mine = set(keys)
+    mine, points = set(keys), rows.normalised(table)
     for st in studies:
-        verified = len(mine & st.external)
+        verified = st.external_near(points)
         if verified:
             raise SealError(RULE_EXTERNAL, f"source table '{local}' holds {verified} case(s) of the external "
                                            f"verification results of the study in {st.workspace}; external results "
                                            "never become training data")
-        sealed = [st.roles[k] for k in mine if k in st.roles]
+        sealed = st.sealed_near(points)
         if sealed and mine != st.database:
             counts = ", ".join(f"{sealed.count(r)} {r}" for r in sorted(set(sealed)))
             raise SealError(RULE_SEALED_CASES, f"source table '{local}' holds {len(sealed)} sealed case(s) "
@@ -412,18 +413,31 @@ def record_unseal(workspace: Path, stage: StageDef, defs: Definitions, seals: It
 
     Labels are handed over once. A second time is refused, except to finish a run of the
     same stage that never recorded its outputs in the lock (interrupted or failed) with
-    the very inputs the ledger names: it can only write what the first run would have."""
+    the very inputs the ledger names: it can only write what the first run would have.
+    The ledger is not the only record: a read that a lock entry's deps or the stage's files
+    on disk show, and the ledger does not, is refused too (a deleted ledger resets nothing)."""
     read = sorted({x.artifact for x in seals if x.seal == SEALED_LABELS and x.artifact in stage.unseals})
     if not read:
         return
     hashes = {d.artifact: d.content_hash for d in deps}
-    for e in unseal_ledger.load(workspace).unsealed:
+    once = ("test labels judge one model once; a new evaluation needs a new study (a new study.seed) in a fresh "
+            "workspace")
+    ledger = unseal_ledger.load(workspace).unsealed
+    for e in ledger:
         if set(e.unsealed) & set(read) and (e.stage != stage.name or stage.name in lock.stages
                                             or e.inputs != dict(sorted(hashes.items()))):
             raise SealError(RULE_READ_ONCE, f"stage '{stage.name}' may not read {', '.join(sorted(e.unsealed))} "
                                             f"again: '{e.stage}' was handed them at {e.at} ({unseal_ledger.FILENAME}),"
-                                            " and test labels judge one model once; a new evaluation needs a new "
-                                            "study (a new study.seed) in a fresh workspace")
+                                            f" and {once}")
+    # the lock and the files are the authority: deleting or editing the ledger does not reset it (issue 28)
+    evidence = unseal_ledger.unledgered_reads(lock, ledger, read)
+    evidence += [(v.name, f"its files are on disk under artifacts/{v.name}/") for v in defs.stages
+                 if set(v.unseals) & set(read) and v.name not in lock.stages and v.name not in {e.stage for e in ledger}
+                 and _written(workspace, lock, v, v.outputs)]
+    for v, why in evidence:
+        raise SealError(RULE_READ_ONCE, f"stage '{stage.name}' may not read {', '.join(read)}: '{v}' was handed "
+                                        f"them ({why}), but {unseal_ledger.FILENAME} has no record of it (deleted or "
+                                        f"edited; the lock and the files keep the record); {once}")
     unseal_ledger.append(workspace, unseal_ledger.Entry(
         stage=stage.name, at=lf.utc(clock()), unsealed={a: hashes[a] for a in read},
         after={a: hashes[a] for a in unsealed_after(defs, stage)}, inputs=dict(sorted(hashes.items()))))

@@ -1,7 +1,8 @@
 """Stage state: whether each stage's recorded result is ``done``, ``stale``, ``missing``,
 ``unrecorded`` (files on disk, no lock entry) or ``tampered``, judged from the lock, the
 files on disk, the definitions and the study's settings; and ``lock check``, which
-re-hashes every recorded artifact.
+re-hashes every recorded artifact and, with ``--against``, compares each with a reference
+lock's record (content hash and seal), refusing a reference that does not record them all.
 
 The lock is an index, not evidence: every judgement recomputes from the files. A recorded
 output is good only if it is a file of this workspace (no link on the way), its bytes
@@ -47,6 +48,24 @@ class StageState:
     state: str  # done | stale | missing | unrecorded | tampered
     reason: str = ""
     entry: lf.Entry | None = None
+
+
+@dataclass
+class Comparison:
+    """What ``lock check --against`` compared: the artifacts both locks record
+    (``compared``), those of this workspace the reference does not record (``absent``),
+    and every problem found."""
+
+    compared: list[str]
+    absent: list[str]
+    problems: list[str]
+
+
+def _seal_text(meta: dict | None) -> str:
+    if meta is None:
+        return "none"
+    return (f"{meta['seal']}, labels [{', '.join(meta['labels'])}], unseal {meta['unseal'] or '-'}, "
+            f"ancestry [{', '.join(meta['ancestry'])}]")
 
 
 class StageStates:
@@ -227,38 +246,77 @@ class StageStates:
 
     # ------------------------------------------------------------------ checks
 
-    def check(self, against: Path | None = None) -> list[str]:
+    def check(self, against: Path | None = None, partial: bool = False) -> list[str]:
         """Problems found re-hashing every recorded artifact: its bytes, its recomputed
         content hash, its embedded seal and run digest, and every dep that names the bytes
         of a recorded output with another content; with ``against`` (another lockfile),
-        the recomputed content hashes compared with its records. Empty when all is well."""
+        every problem :meth:`compare` finds as well. Empty when all is well."""
+        if against is not None:
+            other = lf.load_file(Path(against))  # an unreadable reference: a one-line error first
         if not (self.workspace / lf.LOCK_NAME).is_file():
             raise LockfileError(f"nothing to check: no lockfile in {self.workspace}")
         lock = lf.load(self.workspace)
-        problems, actual = [], {}
+        problems = []
         for name, e in lock.stages.items():
             for o in e.outs:
                 problem = self.out_problem(o, e)
                 if problem:
                     problems.append(f"{o.path}: " + _CHECK_REASONS[problem].format(name))
-                p = self.workspace / o.path
-                actual[o.artifact] = (o, self.content(p, o.kind) if p.is_file() else None)
+        outs = {o.artifact: o for e in lock.stages.values() for o in e.outs}
         for name, e in lock.stages.items():
             for d in e.deps:
-                o = actual.get(d.artifact, (None,))[0]
+                o = outs.get(d.artifact)
                 if o is not None and d.sha256 == o.sha256 and d.content_hash != o.content_hash:
                     problems.append(f"{name}: its dep {d.artifact} records the bytes of {o.path} with another "
                                     "content hash")
         if against is not None:
-            other = lf.load_file(Path(against))
-            for a, (_, o) in sorted(other.outputs().items()):
-                if a not in actual:
-                    problems.append(f"{a}: in {against} but not in this workspace")
-                elif actual[a][1] != o.content_hash:
-                    mine = (actual[a][1] or "unreadable")[:12]
-                    problems.append(f"{a}: content hash {mine} (recomputed from {actual[a][0].path}) differs from "
-                                    f"{o.content_hash[:12]} in {against}")
+            problems += self._compare(lock, other, str(against), partial).problems
         return problems
+
+    def compare(self, against: Path, partial: bool = False) -> "Comparison":
+        """This workspace's artifacts compared with another lockfile's records (``lock check
+        --against``). Each artifact both record must have, recomputed from its file, the
+        reference's content hash, and its seal (class, label tags, unseal policy, ancestry)
+        must be the reference's both in this lock and embedded in the file. A reference
+        vouches only for what it records: an artifact of this workspace that it does not
+        record is a problem, unless ``partial`` (then only the common ones are compared,
+        and :class:`Comparison` says which). An artifact it records that this workspace
+        lacks is always a problem."""
+        other = lf.load_file(Path(against))
+        return self._compare(lf.load(self.workspace), other, str(against), partial)
+
+    def _compare(self, lock: lf.Lock, other: lf.Lock, name: str, partial: bool) -> "Comparison":
+        mine, theirs = lock.outputs(), other.outputs()
+        problems = []
+        if not theirs:
+            problems.append(f"{name} records no artifact: it vouches for nothing")
+        absent = sorted(set(mine) - set(theirs))
+        if absent and not partial:
+            problems += [f"{a}: recorded in this workspace but not in {name}, which therefore does not vouch for it "
+                         "(`--partial` compares only the artifacts both record)" for a in absent]
+        problems += [f"{a}: in {name} but not in this workspace" for a in sorted(set(theirs) - set(mine))]
+        common = sorted(set(mine) & set(theirs))
+        for a in common:
+            o, ref = mine[a][1], theirs[a][1]
+            p = self.workspace / o.path
+            actual = self.content(p, o.kind) if p.is_file() else None
+            if actual != ref.content_hash:
+                problems.append(f"{a}: content hash {(actual or 'unreadable')[:12]} (recomputed from {o.path}) "
+                                f"differs from {ref.content_hash[:12]} in {name}")
+            want = ref.as_seal().as_meta()
+            fields = [f for f in ("seal", "labels", "unseal", "ancestry") if o.as_seal().as_meta()[f] != want[f]]
+            if o.kind != ref.kind:
+                fields.insert(0, "kind")
+            if fields:
+                problems.append(f"{a}: its lock record's {', '.join(fields)} differ(s) from {name} "
+                                f"({_seal_text(o.as_seal().as_meta())} here, {_seal_text(want)} there)")
+            embedded = store.read_seal(p, o.kind) if p.is_file() and not store.linked(self.workspace, o.path) \
+                else None
+            got = embedded.as_meta() if embedded is not None else None
+            if got != want:
+                problems.append(f"{a}: the seal embedded in {o.path} ({_seal_text(got)}) differs from {name}'s "
+                                f"record ({_seal_text(want)})")
+        return Comparison(compared=common, absent=absent, problems=problems)
 
     def metrics(self) -> dict:
         """Every recorded stage's ``metrics`` JSON, by stage."""

@@ -16,8 +16,8 @@ from pathlib import Path
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import policy
 from wingopt.pipeline import store
-from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, is_preset_file, load_definitions, load_preset,
-                                          merge_overrides)
+from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, is_preset_file, load_definitions,
+                                          load_preset, merge_overrides)
 from wingopt.pipeline.errors import ConfigError, TamperError
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 
@@ -109,23 +109,59 @@ def record_settings(workspace: Path, preset: str, overrides: list[str], now: flo
     record_study(workspace, preset, overrides, now)
 
 
+def _lock_disagreement(lock: lf.Lock, settings: Preset) -> str | None:
+    """The first parameter that a locked stage recorded with another value than the
+    settings give (``section.key``, both values and the stage), or None when every key of
+    every entry's ``params`` agrees."""
+    for name, e in sorted(lock.stages.items()):
+        for sec, vals in sorted(e.params.items()):
+            try:
+                current = settings.section(sec)
+            except AttributeError:
+                return f"section [{sec}] of stage '{name}' is not a settings section"
+            for key, value in sorted(vals.items()):
+                if current.get(key, _ABSENT) != value:
+                    mine = json.dumps(current[key]) if key in current else "absent"
+                    return (f"{sec}.{key} is {mine} in {STUDY_NAME} but {json.dumps(value)} in {lf.LOCK_NAME} "
+                            f"(stage '{name}')")
+    return None
+
+
+_ABSENT = object()
+
+
 def _parent_record(parent: Path) -> tuple[dict, str, list[str]]:
-    """What a new study records of its parent, and the parent's preset and overrides."""
+    """What a new study records of its parent, and the parent's preset and overrides.
+
+    The parent's lock is the authority (issue 28): its entries record the parameters
+    each stage ran with, bound to their files by the run digests that ``lock check``
+    verifies. ``study.json`` only names those settings (a preset and overrides) and can be
+    edited, so it must reproduce every parameter the lock records, or the parent is
+    refused, naming the first disagreement. The parent's seed is then the one its lock
+    records."""
     if not (Path(parent) / lf.LOCK_NAME).is_file():
         raise ConfigError(f"--from {parent}: no study there (no {lf.LOCK_NAME})")
     old = read_study(parent)
     preset, overrides = old.get("preset", DEFAULT_PRESET), list(old.get("overrides", []))
     from wingopt.pipeline.state import StageStates
 
+    definitions, settings = load_definitions(), load_preset(preset, overrides)
     # what the new study records of its parent (seed, spent labels) is only as good as the lock
-    problems = StageStates(Path(parent), load_definitions(), load_preset(preset, overrides)).check()
+    problems = StageStates(Path(parent), definitions, settings).check()
     if problems:
         raise TamperError(f"--from {parent}: its lock does not match its artifacts ({problems[0]}); "
                           f"`wingopt lock check --workspace {parent}` lists every mismatch")
+    lock = lf.load(Path(parent))
+    disagreement = _lock_disagreement(lock, settings)
+    if disagreement:
+        raise ConfigError(f"--from {parent}: its {STUDY_NAME} disagrees with its lock: {disagreement}; the lock "
+                          f"records what the study ran with, so restore {STUDY_NAME} (or bring the study up to "
+                          "date) before starting a study from it")
+    seeds = sorted({e.params["study"]["seed"] for e in lock.stages.values() if "seed" in e.params.get("study", {})})
     record = {"workspace": str(Path(parent).resolve()), "lineage": (old.get("lineage") or {}).get("id"),
               "lock_sha256": sha256_file(Path(parent) / lf.LOCK_NAME),
-              "seed": load_preset(preset, overrides).study.seed,
-              "spent_by": policy.spent_by(load_definitions(), parent)}
+              "seed": seeds[0] if seeds else settings.study.seed,
+              "spent_by": policy.spent_by(definitions, parent)}
     return record, preset, overrides
 
 
@@ -156,3 +192,25 @@ def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[
     ws.mkdir(parents=True, exist_ok=True)
     store.write_text_atomic(ws / STUDY_NAME, canonical_json(record), workspace=ws)
     return record
+
+
+def record_preset_place(workspace: Path, preset: str) -> dict:
+    """``wingopt study preset``: record where the study's preset file is now (it was moved
+    or renamed), keeping the recorded overrides and lineage. The file must load with those
+    overrides; whether its settings still match what the lock records is then judged as
+    for any run (``wingopt status``: changed settings make stages stale). Returns the new
+    record."""
+    ws = store.workspace_path(workspace)
+    old = read_study(ws)
+    if not old:
+        raise ConfigError(f"{ws} holds no study record ({STUDY_NAME}); start one with `wingopt run` or "
+                          "`wingopt study new`")
+    if not is_preset_file(preset):
+        raise ConfigError(f"{preset}: not a preset file (a shipped preset is chosen with --preset {preset})")
+    place = absolute_preset(preset)
+    overrides = list(old.get("overrides", []))
+    load_preset(place, overrides)  # refuses a missing or bad file before anything is written
+    record = {**old, "preset": place}
+    store.write_text_atomic(ws / STUDY_NAME, canonical_json(record), workspace=ws)
+    return record
+
