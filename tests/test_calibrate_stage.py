@@ -95,7 +95,7 @@ def test_calibration_is_recomputed_from_the_calibration_partition_alone(smoke):
     assert np.allclose(d, brute_d20(x_train, x_cal, False), rtol=1e-12, atol=0)  # Eq. D6
     d_train = sup[sup.partition == "train"].d20.to_numpy()
     assert np.allclose(d_train, brute_d20(x_train, x_train, True), rtol=1e-12, atol=0)
-    # Eq. D9: eps_j = max(Q_0.10 of the calibration sigma, 1% of the training sd)
+    # Eq. D7: eps_j = max(Q_0.10 of the calibration sigma, 1% of the training sd)
     eps = np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * y_of(smoke, "train").std(axis=0))
     assert np.allclose(intervals["floors"], eps, rtol=1e-15, atol=0)
     r = np.abs(y - mu) / (sigma + eps)                                      # Eq. D1

@@ -257,7 +257,7 @@ def test_interval_half_widths_are_the_stated_formulas():
 def test_quantiles_are_recomputed_from_the_calibration_scores():
     y, mu, sigma, d = synthetic(777, np.random.default_rng(12))
     ci = ConformalIntervals().conformalize(y, mu, sigma, S_TRAIN, d)
-    eps = np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * S_TRAIN)  # Eq. D9
+    eps = np.maximum(np.quantile(sigma, 0.10, axis=0), 0.01 * S_TRAIN)  # Eq. D7
     r = np.abs(y - mu) / (sigma + eps)  # Eq. D1
     opt = [j for j, t in enumerate(TARGET_COLUMNS) if t not in ("Cm", "L_beta")]
     joint = r[:, opt].max(axis=1)  # Eq. D2

@@ -284,7 +284,7 @@ def test_objectives_follow_the_stated_formulas():
     hi[0, :, T["CD"]] = [0.02, 0.018, 0.017]
     lo[0, :, T["C_bend"]], hi[0, :, T["C_bend"]] = [-0.09, 0.01, 0.02], [0.05, 0.06, 0.05]
     lo[0, :, T["N_beta"]], hi[0, :, T["N_r"]] = [-10.0, 5.0, 1.0], [-1.0, 3.0, -2.0]
-    paper = Directional(100.0, 20.0, 0.0, 0.0)  # tau = 0: paper Eq. E7, max(0, -N_beta^L/s, N_r^U/s)
+    paper = Directional(100.0, 20.0, 0.0, 0.0)  # tau = 0: paper Eq. E9, max(0, -N_beta^L/s, N_r^U/s)
     J = objectives(lo, hi, qS, qS * 16.0, (0.25, 0.5, 0.25), paper)  # 2b = 16 m
     assert J[0, 0] == pytest.approx(0.25 * 20 + 0.5 * 21.6 + 0.25 * 25.5)
     assert J[0, 1] == pytest.approx(max(1000 * 16 * 0.09, 1200 * 16 * 0.06, 1500 * 16 * 0.05))

@@ -126,7 +126,7 @@ def test_search_tables_reproduce_the_metrics_and_the_front(smoke):
 
 
 def test_front_screens_and_objectives_follow_from_the_stored_mean_and_spread(smoke):
-    """Paper Eq. C6, E2-E7 recomputed in the test: the front's bounds from its stored mean
+    """Paper Eq. C6, E2-E9 recomputed in the test: the front's bounds from its stored mean
     and spread and the calibration; qS from the closed forms; limits and scales from the
     training labels."""
     preset = load_preset("smoke").search
@@ -267,7 +267,7 @@ def test_verify_tables_are_recomputed_from_the_solver_and_the_frozen_bounds(smok
     cert = b[(b.method == "global_joint") & (b.level == 0.95)]
     mu = cert.mu.to_numpy().reshape(-1, P)
     t = art(smoke, "verify", "targets.parquet")
-    e = mu - y  # paper Eq. E11: the RMSE normalised by the sd of the new outputs (ddof 0)
+    e = mu - y  # paper Eq. F3: the RMSE normalised by the sd of the new outputs (ddof 0)
     assert np.allclose(t.mae, np.abs(e).mean(axis=0), rtol=1e-12)
     assert np.allclose(t.rmse, np.sqrt((e**2).mean(axis=0)), rtol=1e-12)
     assert np.allclose(t.nrmse, np.sqrt((e**2).mean(axis=0)) / y.std(axis=0), rtol=1e-12)

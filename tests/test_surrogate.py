@@ -132,7 +132,7 @@ def test_the_two_nrmses_by_hand():
     assert selection.rmse(y, pred).tolist() == [1.0, 1.0, 0.0]
     # by the training sd (selection, evaluate): RMSE / s_train
     assert selection.nrmse_train_sd(y, pred, np.array([2.0, 4.0, 1.0])).tolist() == [0.5, 0.25, 0.0]
-    # by the truth's own sd, ddof 0 (verify, paper Eq. E11): columns 0 and 2 have sd 1;
+    # by the truth's own sd, ddof 0 (verify, paper Eq. F3): columns 0 and 2 have sd 1;
     # column 1 is constant, so it has no NRMSE
     out = selection.nrmse_truth_sd(y, pred)
     assert out[0] == 1.0 and np.isnan(out[1]) and out[2] == 0.0

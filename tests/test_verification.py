@@ -1,5 +1,5 @@
 """``wingopt.search.verification`` and ``wingopt.search.frozen`` on hand-made arrays (no
-workspace): every expected value is computed by hand in the test (paper §4.5, Eq. E11)."""
+workspace): every expected value is computed by hand in the test (paper §4.5, Eq. F3)."""
 
 import numpy as np
 import pytest

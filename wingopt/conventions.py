@@ -62,18 +62,18 @@ DERIVED_COLUMNS: tuple[str, ...] = ("S", "AR", "mac", "q")
 #: the operating point alpha, V).
 GEOMETRY_COLUMNS: tuple[str, ...] = ("c_r", "sweep", "b", "twist", "taper", "dihedral")
 
-#: The six partitions of the database (paper Table 3), in the order every table lists them.
+#: The six partitions of the database (paper Table 4), in the order every table lists them.
 PARTITIONS: tuple[str, ...] = ("train", "validation", "calibration", "id_test", "ood", "hidden")
 
-#: Paper Table 3: rows per partition of the paper's 150,000-case database.
+#: Paper Table 4: rows per partition of the paper's 150,000-case database.
 PAPER_PARTITIONS = {"train": 73_000, "validation": 15_000, "calibration": 15_000, "id_test": 15_000,
                     "hidden": 20_000, "ood": 12_000}
 PAPER_CASES = 150_000
 
-#: The structured-OOD categories (paper App. A), equal in size.
+#: The structured-OOD categories (paper §3.5, Fig. 6), equal in size.
 N_OOD_CATEGORIES = 6
 
-#: The 16 learned targets (paper Eq. 8), aero head first.
+#: The 16 learned targets (paper Eq. 7), aero head first.
 AERO_TARGETS: tuple[str, ...] = ("CL", "CD", "Cm", "Cm_alpha", "Cl_p", "Cm_q", "C_shear", "C_bend", "C_twist")
 DYNAMICS_TARGETS: tuple[str, ...] = ("F_YV", "F_ZW", "M_alpha", "L_beta", "N_beta", "L_p", "N_r")
 TARGET_COLUMNS: tuple[str, ...] = (
@@ -146,7 +146,7 @@ def method_key(method: str, level: float) -> str:
     """``("global_joint", 0.95) -> "global_joint_95"``: an interval method's key in metrics."""
     return f"{method}_{level_key(level)}"
 
-#: The 12 full features (paper Eq. 11) and the 6 similarity features of the aero head (Eq. 12).
+#: The 12 full features (paper Eq. 10) and the 6 similarity features of the aero head (Eq. 11).
 FEATURE_COLUMNS: tuple[str, ...] = INPUT_COLUMNS + DERIVED_COLUMNS
 SIMILARITY_COLUMNS: tuple[str, ...] = ("AR", "taper", "sweep", "twist", "dihedral", "alpha")
 

@@ -1,4 +1,4 @@
-"""Calibration and support (SPEC §7; paper §3.7–3.8, App. D).
+"""Calibration and support (SPEC §7; paper §3.8–3.9, App. D).
 
 ``support``     the nearest-neighbour support score d20 (paper Eq. D6) and its bins
 ``conformal``   normalised scores with floors, the finite-sample quantile and the four

@@ -1,9 +1,9 @@
-"""Split-conformal intervals for the 16 targets (paper §3.7, App. D, Eq. D1–D5, D9).
+"""Split-conformal intervals for the 16 targets (paper §3.8, App. D, Eq. D1–D5, D7).
 
 Normalised nonconformity score of calibration row ``i`` and target ``j``::
 
     r_ij = |y_ij - mu_j(x_i)| / (sigma_j(x_i) + eps_j),
-    eps_j = max(Q_0.10(sigma_j over the calibration rows), 0.01 s_j,train)     (Eq. D9)
+    eps_j = max(Q_0.10(sigma_j over the calibration rows), 0.01 s_j,train)     (Eq. D7)
 
 Four interval methods, each ``mu_j -+ h_j``:
 
@@ -15,7 +15,7 @@ Four interval methods, each ``mu_j -+ h_j``:
                       max-score ``R_i = max_{j in J_opt} r_ij`` over the 14 optimisation
                       outputs (Eq. D2): simultaneous coverage of all 14, the certificate;
 ``support_mondrian``  as ``global_joint`` with ``q_b`` calibrated separately in each of the
-                      four support bins (Mondrian; paper §3.8): a diagnostic.
+                      four support bins (Mondrian; paper §3.9): a diagnostic.
 
 ``Cm`` and ``L_beta`` are not optimisation outputs. They are calibrated too, but every
 conformal method gives them their ``marginal`` interval; coverage statements about the
@@ -80,7 +80,7 @@ def cap_binds(n: int, alpha: float) -> bool:
 
 
 def floors(sigma_calibration, s_train, quantile: float = 0.10, fraction: float = 0.01) -> np.ndarray:
-    """``eps_j = max(Q_quantile(sigma_j), fraction * s_j,train)`` (paper Eq. D9)."""
+    """``eps_j = max(Q_quantile(sigma_j), fraction * s_j,train)`` (paper Eq. D7)."""
     sigma = _rows(sigma_calibration, "calibration sigma")
     s = np.asarray(s_train, dtype=np.float64)
     if s.shape != (N_TARGETS,) or not (s > 0).all():

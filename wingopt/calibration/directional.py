@@ -1,4 +1,4 @@
-"""Directional sign coexistence (paper §4.3, Fig. 17).
+"""Directional sign coexistence (paper §4.3, Fig. 18).
 
 How often the training data show weathercock stability (``N_beta > 0``) and yaw damping
 (``N_r < 0``), alone and together, and how often the global joint certificate proves

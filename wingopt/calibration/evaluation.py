@@ -1,4 +1,4 @@
-"""Accuracy and interval quality on a labelled partition (paper Tables 5–6, Figs. 8–14).
+"""Accuracy and interval quality on a labelled partition (paper Tables 5–6, Figs. 9–14).
 
 * ``NRMSE_j = RMSE_j / s_j,train`` and ``R²_j`` per target (as in model selection:
   ``nrmse_train_sd``);

@@ -1,7 +1,7 @@
 """Shift-aware certificates of the joint max-score (issue 21 part 2; beyond the paper, App. D).
 
 The paper's global-joint certificate (``conformal.ConformalIntervals``) is valid when the
-calibration rows and the query are exchangeable; its own future work (§5) names weighted
+calibration rows and the query are exchangeable; its own future work (§6) names weighted
 conformal prediction for the covariate shift that a designer at the edge of the design
 box brings. Two interval methods, both over the max-score ``R = max_{j in J_opt} r_j``
 of the 14 optimisation outputs (Eq. D2), with ``Cm`` and ``L_beta`` keeping their

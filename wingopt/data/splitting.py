@@ -1,4 +1,4 @@
-"""The six partitions (paper §3.4, Table 3) and the six structured-OOD categories (SPEC §5).
+"""The six partitions (paper §3.5, Table 4) and the six structured-OOD categories (SPEC §5).
 
 First the structured-OOD set: six disjoint categories of equal size, each taking the
 rows with the highest score among those not yet taken, in this order (scores use robust

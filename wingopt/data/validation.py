@@ -3,7 +3,7 @@
 Three tables keyed by ``case_id`` — ``inputs``, ``aero`` (aerodynamics and loads),
 ``dynamics`` — are checked for: required numeric columns; ids unique in each table and
 equal across tables; every value present and finite; inputs inside the design box; the
-decoder identities (paper Eq. 9-10) ``L = qS CL``, ``D = qS CD``, ``F_root = qS C_shear``,
+decoder identities (paper Eq. 8-9) ``L = qS CL``, ``D = qS CD``, ``F_root = qS C_shear``,
 ``M_bend = qS (2b) C_bend``, ``M_twist = qS c̄ C_twist`` to ``rtol``. Every check reports
 every bad id with its reasons; nothing is dropped or altered.
 """

@@ -192,7 +192,7 @@ class StudySettings(_Strict):
     """The study's seed and size; the defaults are the paper's (150,000 cases)."""
 
     seed: int = Field(20260612, ge=0)
-    n_cases: int = Field(150_000, ge=300, le=10_000_000, description="database size; partitions scale with it (paper Table 3)")
+    n_cases: int = Field(150_000, ge=300, le=10_000_000, description="database size; partitions scale with it (paper Table 4)")
     #: Where the parent study (``study.json`` lineage) is now, if its folder moved; read by
     #: the lineage checks only (``wingopt.pipeline.rows``), so it is not hashed (``exclude``).
     parent: str = Field("", exclude=True, description="absolute path of the parent study, if it moved")
@@ -368,7 +368,7 @@ class SearchSettings(_Strict):
     # "training_share" sets tau_beta s_Nbeta to the N_beta that directional_share_beta of the
     # training rows reach and -tau_r s_Nr to the N_r that directional_share_r of them stay
     # below (the paper's satisfied shares, 24.63% and 73.66%, at which its tau is 0);
-    # "fixed" uses directional_tau_beta and directional_tau_r (0, 0: the paper's Eq. E7)
+    # "fixed" uses directional_tau_beta and directional_tau_r (0, 0: the paper's Eq. E9)
     directional_margin: Literal["training_share", "fixed"] = "training_share"
     directional_share_beta: float = Field(0.2463, gt=0, lt=1, description="training share with N_beta >= margin")
     directional_share_r: float = Field(0.7366, gt=0, lt=1, description="training share with N_r <= -margin")
@@ -401,7 +401,7 @@ class SearchSettings(_Strict):
 
 
 class FreezeSettings(_Strict):
-    """The frozen representatives (paper App. E, Eq. E8-E10)."""
+    """The frozen representatives (paper App. E, Eq. E11–E13)."""
 
     designs: int = Field(20, ge=4, le=1000, description="representatives frozen (minima, knee, farthest points)")
 
@@ -503,7 +503,7 @@ def load_preset(name: str, overrides: Iterable[str] = ()) -> Preset:
 # ---------------------------------------------------------------------- partitions
 
 def partition_sizes(n_cases: int) -> dict[str, int]:
-    """Partition sizes in the proportions of paper Table 3; training takes the remainder.
+    """Partition sizes in the proportions of paper Table 4; training takes the remainder.
 
     The OOD size is a multiple of six (equal categories). 150,000 cases give exactly the
     paper's 73,000 / 15,000 / 15,000 / 15,000 / 20,000 / 12,000.

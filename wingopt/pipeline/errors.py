@@ -31,7 +31,7 @@ class StaleError(PipelineError):
 
 
 class SealError(PipelineError):
-    """An information-access rule (paper §3.4, §3.11) forbids this read or run.
+    """An information-access rule (paper §3.1, §3.5) forbids this read or run.
 
     ``rule`` is the rule's name as written in ``docs/pipeline.md``.
     """

@@ -1,5 +1,5 @@
 """Seals: what every artifact carries so a reader can be judged (the paper's
-information-access protocol, §3.4, §3.11). The rules themselves live in
+information-access protocol, §3.1, §3.5). The rules themselves live in
 :mod:`wingopt.pipeline.policy`.
 
 Every artifact carries

@@ -1,4 +1,4 @@
-"""Support-aware robust three-speed search (SPEC §8; paper §3.9, App. E) and its verification.
+"""Support-aware robust three-speed search (SPEC §8; paper §3.10, App. E) and its verification.
 
 * :mod:`~wingopt.search.mission` -- the mission (weight, speeds, weights; built from
   ``SearchSettings``), the Sobol geometries and the 12 surrogate features of a point;

@@ -37,8 +37,8 @@ class CertificateLimits(_Record):
 
 
 class DirectionalScales(_Record):
-    """Training medians of ``|N_beta|`` [N m/rad] and ``|N_r|`` [N m s/rad] (paper Eq. E7)
-    and the declared margins ``tau_beta``, ``tau_r`` [-] of ``J_dir`` (0: paper Eq. E7)."""
+    """Training medians of ``|N_beta|`` [N m/rad] and ``|N_r|`` [N m s/rad] (paper Eq. E9)
+    and the declared margins ``tau_beta``, ``tau_r`` [-] of ``J_dir`` (0: paper Eq. E9)."""
 
     s_n_beta: float = Field(gt=0)
     s_n_r: float = Field(gt=0)

@@ -1,4 +1,4 @@
-"""The frozen representatives' tables (paper §4.4, App. E Eq. E8-E10; stage ``freeze``).
+"""The frozen representatives' tables (paper §4.4, App. E Eq. E11–E13; stage ``freeze``).
 
 Given the search's candidates and front, the representatives chosen by
 ``wingopt.search.pareto.representatives`` are frozen as: their operating points (the 12

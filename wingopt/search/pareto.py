@@ -1,4 +1,4 @@
-"""Nondominated sorting and the frozen representatives (paper App. E, Eq. E8-E10).
+"""Nondominated sorting and the frozen representatives (paper App. E, Eq. E11–E13).
 
 A candidate is dominated when another is no worse in every objective and better in at
 least one; equal objective vectors do not dominate each other, so the mask does not
@@ -45,7 +45,7 @@ def nondominated(J) -> np.ndarray:
 
 
 def normalise(J) -> np.ndarray:
-    """Paper Eq. E8: each objective scaled to [0, 1] over the rows; a constant one is 0."""
+    """Paper Eq. E11: each objective scaled to [0, 1] over the rows; a constant one is 0."""
     J = _objective_matrix(J)
     lo, span = J.min(axis=0), np.ptp(J, axis=0)
     return np.where(span > 0, (J - lo) / np.where(span > 0, span, 1.0), 0.0)

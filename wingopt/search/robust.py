@@ -8,7 +8,7 @@ Decoding (paper App. C): lift ``L = C_L qS``, drag ``D = C_D qS``; a load that c
 sign has the conservative magnitude ``|Q|^U = K max(|C^L|, |C^U|)`` (paper Eq. C6), with
 ``K = qS`` (shear), ``qS 2b`` (bending) and ``qS mac`` (twist).
 
-Screens, each required at every speed (paper Eq. E2-E4):
+Screens, each required at every speed (paper Eq. E2-E6):
 
 ``lift``     ``max(|L^L - W|, |L^U - W|) <= tau W``
 ``signs``    upper bounds of ``Cm_alpha``, ``Cl_p`` and ``Cm_q`` below zero
@@ -16,13 +16,14 @@ Screens, each required at every speed (paper Eq. E2-E4):
 ``shear``    ``max(|C_shear^L|, |C_shear^U|) <=`` the training limit
 ``twist``    ``max(|C_twist^L|, |C_twist^U|) <=`` the training limit
 
-Objectives (paper Eq. E5-E7): ``J_D = sum_k w_k D_k^U``, ``J_B = max_k |M_bend,k|^U`` and the
+Objectives (paper Eq. E7-E9): ``J_D = sum_k w_k D_k^U``, ``J_B = max_k |M_bend,k|^U`` and the
 directional deficit with declared margins ``tau_beta``, ``tau_r`` [-] (standard body axes:
 ``N_beta > 0`` and ``N_r < 0`` are the desired signs)
 
 ``J_dir = max_k max(0, tau_beta - N_beta,k^L / s_Nbeta, tau_r + N_r,k^U / s_Nr)``;
 
-``tau = 0`` is the paper's Eq. E7 in this project's sign convention.
+``tau = 0`` is the paper's Eq. E9 as written: it penalises ``N_beta^L < 0`` and ``N_r^U > 0``,
+the same desired signs as here.
 """
 
 from __future__ import annotations
@@ -90,7 +91,7 @@ def screens(lo, hi, d20, qS, limits: Limits, trimmed) -> dict[str, np.ndarray]:
 @dataclass(frozen=True)
 class Directional:
     """The directional deficit's scales ``s_n_beta`` [N m/rad], ``s_n_r`` [N m s/rad] and
-    required margins ``tau_beta``, ``tau_r`` [-] (in units of the scales; 0: paper Eq. E7)."""
+    required margins ``tau_beta``, ``tau_r`` [-] (in units of the scales; 0: paper Eq. E9)."""
 
     s_n_beta: float
     s_n_r: float

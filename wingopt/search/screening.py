@@ -1,4 +1,4 @@
-"""The search's numerics between the trim and the tables (paper §3.9, App. E, App. F Table F3).
+"""The search's numerics between the trim and the tables (paper §3.10, App. E, App. G Table G3).
 
 * ``Surrogate`` -- the ensemble at the operating points ``(geometry, alpha, V)`` of the
   search, flattened geometry-major (point ``i * K + k`` is geometry ``i`` at speed ``k``);
@@ -6,7 +6,7 @@
 * ``OperatingPoints`` -- the trimmed points with the ensemble mean, spread and support
   score: the bounds of any interval method, and ``screen``, the screens, objectives and
   nondominated front of one certificate;
-* ``scenarios`` -- the sensitivity scenarios of paper Table F3;
+* ``scenarios`` -- the sensitivity scenarios of paper Table G3;
 * ``candidates_table``, ``points_table``, ``front_table``, ``search_metrics`` -- the
   search's artifacts.
 
@@ -219,7 +219,7 @@ class OperatingPoints:
 
     def screen(self, ci: ConformalIntervals, method: str, level, limits: Limits, mission: Mission,
                scales: dict) -> Screening:
-        """Screens, objectives and front of one certificate (paper Eq. E2-E7)."""
+        """Screens, objectives and front of one certificate (paper Eq. E2-E9)."""
         lo, hi = self.bounds(ci, method, level)
         qS, trimmed = self.qS.reshape(self.n, self.K), self.trimmed
         passed = screens(lo, hi, self.d20.reshape(self.n, self.K), qS, limits, trimmed)
@@ -240,15 +240,15 @@ class OperatingPoints:
 
 
 Scenario = tuple[str, str, float | None, Limits]
-#: The sensitivity scenario of the paper's literal Eq. E7 (no directional margin).
+#: The sensitivity scenario of the paper's literal Eq. E9 (no directional margin).
 NO_MARGIN = "directional_margin_0"
 
 
 def scenarios(ci: ConformalIntervals, search, base: Limits, scales: dict) -> list[Scenario]:
-    """``(name, method, level, limits)`` of every sensitivity scenario of paper Table F3:
+    """``(name, method, level, limits)`` of every sensitivity scenario of paper Table G3:
     mean-only bounds, global joint at every calibrated level, no support limit, each
     sensitivity lift tolerance and each sensitivity load percentile; and ``NO_MARGIN``, the
-    certificate with ``tau = 0`` (paper Eq. E7; ``sensitivity`` zeroes the margins)."""
+    certificate with ``tau = 0`` (paper Eq. E9; ``sensitivity`` zeroes the margins)."""
     m, v = search.method, search.level
     out = [("mean_only", "mean", None, base), (NO_MARGIN, m, v, base)]
     out += [(f"global_joint_{level_key(lv)}", "global_joint", lv, base) for lv in ci.levels]

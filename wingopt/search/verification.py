@@ -1,10 +1,10 @@
-"""External verification of the frozen designs (paper §4.5, Tables 9-12, Eq. E11; stage ``verify``).
+"""External verification of the frozen designs (paper §4.5, Tables 9-12, Eq. F3; stage ``verify``).
 
 Plain functions on arrays; the solver's outputs at the ``m = n K`` frozen operating points
 (``n`` designs, ``K`` speeds, design-major) are the truth ``y[m, 16]`` (``TARGET_COLUMNS``):
 
 * ``error_table`` -- per target MAE, RMSE, NRMSE by the truth's own sd (``nrmse_truth_sd``,
-  paper Eq. E11, ``ddof = 0`` so that ``R2 = 1 - NRMSE**2``) and R2;
+  paper Eq. F3, ``ddof = 0`` so that ``R2 = 1 - NRMSE**2``) and R2;
 * ``dimensional_accuracy`` -- decoded lift, drag, root shear, bending and twist (paper
   Table 9): MAE, RMSE, MAE relative to the mean absolute truth, decoded coverage;
 * ``coverage_by_method`` -- joint coverage over the 14 optimisation outputs and marginal

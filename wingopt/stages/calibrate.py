@@ -1,4 +1,4 @@
-"""Stage ``calibrate`` (SPEC §7; paper §3.7–3.8, App. D).
+"""Stage ``calibrate`` (SPEC §7; paper §3.8–3.9, App. D).
 
 Calibration reads the calibration partition's labels and nothing of the test sets: the
 support score of every partition (against the training features), the floors, and the

@@ -1,4 +1,4 @@
-"""Stage ``evaluate`` (SPEC §2, §7; paper §4.1–4.2, Tables 5–6, Figs. 8–14).
+"""Stage ``evaluate`` (SPEC §2, §7; paper §4.1–4.2, Tables 5–6, Figs. 6 and 9–14).
 
 The one stage that reads the ID-test and OOD labels. The seal rules let it unseal them
 only because ``train.model`` is recorded in the lock and is one of its inputs; once it
@@ -204,7 +204,7 @@ def _spread_error(y: np.ndarray, preds: StoredPredictions) -> dict:
 
 def _ood_map(inputs: EvaluateInputs, y: dict) -> pa.Table:
     """Aspect ratio and root bending (``C_bend`` and ``M_bend = C_bend qS 2b`` [N m]) of every
-    ID-test and OOD row, with its OOD category (``id_test`` for the ID rows): paper Fig. 4."""
+    ID-test and OOD row, with its OOD category (``id_test`` for the ID rows): paper Fig. 6."""
     cols = {"category": [], "AR": [], "C_bend": [], "M_bend": []}
     j = TARGET_COLUMNS.index("C_bend")
     for part in EVALUATED:

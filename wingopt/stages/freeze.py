@@ -1,4 +1,4 @@
-"""Stage ``freeze`` (SPEC §8; paper §4.4, App. E Eq. E8-E10).
+"""Stage ``freeze`` (SPEC §8; paper §4.4, App. E Eq. E11–E13).
 
 Chooses the representatives of the predicted front: the three objective minima, the
 balanced knee, then farthest points in objectives normalised over the front, with

@@ -1,4 +1,4 @@
-"""Stage ``search`` (SPEC §8; paper §3.9, §4.3, App. E, App. F Table F3).
+"""Stage ``search`` (SPEC §8; paper §3.10, §4.3, App. E, App. G Table G3).
 
 A seeded scrambled-Sobol sample of ``2**log2_geometries`` geometries is flown at the
 mission's speeds. Per point, the trim angle comes from vectorised bisection on the
@@ -6,7 +6,7 @@ ensemble-mean lift; every later decision is taken on the decoded conformal bound
 certificate (global joint 95% by default): the five hard screens, each counted on its own
 and as an intersection (paper Table 7), the three conservative objectives, and the
 nondominated front of the feasible geometries. The sensitivity scenarios of paper
-Table F3 re-screen the same geometries, trim angles and surrogate outputs with other
+Table G3 re-screen the same geometries, trim angles and surrogate outputs with other
 bounds and thresholds; nothing is retrained or recalibrated.
 
 The load limits and the directional scales come from the training labels, the support

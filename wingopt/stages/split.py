@@ -1,4 +1,4 @@
-"""Stage ``split`` (SPEC §5, paper §3.4, Table 3): six partitions, six OOD categories.
+"""Stage ``split`` (SPEC §5, paper §3.5, Table 4): six partitions, six OOD categories.
 
 The rules (OOD category scores, strata, draw order) are :mod:`wingopt.data.splitting`'s;
 this stage cuts the database into each partition's feature and label tables.

@@ -1,9 +1,9 @@
-"""Stage ``train`` (SPEC §6; paper §3.5–3.6, App. B, Table 5).
+"""Stage ``train`` (SPEC §6; paper §3.6–3.7, App. B, Table 5).
 
 Fits, on the training partition only, the physics-structured dual-head ensemble jointly
 with the compact MLP, then ridge and the 16 LightGBM regressors
 (``wingopt.surrogate.suite``); scores all five models on the validation partition (paper
-Eq. 14) and selects one with the 5% retention rule (``wingopt.surrogate.selection``),
+Eq. 12) and selects one with the 5% retention rule (``wingopt.surrogate.selection``),
 recorded in ``train.selection`` for the stages downstream. It reads train and validation
 labels and nothing else; the features of the other partitions are only predicted, so
 that evaluation never re-runs training.

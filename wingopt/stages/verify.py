@@ -5,7 +5,7 @@ the new outputs with the frozen predictions, bounds and objectives
 (``wingopt.search.verification``):
 
 * per target: MAE, RMSE, NRMSE by the standard deviation (``ddof = 0``) of the new
-  outputs (``nrmse_truth_sd``, paper Eq. E11, so that ``R2 = 1 - NRMSE**2``) and R2 (the
+  outputs (``nrmse_truth_sd``, paper Eq. F3, so that ``R2 = 1 - NRMSE**2``) and R2 (the
   appendix's target-metrics table);
 * decoded lift, drag, root shear, bending and twist: MAE, RMSE, MAE relative to the mean
   absolute solver value, and coverage of the decoded certificate interval (paper Table 9);

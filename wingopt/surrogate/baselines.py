@@ -1,4 +1,4 @@
-"""Baselines on the same splits (paper §3.6, App. B): ridge and 16 LightGBM regressors.
+"""Baselines on the same splits (paper §3.7, App. B): ridge and 16 LightGBM regressors.
 
 Both learn standardised targets (training-partition statistics), like the networks, so
 every model is scored on the same footing. Ridge takes standardised inputs; LightGBM

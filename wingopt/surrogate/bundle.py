@@ -91,7 +91,7 @@ class Bundle:
         return y * self.y_scaler.std[AERO_INDEX] + self.y_scaler.mean[AERO_INDEX]
 
     def ensemble_mean_sigma(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Member mean and sample standard deviation (``ddof = 1``) per paper Eq. B7."""
+        """Member mean and sample standard deviation (``ddof = 1``) per paper Eq. B8."""
         y = self.members(x)
         return y.mean(axis=0), y.std(axis=0, ddof=1)
 

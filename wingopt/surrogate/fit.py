@@ -1,4 +1,4 @@
-"""Joint training of the dual-head ensemble and the compact MLP (paper §3.6, Eq. B3–B4).
+"""Joint training of the dual-head ensemble and the compact MLP (paper §3.6.2, Eq. B5–B7).
 
 One optimiser step per mini-batch on
 

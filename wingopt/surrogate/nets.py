@@ -1,4 +1,4 @@
-"""The physics-structured dual-head ensemble and the compact MLP (paper §3.5, Eq. B2–B3).
+"""The physics-structured dual-head ensemble and the compact MLP (paper §3.6–3.7, Eq. B2–B3).
 
 Members are stacked: every weight has a leading member axis ``M`` and one batched matmul
 evaluates all five members at once, which is several times faster on a CPU than five

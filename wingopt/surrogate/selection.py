@@ -1,8 +1,8 @@
-"""Model-selection metrics on the validation partition (paper Eq. 14, Eq. B8–B11).
+"""Model-selection metrics on the validation partition (paper Eq. 12, Eq. B9–B12).
 
 * ``NRMSE_j = RMSE_j / s_j,train`` (``nrmse_train_sd``); the score uses its mean over the
   16 targets. Verification normalises by the sd of the external truth instead (paper
-  Eq. E11, ``nrmse_truth_sd``): two quantities, two names;
+  Eq. F3, ``nrmse_truth_sd``): two quantities, two names;
 * boundary sign accuracy: for each of the nine sign-sensitive targets, the share of rows
   with ``|y| <= Q_0.10^train(|y|)`` whose predicted sign is right (``np.sign``: an exact
   zero is its own sign), averaged over the targets that have such rows;
@@ -62,7 +62,7 @@ def rmse(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
 
 
 def nrmse_train_sd(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray) -> np.ndarray:
-    """NRMSE normalised by the *training* sd: ``RMSE_j / s_j,train`` (paper Eq. 14, Tables 5).
+    """NRMSE normalised by the *training* sd: ``RMSE_j / s_j,train`` (paper Eq. B9, Eq. 12, Table 5).
 
     Used by model selection (validation) and by ``evaluate`` (ID test, OOD).
 
@@ -82,7 +82,7 @@ def nrmse_train_sd(y: np.ndarray, pred: np.ndarray, s_train: np.ndarray) -> np.n
 
 
 def nrmse_truth_sd(y: np.ndarray, pred: np.ndarray) -> np.ndarray:
-    """NRMSE normalised by the sd of the *truth itself* (paper Eq. E11, verification):
+    """NRMSE normalised by the sd of the *truth itself* (paper Eq. F3, verification):
     ``RMSE_j / sd_j(y)``, the sd with ``ddof = 0`` over the rows given; NaN for a column
     whose truth is constant (no spread to normalise by).
 

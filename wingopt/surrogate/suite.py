@@ -1,4 +1,4 @@
-"""The five surrogates fitted on one training partition (paper §3.6, App. B).
+"""The five surrogates fitted on one training partition (paper §3.6–3.7, App. B).
 
 The networks (dual-head ensemble and compact MLP) are trained jointly, then ridge and the
 16 LightGBM regressors; all learn standardised targets (training statistics) and end in
