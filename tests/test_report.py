@@ -174,14 +174,14 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
     assert [r[0] for r in sens.rows] == [
         "Mean-only bounds", "Global joint 90%", "Global joint 95%", "95% without support limit",
         "Lift tolerance 12%", "Lift tolerance 15%", "Lift tolerance 20%",
-        "Load limits Q90", "Load limits Q95", "Load limits Q99", "Directional margin τ = 0 (paper Eq. E7)",
+        "Load limits Q90", "Load limits Q95", "Load limits Q99", "Directional margin τ = 0 (paper Eq. E9)",
         f"Directional margin τ = ({search['scales']['tau_beta']:.3g}, {search['scales']['tau_r']:.3g}), the baseline"]
     by_key = {"Mean-only bounds": "mean_only", "Global joint 90%": "global_joint_90",
               "Global joint 95%": "global_joint_95", "95% without support limit": "no_support_limit",
               "Lift tolerance 12%": "lift_tolerance_12", "Lift tolerance 15%": "lift_tolerance_15",
               "Lift tolerance 20%": "lift_tolerance_20", "Load limits Q90": "load_q90",
               "Load limits Q95": "load_q95", "Load limits Q99": "load_q99",
-              "Directional margin τ = 0 (paper Eq. E7)": "directional_margin_0"}
+              "Directional margin τ = 0 (paper Eq. E9)": "directional_margin_0"}
     for r in sens.rows[:-1]:
         v = search["sensitivity"][by_key[r[0]]]
         assert r[1:3] == [f"{v['feasible']:,}", f"{v['nondominated']:,}"]

@@ -13,19 +13,29 @@ from wingopt.report import paper
 from wingopt.report.study import Study
 from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft
 
-#: Sign and definition differences the solver makes on purpose (docs/conventions.md).
+#: Sign and definition differences the solver makes on purpose (docs/conventions.md). The
+#: middle cell says what the paper states; what Tornado itself does is the project's reading
+#: of Tornado (docs/conventions.md, "Differences from Tornado"), not the paper's.
+_NOT_STATED = "Not stated in the paper"
 CONVENTIONS = (
-    ("Axes and lateral signs", "Tornado: x aft, z up; Cl, Cn, CX, CZ, P, R of opposite sign to standard body axes",
+    ("Axes and lateral signs", "Signs of the fixed-wing derivatives 'consistent with ... MATLAB body-axis "
+     "convention' (App. A.3); the solver's own axes are not stated. (Tornado itself, per docs/conventions.md: "
+     "x aft, z up; Cl, Cn, CX, CZ, P, R of opposite sign to standard body axes)",
      "standard body axes (x forward, y right, z down)"),
-    ("Directional stability", "Tornado convention: a weathercock-stable aircraft has Cn_beta < 0",
-     "standard: stable N_beta > 0; the directional deficit uses N_beta > 0 and N_r < 0 as the good signs"),
-    ("Root shear", "sum of panel-force magnitudes (never negative)", "signed resultant along +z"),
-    ("Root twist moment", "about the vertical axis", "pitching moment about the spanwise y axis (so twist MAE in N m "
-                                                     "is not comparable; relative figures are)"),
-    ("Root bending arms", "strip outer edges", "bound-leg midpoints"),
-    ("Twist on a tapered wing", "one partition lofts LE and TE linearly (twist not linear in span)",
-     "section incidence exactly linear in span"),
-    ("Stability derivatives", "frozen-flow derivatives (velocities of the base state in the force evaluation)",
+    ("Directional stability", "Desired signs N_beta > 0 and N_r < 0 (§4.3); Eq. E9 penalises N_beta^L < 0 and "
+     "N_r^U > 0. (Tornado's raw Cn_beta has the opposite sign, per docs/conventions.md, not the paper)",
+     "the same desired signs, in standard body axes: stable N_beta > 0, damped N_r < 0"),
+    ("Root shear", f"F_root, C_shear = F_root/(qS) (Eq. C5); how F_root is summed: {_NOT_STATED.lower()}. "
+     "(Tornado: sum of panel-force magnitudes, per docs/conventions.md)", "signed resultant along +z"),
+    ("Root twist moment", f"M_twist, C_twist = M_twist/(qS c̄) (Eq. C5); its axis: {_NOT_STATED.lower()}. "
+     "(Tornado: about the vertical axis, per docs/conventions.md)",
+     "pitching moment about the spanwise y axis (so twist MAE in N m is not comparable; relative figures are)"),
+    ("Root bending arms", f"{_NOT_STATED}. (Tornado: strip outer edges, per docs/conventions.md)",
+     "bound-leg midpoints"),
+    ("Twist on a tapered wing", f"{_NOT_STATED}. (Tornado: one partition lofts LE and TE linearly, so twist is "
+     "not linear in span, per docs/conventions.md)", "section incidence exactly linear in span"),
+    ("Stability derivatives", "Tornado coefficient slopes, post-processed in MATLAB Aero.FixedWing (§3.3, App. A); "
+     "how Tornado forms the slopes is not stated. (Tornado: frozen-flow derivatives, per docs/conventions.md)",
      "complete: the perturbed flow enters both the solve and the force evaluation"),
 )
 
@@ -74,7 +84,7 @@ def differences(s: Study) -> list[tuple[str, str, str]]:
                      f"{solver['n_chord']} x {solver['n_span']} chordwise x spanwise per semi-span"
                      + ("" if (solver["n_chord"], solver["n_span"]) == paper.LATTICE else " (coarser: preset setting)")))
     core = {f.name: f.default for f in fields(LatticeSettings)}["wake_core_fraction"]
-    rows.append(("Wake model", "Tornado's fixed wake", f"flat fixed wake; wing wake legs seen by the tail have a vortex "
+    rows.append(("Wake model", "Tornado's lattice of horseshoe vortices (§3.3); the wake model is not stated", f"flat fixed wake; wing wake legs seen by the tail have a vortex "
                  f"core of {core} panel widths (the tail lies in the wake sheet)"))
     rows.append(("Density", f"ISA {paper.ALTITUDE_M:.0f} m, {paper.RHO} kg/m^3",
                  f"{RHO_1200M} kg/m^3" + (" (the same)" if RHO_1200M == paper.RHO else "")))
@@ -90,12 +100,13 @@ def differences(s: Study) -> list[tuple[str, str, str]]:
         sc = search.get("scales", {})
         if "tau_beta" in sc:
             d = search.get("directional", {})
-            rows.append(("Directional objective", "Eq. E7 (no margin) on Tornado's signs; J_dir of the named four "
-                         "0.36–1.56",
+            rows.append(("Directional objective", "Eq. E9: J_dir = max_k max(0, −N_β^L/s_Nβ, N_r^U/s_Nr), no "
+                         "margin: it penalises N_β^L < 0 and N_r^U > 0, i.e. it wants N_β > 0 and N_r < 0, the signs "
+                         "this study wants too; J_dir of the named four 0.36–1.56",
                          f"J_dir with declared margins τ_β = {sc['tau_beta']:.3g}, τ_r = {sc['tau_r']:.3g} "
                          f"({d.get('margin', '?')}: training shares {d.get('train_share_beta', float('nan')):.2%} "
                          f"and {d.get('train_share_r', float('nan')):.2%} meet them), standard body axes; τ = 0 is "
-                         "the sensitivity row 'Directional margin τ = 0' of Table F3"))
+                         "the sensitivity row 'Directional margin τ = 0' of Table G3"))
         if jd and max(jd) == min(jd):
             rows.append(("Directional front", "J_dir varies over the front",
                          f"J_dir = {jd[0]:g} on the whole front: the front is two-dimensional and no design is the "

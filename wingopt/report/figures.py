@@ -246,7 +246,7 @@ def ood_map(s: Study) -> Plot:
     ax.set(xlabel="aspect ratio AR [-]", ylabel="|root bending| |M_bend| [kN m] (log)",
            title="Structured-OOD categories in aspect ratio and root bending")
     ax.legend(fontsize=7, markerscale=2.5, loc="lower right")
-    return Plot("ood_map", "OOD map", "Every ID-test and structured-OOD row (evaluate.ood_map; paper Fig. 4, whose "
+    return Plot("ood_map", "OOD map", "Every ID-test and structured-OOD row (evaluate.ood_map; paper Fig. 6, whose "
                 "categories hold 2,000 rows each).", fig)
 
 

@@ -8,7 +8,7 @@ The paper's study: 150,000 Tornado cases on a 20 x 40 lattice, 16,384 Sobol geom
 from __future__ import annotations
 
 from wingopt.conventions import PAPER_CASES as N_CASES
-from wingopt.conventions import PAPER_PARTITIONS as PARTITIONS  # Table 3 (tab:frozen_splits): rows per partition
+from wingopt.conventions import PAPER_PARTITIONS as PARTITIONS  # Table 4 (tab:frozen_splits): rows per partition
 
 LATTICE = (20, 40)
 N_GEOMETRIES = 16_384
@@ -25,7 +25,7 @@ BENCHMARK = {
     "ridge": (0.24585, 0.80464, 0.99656, 0.27567, 0.24662, 0.35830),
 }
 
-#: Fig. "validation history" caption: last scaled validation RMSE.
+#: Fig. 8 (fig:training_history) caption: last scaled validation RMSE.
 FINAL_VALIDATION_RMSE = {"physics_ensemble": 0.02230, "compact_mlp": 0.03700}
 
 #: Table 6 (tab:conformal_coverage), 95%: ID / OOD joint coverage, ID / OOD mean normalised width.
@@ -49,7 +49,7 @@ REPRESENTATIVES = {
     "knee": (6996, 0.900, 15.210, 0.318, 2.898, 48.45, 10.01, 0.768),
 }
 
-#: §4.5.1 and App. E (tab:external_target_metrics_appendix): NRMSE and R^2 per target on the 60 runs.
+#: §4.5.1 and App. F, Table F1 (tab:external_target_metrics_appendix): NRMSE and R^2 per target on the 60 runs.
 TARGETS = {
     "CL": (0.0235, 0.99945), "CD": (0.0357, 0.99873), "Cm": (0.0166, 0.99973), "Cm_alpha": (0.0158, 0.99975),
     "Cl_p": (0.0257, 0.99934), "Cm_q": (0.0147, 0.99978), "F_YV": (0.0243, 0.99941), "F_ZW": (0.0241, 0.99942),
@@ -86,7 +86,7 @@ OBJECTIVES = {
 BOUNDS_OK = {"drag": 20, "bending": 20, "directional": 20}
 NONDOMINATED = 19
 
-#: Table F3 (tab:optimization_sensitivity_appendix): hard-feasible and nondominated geometries.
+#: Table G3 (tab:optimization_sensitivity_appendix): hard-feasible and nondominated geometries.
 SENSITIVITY = {
     "mean_only": (9_409, 363), "global_joint_90": (5_736, 271), "global_joint_95": (2_998, 198),
     "no_support_limit": (3_077, 200), "lift_tolerance_3": (40, 24), "lift_tolerance_5": (2_998, 198),
@@ -94,8 +94,8 @@ SENSITIVITY = {
     "load_q99": (4_031, 201),
 }
 
-#: App. F text: the baseline is global joint 95%, lift tolerance 5%, Q95 load limits and
-#: the calibration-p95 support limit. Each F3 row as (method, level, lift tolerance,
+#: App. G text: the baseline is global joint 95%, lift tolerance 5%, Q95 load limits and
+#: the calibration-p95 support limit. Each G3 row as (method, level, lift tolerance,
 #: load percentile, support limit applied), for matching a study's scenario to it.
 BASELINE = ("global_joint", 0.95, 0.05, 95.0, True)
 SENSITIVITY_SETTINGS = {
@@ -113,15 +113,58 @@ SOLVER = "Tornado vortex-lattice method (MATLAB), derivatives through MATLAB Aer
 ALTITUDE_M = 1200.0
 RHO = 1.089960964052
 
-#: §4.3 (fig:directional_sign_coexistence): training shares with N_beta > 0, N_r < 0 and
-#: both (Tornado's signs read in the paper's convention), and hidden candidates certified
+#: §4.3 and Fig. 18 (fig:directional_sign_coexistence): training shares with N_beta > 0, N_r < 0 and
+#: both (the signs the paper desires, in its stated convention), and hidden candidates certified
 #: for each at 95%.
 DIRECTIONAL = {"train_n_beta": 0.2463, "train_n_r": 0.7366, "train_both": 0.006356,
                "hidden_n_beta": 0.1465, "hidden_n_r": 0.6861, "hidden_both": 0.0}
-#: App. E Eq. E7: training medians of |N_beta| [N m/rad] and |N_r| [N m s/rad].
+#: App. E, the text of Eq. E9: training medians of |N_beta| [N m/rad] and |N_r| [N m s/rad].
 DIRECTIONAL_SCALES = {"s_n_beta": 331.510327996717, "s_n_r": 44.1025032240466}
 #: §4.3 text and Table 8: the range of J_dir over the named representatives.
 J_DIR_NAMED = (0.357, 1.561)
 
 #: §4.1: the weak correlation of the ensemble spread with the absolute ID error (range over targets).
 SPREAD_ERROR = (0.067, 0.304)
+
+#: §4.3 text (under Table 7): the front's range of the conservative weighted drag J_D [N]
+#: and of the worst conservative root-bending proxy J_B [kN m].
+FRONT_RANGES = {"J_D": (29.81, 105.19), "J_B": (7.20, 15.44)}
+
+#: App. D, the text after Eq. D7: the global max-score conformal quantiles at 90% and 95%
+#: (the 95% one also in §3.8 after Eq. 14), and the 95% support-Mondrian quantiles of the
+#: four support bins, best-supported to most distant.
+QUANTILES = {"global_90": 2.71379, "global_95": 3.33918}
+SUPPORT_QUANTILES_95 = (2.85234, 3.34180, 3.92571, 5.96246)
+#: App. D, the text before Eq. D7 (§3.9 gives them to five decimals): the calibration
+#: d20 percentiles that bound the support bins; p95 is the support limit (Eq. 15, Eq. E4).
+SUPPORT_THRESHOLDS = {"p50": 1.195406, "p80": 1.283027, "p95": 1.381042}
+#: §4.2, the text of Fig. 13 (fig:support_ecdf): OOD rows, those in the most distant
+#: support bin, and the largest d20 of the OOD and of the calibration rows.
+OOD_ROWS = 12_000
+OOD_FAR_BIN = 7_163
+SUPPORT_MAX = {"ood": 2.683, "calibration": 1.687}
+
+#: App. G, the text under Table G3: the root-shear and root-twist coefficient limits
+#: (training percentiles) at Q90, Q95 (the baseline; §3.10 and Eqs. E5–E6) and Q99.
+LOAD_LIMITS = {"q90": (0.438288, 0.0020535), "q95": (0.465921, 0.0022071), "q99": (0.502253, 0.0025068)}
+
+#: §4.4, the text of Fig. 20 (fig:representative_trim_angles): trim angles [deg] of the
+#: named four at 38 m/s (minimum drag 5.14 to minimum bending 7.31) and their range at
+#: 52 m/s, and the largest worst-case relative lift error of their 95% lift intervals.
+TRIM_38 = {"min_drag": 5.14, "min_bending": 7.31}
+TRIM_RANGE_52 = (1.73, 2.81)
+NAMED_LIFT_ERROR_MAX = 0.0470
+
+#: §4.5, first paragraph: the largest absolute difference between the 60 operating points
+#: and the frozen simulator inputs.
+INPUT_MISMATCH_MAX = 5.0e-10
+#: §4.5.2 text: the smallest per-target coverage of the global 95% interval over the 60 runs.
+TARGET_COVERAGE_MIN = 0.9667
+#: §4.5.2 text (under Table 10): the two joint misses of the global 95% interval, each
+#: (design, V [m/s], target, solver value, upper bound); both lie above the upper bound.
+GLOBAL_95_MISSES = ((12349, 38.0, "CD", 0.0199305, 0.0196182), (16074, 38.0, "CD", 0.0196731, 0.0196406))
+#: §4.5.3 text: the smallest realised directional deficit, and its design.
+REALISED_J_DIR_MIN = (12349, 0.274)
+#: §4.5.4 and Fig. 26 (fig:external_realized_pareto): the one frozen design dominated after
+#: the solver runs, and the design that dominates it.
+REALISED_DOMINATED = (13595, 8371)

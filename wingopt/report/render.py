@@ -34,12 +34,12 @@ SECTIONS = (
     ("data", "Data and partitions", ("partitions", "naca2412")),
     ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_bars", "ood_heatmap", "ood_map")),
     ("calibration", "Calibration and support",
-     ("coverage", "spread_error", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage",
+     ("coverage", "spread_error", "calibration_constants", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage",
       "shift_coverage", "shift_categories")),
     ("search", "Robust three-speed search",
-     ("screening", "screening_bars", "pareto_drag_bending", "pareto_drag_directional", "directional",
+     ("screening", "screening_bars", "front_and_limits", "pareto_drag_bending", "pareto_drag_directional", "directional",
       "directional_coexistence", "representatives",
-      "planforms", "trim_angles", "sensitivity")),
+      "planforms", "trim_angles", "named_trim", "sensitivity")),
     ("verification", "Verification on new solver runs",
      ("external_targets", "external_nrmse", "dimensional", "parity", "external_coverage",
       "external_coverage_bars", "external_misses", "constraints", "lift_error", "named_objectives", "objective_bounds",
@@ -144,10 +144,7 @@ def _headline(rep: Report) -> list[tuple[str, str]]:
     if s.has("train"):
         items.append(("Selected surrogate", T.MODEL_NAMES.get(s.m("train")["selected"], s.m("train")["selected"])))
     if s.has("evaluate"):
-        ev = s.m("evaluate")
-        c = ev["coverage"]["global_joint"]
-        items.append((f"Certificate joint coverage ({ev.get('certificate_level', 0.95):.0%})",
-                      f"ID {c['id']:.2%}, OOD {c['ood']:.2%}"))
+        items += _coverage_headline(s)
     if s.has("search"):
         m = s.m("search")
         items.append(("Search", f"{m['feasible']:,} hard-feasible and {m['nondominated']:,} nondominated of "
@@ -156,10 +153,34 @@ def _headline(rep: Report) -> list[tuple[str, str]]:
         v = s.m("verify")
         cert = s.json("freeze.certificate")["certificate"]
         key = method_key(cert["method"], cert["level"])
-        items.append(("Verification", f"{v['n_runs']} runs: certificate joint coverage "
+        name = T.SHIFT_METHOD_NAMES.get(cert["method"], T.METHOD_NAMES.get(cert["method"], cert["method"]))
+        items.append(("Verification", f"{v['n_runs']} runs: joint coverage of the frozen certificate "
+                                      f"({name} {cert['level']:.0%}) "
                                       f"{v['joint_coverage'].get(key, float('nan')):.2%}, hard "
                                       f"constraints {v['constraints']['all']}/{v['n_runs']}, bounds met "
                                       f"{min(v['bounds_ok'].values())}/{v['n_designs']}"))
+    return items
+
+
+def _coverage_headline(s: Study) -> list[tuple[str, str]]:
+    """Sealed-test joint coverage of the global joint interval (the paper's certificate) and,
+    where the search was certified by another method (``search.certificate``), of that one:
+    each labelled by its method, so the global interval is never called the search's."""
+    cov, level = T.coverage_at_95(s)
+    g = cov["global_joint"]
+    method = s.m("search").get("certificate", {}).get("method", "global_joint")
+    same = method == "global_joint"
+    items = [(f"Global joint coverage ({level:.0%})" + (", the search's certificate" if same and s.has("search")
+                                                        else ""), f"ID {g['id']:.2%}, OOD {g['ood']:.2%}")]
+    if not same:
+        name = T.SHIFT_METHOD_NAMES.get(method, T.METHOD_NAMES.get(method, method))
+        c = cov.get(method)
+        if c is None:
+            items.append((f"Search certificate ({name})", "no sealed-test coverage in evaluate"))
+        else:
+            nc = c.get("ood_not_certifiable", 0.0)
+            items.append((f"Search certificate joint coverage ({name}, {level:.0%})",
+                          f"ID {c['id']:.2%}, OOD {c['ood']:.2%}" + (f" ({nc:.1%} of OOD not certifiable)" if nc else "")))
     return items
 
 

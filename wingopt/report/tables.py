@@ -85,9 +85,9 @@ def partitions(s: Study) -> Table:
     rows = [[PARTITION_NAMES[p], count(sizes.get(p)), pct(sizes.get(p, 0) / n), count(paper.PARTITIONS[p]),
              pct(paper.PARTITIONS[p] / paper.N_CASES)] for p in PARTITION_NAMES]
     rows.append(["Total", count(n), pct(1.0), count(paper.N_CASES), pct(1.0)])
-    return _table("partitions", "Frozen data partitions", "Table 3",
+    return _table("partitions", "Frozen data partitions", "Table 4",
                   ["Partition", "Rows", "Fraction", "paper rows", "paper fraction"], rows,
-                  "Partition sizes scale with the number of cases in the proportions of paper Table 3.")
+                  "Partition sizes scale with the number of cases in the proportions of paper Table 4.")
 
 
 def benchmark(s: Study) -> Table:
@@ -106,7 +106,7 @@ def benchmark(s: Study) -> Table:
         cols += [c, f"paper {c}"]
     return _table("benchmark", "Surrogate benchmark", "Table 5", cols, rows,
                   "NRMSE averaged over the 16 outputs, normalised by the training sd; Boundary: near-boundary "
-                  "sign accuracy; Rank: ranking statistic; Score: validation compound (paper Eq. 14). "
+                  "sign accuracy; Rank: ranking statistic; Score: validation compound (paper Eq. 12). "
                   "ID and OOD are the sealed test partitions, read once by evaluate.")
 
 
@@ -243,17 +243,17 @@ def sensitivity(s: Study) -> Table:
             sc = m["scales"]
             rows.append([f"Directional margin τ = ({sc['tau_beta']:.3g}, {sc['tau_r']:.3g}), the baseline",
                          count(m["feasible"]), count(m["nondominated"]), DASH, DASH])
-    return _table("sensitivity", "Optimisation-setting sensitivity over the same geometries", "Table F3",
+    return _table("sensitivity", "Optimisation-setting sensitivity over the same geometries", "Table G3",
                   ["Scenario", "Hard-feasible", "Nondominated", "paper hard-feasible", "paper nondominated"], rows,
                   "The same trim, means and spreads re-screened. The paper's row is shown where its settings "
                   "(interval, lift tolerance, load percentile, support limit) are the scenario's; a dash: the paper "
-                  "has no such scenario. The paper's objective is Eq. E7, i.e. τ = 0: its nondominated counts compare "
+                  "has no such scenario. The paper's objective is Eq. E9, i.e. τ = 0: its nondominated counts compare "
                   "with the τ = 0 row; every other row here uses the declared directional margin, which changes the "
                   "nondominated count but not the feasible set." + _settings_note(s))
 
 
 def _paper_scenario(s: Study, key: str, v: dict) -> tuple[int, int] | None:
-    """The paper's (feasible, nondominated) of the F3 row with this scenario's settings."""
+    """The paper's (feasible, nondominated) of the G3 row with this scenario's settings."""
     p = s.params("search", "search") or {}
     if p.get("support_percentile") != paper.SUPPORT_PERCENTILE:
         return None
@@ -267,7 +267,7 @@ def _paper_scenario(s: Study, key: str, v: dict) -> tuple[int, int] | None:
 
 
 def _scenario_order(key: str, v: dict) -> tuple:
-    """Paper F3's order: mean-only, global levels, without support, lift tolerances, loads."""
+    """Paper G3's order: mean-only, global levels, without support, lift tolerances, loads."""
     lim = v.get("limits", {})
     for i, prefix in enumerate(("mean_only", "global_joint_", "no_support_limit", "lift_tolerance_", "load_q",
                                 "directional_margin_")):
@@ -289,12 +289,12 @@ def _scenario_name(key: str, v: dict) -> str:
     if key.startswith("load_q"):
         return f"Load limits Q{key[len('load_q'):]}"
     if key == "directional_margin_0":
-        return "Directional margin τ = 0 (paper Eq. E7)"
+        return "Directional margin τ = 0 (paper Eq. E9)"
     return key
 
 
 def directional(s: Study) -> Table:
-    """The directional objective: sign coexistence (paper §4.3), the declared margins, their
+    """The directional objective: sign coexistence (paper §4.3, Fig. 18), the declared margins, their
     coefficient forms, and how many front designs J_dir keeps."""
     m, p = s.m("search"), paper.DIRECTIONAL
     d, c = m["directional"], s.m("calibrate").get("directional", {})
@@ -322,10 +322,10 @@ def directional(s: Study) -> Table:
              if m["front_ranges"]["J_dir"] else DASH, "{:.3f} – {:.3f} (named four)".format(*paper.J_DIR_NAMED)],
             ["Front designs nondominated only because of J_dir",
              f"{m['front_structure']['nondominated_only_by_J_dir']:,} of {m['nondominated']:,}", DASH]]
-    return _table("directional", "Directional objective: sign coexistence and declared margins", "§4.3, Eq. E7",
+    return _table("directional", "Directional objective: sign coexistence and declared margins", "§4.3, Fig. 18, Eq. E9",
                   ["Quantity", "This study", "paper"], rows,
                   "Standard body axes: N_beta > 0 (weathercock stable) and N_r < 0 (yaw damped) are desired. "
-                  "J_dir = max_k max(0, τ_β − N_β^L/s_Nβ, τ_r + N_r^U/s_Nr); τ = 0 is the paper's Eq. E7. "
+                  "J_dir = max_k max(0, τ_β − N_β^L/s_Nβ, τ_r + N_r^U/s_Nr); τ = 0 is the paper's Eq. E9. "
                   "Cn_beta = "
                   "N_beta/(qSB), Cn_r = N_r 2V/(qSB²), B = 2b. Shares: N_beta / N_r / both.")
 
@@ -349,6 +349,112 @@ def spread_error(s: Study) -> Table:
                   f"Paper: {lo:.3f}–{hi:.3f} (a weak correlation: the spread needs calibration).")
 
 
+# ------------------------------------------------- numbers the paper's text states
+
+def _range(lo_hi, fmt: str = ".2f", scale: float = 1.0) -> str:
+    """``"lo – hi"`` of a (min, max) pair, or a dash when it is absent."""
+    if not lo_hi or any(v is None for v in lo_hi):
+        return DASH
+    return f"{format(lo_hi[0] * scale, fmt)} – {format(lo_hi[1] * scale, fmt)}"
+
+
+def calibration_constants(s: Study) -> Table:
+    """The conformal quantiles, the support thresholds and the support scores the paper's
+    text states (§3.8, §3.9, §4.2, App. D), beside this study's (calibrate.metrics)."""
+    c = s.m("calibrate")
+    q, sup = c["quantiles"], c["support"]
+    bins = ("best-supported", "second", "third", "most distant")
+    rows = [["Global max-score quantile, 90%", num(q.get("global_90"), ".5f"), num(paper.QUANTILES["global_90"], ".5f")],
+            ["Global max-score quantile, 95% (the certificate's)", num(q.get("global_95"), ".5f"),
+             num(paper.QUANTILES["global_95"], ".5f")]]
+    rows += [[f"Support-Mondrian 95% quantile, {b} bin", num(v, ".5f"), num(p, ".5f")]
+             for b, v, p in zip(bins, q.get("support_95", [None] * 4), paper.SUPPORT_QUANTILES_95)]
+    th = c["support_thresholds"]
+    rows += [[f"Support threshold: calibration d20 {k}" + (" (the support limit)" if k == "p95" else ""),
+              num(th.get(k), ".6f"), num(paper.SUPPORT_THRESHOLDS[k], ".6f")] for k in ("p50", "p80", "p95")]
+    ood = sup["ood"]
+    far = round(ood["bin_shares"][-1] * ood["n"])
+    rows += [["Structured-OOD rows in the most distant support bin",
+              f"{far:,} of {ood['n']:,} ({pct(ood['bin_shares'][-1], 1)})",
+              f"{paper.OOD_FAR_BIN:,} of {paper.OOD_ROWS:,} ({pct(paper.OOD_FAR_BIN / paper.OOD_ROWS, 1)})"],
+             ["Largest d20 of the structured-OOD rows", num(ood["max"], ".3f"), num(paper.SUPPORT_MAX["ood"], ".3f")],
+             ["Largest d20 of the calibration rows", num(sup["calibration"]["max"], ".3f"),
+              num(paper.SUPPORT_MAX["calibration"], ".3f")]]
+    return _table("calibration_constants", "Conformal quantiles and support scores", "§3.8–3.9, §4.2, App. D",
+                  ["Quantity", "This study", "paper"], rows,
+                  "Quantiles of the maximum normalised calibration score over the 14 optimisation outputs (Eq. D3); "
+                  "support bins bounded by the calibration d20 percentiles p50, p80 and p95 (the support limit of "
+                  "the search). d20: mean distance to the 20 nearest training rows in standardised features.")
+
+
+def front_and_limits(s: Study) -> Table:
+    """The front's objective ranges (§4.3) and the frozen screening limits (§3.10, Eqs. E4–E6,
+    App. G) beside this study's (search.metrics)."""
+    m = s.m("search")
+    fr, lim, loads = m["front_ranges"], m["limits"], m.get("load_limits", {})
+    rows = [["J_D on the front, min – max [N]", _range(fr.get("J_D")), _range(paper.FRONT_RANGES["J_D"])],
+            ["J_B on the front, min – max [kN m]", _range(fr.get("J_B"), scale=1e-3), _range(paper.FRONT_RANGES["J_B"])],
+            ["J_dir on the front, min – max", _range(fr.get("J_dir"), ".3f"),
+             _range(paper.J_DIR_NAMED, ".3f") + " (named four; the front's range is not stated)"],
+            ["Lift tolerance", f"±{lim['lift_tolerance']:.0%} of W", f"±{paper.BASELINE[2]:.0%} of W"],
+            ["Support limit d20", num(lim.get("support"), ".6f"), num(paper.SUPPORT_THRESHOLDS["p95"], ".6f")]]
+    for q in ("q90", "q95", "q99"):
+        here, theirs = loads.get(q, {}), paper.LOAD_LIMITS[q]
+        base = " (the baseline)" if float(q[1:]) == paper.BASELINE[3] else ""
+        rows.append([f"Root-shear limit C_shear at {q.upper()}{base}", num(here.get("shear"), ".6g"),
+                     num(theirs[0], ".6g")])
+        rows.append([f"Root-twist limit C_twist at {q.upper()}{base}", num(here.get("twist"), ".6g"),
+                     num(theirs[1], ".6g")])
+    return _table("front_and_limits", "Front ranges and frozen screening limits", "§3.10, §4.3, Eqs. E4–E6, App. G",
+                  ["Quantity", "This study", "paper"], rows,
+                  "J_D: mission-weighted conservative drag (Eq. E7); J_B: worst conservative root bending (Eq. E8); "
+                  "ranges over the nondominated front. Load limits: training percentiles of |C_shear| and |C_twist|; "
+                  "C_twist is about a different axis here (see Differences), so its limits do not compare.")
+
+
+def named_trim(s: Study) -> Table:
+    """Trim angles of the named four at each speed and the worst relative lift error of their
+    certified lift intervals (§4.4, Fig. 20), from freeze's operating points."""
+    op = s.table("freeze.operating_points").to_pylist()
+    named = designs_by_role(s)
+    speeds = sorted({r["V"] for r in op})
+    alpha = {(r["candidate_id"], r["V"]): r["alpha"] for r in op}
+    rows = []
+    for role in NAMED_ROLES:
+        d = named.get(role)
+        cid = d["candidate_id"] if d else None
+        a = [alpha.get((cid, v)) for v in speeds]
+        decreasing = all(x is not None for x in a) and all(x > y for x, y in zip(a, a[1:]))
+        p38 = paper.TRIM_38.get(role)
+        rows.append([ROLE_NAMES[role], DASH if cid is None else str(cid)] + [num(x, ".2f") for x in a]
+                    + ["yes" if decreasing else "no", num(p38, ".2f")])
+    by_v = {v: [alpha[(d["candidate_id"], v)] for d in named.values() if (d["candidate_id"], v) in alpha]
+            for v in speeds}
+    rows.append(["Range of the named four", ""] + [_range((min(x), max(x))) if x else DASH for x in by_v.values()]
+                + ["", f"{paper.TRIM_38['min_drag']:.2f} – {paper.TRIM_38['min_bending']:.2f} at 38 m/s; "
+                       f"{_range(paper.TRIM_RANGE_52)} at 52 m/s"])
+    cols = ["Role", "ID"] + [f"α at {v:g} m/s [deg]" for v in speeds] + ["Decreases with speed", "paper α at 38 m/s"]
+    err = _named_lift_error(s, named)
+    note = ("Mean-prediction trim angles (bisection on the aero head's CL) of the frozen operating points. The paper: "
+            "the trim angle decreases with speed for all four. Largest worst-case relative lift error of the named "
+            f"four's certified lift intervals: {pct(err)} (paper {paper.NAMED_LIFT_ERROR_MAX:.2%}).")
+    return _table("named_trim", "Trim angles of the named representatives", "§4.4, Fig. 20", cols, rows, note)
+
+
+def _named_lift_error(s: Study, named: dict) -> float | None:
+    """max over the named four's operating points of max(|q S CL^L - W|, |q S CL^U - W|) / W,
+    from freeze's bounds of its certificate (None when it has none for CL)."""
+    cert = s.json("freeze.certificate")["certificate"]
+    ids = {d["candidate_id"] for d in named.values()}
+    qs = {(r["candidate_id"], r["point"]): r["q"] * r["S"] for r in s.table("freeze.operating_points").to_pylist()}
+    w = s.m("search")["limits"]["weight"]
+    errs = [max(abs(qs[(r["candidate_id"], r["point"])] * r[k] - w) for k in ("lo", "hi")) / w
+            for r in s.table("freeze.bounds").to_pylist()
+            if r["target"] == "CL" and r["candidate_id"] in ids and r["method"] == cert["method"]
+            and abs(r["level"] - cert["level"]) < 1e-9]
+    return max(errs) if errs else None
+
+
 # ------------------------------------------------------------------------ verify
 
 def method_order(key: str) -> tuple[int, str]:
@@ -365,8 +471,10 @@ def external_targets(s: Study) -> Table:
     m, p = s.m("verify"), paper.TARGETS_SUMMARY
     note = (f"NRMSE by the sd of the new solver outputs. Mean NRMSE {m['nrmse_mean']:.4f} (paper {p['nrmse_mean']}), "
             f"median {m['nrmse_median']:.4f} (paper {p['nrmse_median']}), minimum R² {m['r2_min']:.5f} "
-            f"(paper {p['r2_min']}). Coverage: the certificate interval, per target.")
-    return _table("external_targets", "External point accuracy on the new solver runs", "Table E1",
+            f"(paper {p['r2_min']}), mean R² {m.get('r2_mean', float('nan')):.5f} (paper {p['r2_mean']}). Coverage: "
+            f"the certificate interval, per target; smallest {pct(min(r['coverage'] for r in t))} (paper, global "
+            f"95%: {paper.TARGET_COVERAGE_MIN:.2%}).")
+    return _table("external_targets", "External point accuracy on the new solver runs", "Table F1",
                   ["Target", "Unit", "MAE", "RMSE", "NRMSE", "paper NRMSE", "R²", "paper R²", "Coverage"], rows, note)
 
 
@@ -401,27 +509,79 @@ def external_coverage(s: Study) -> Table:
 #: A method with more misses than this is summarised per target and speed.
 MISSES_LISTED = 12
 
+#: Which side of its certified interval a solver value may fall on without making the
+#: certificate's decision unsafe (issue 30), per optimisation output:
+#: "upper": a value above the upper bound is unsafe. CD (J_D uses its upper bound), the
+#: sign screens' Cm_alpha, Cl_p, Cm_q (upper bound < 0), N_r (J_dir uses its upper bound),
+#: and F_YV, F_ZW, M_alpha, L_p, whose stable or damped sign is negative (docs/conventions.md).
+#: "lower": N_beta (J_dir uses its lower bound; N_beta > 0 is weathercock stable).
+#: "magnitude": the root loads, bounded by max(|lo|, |hi|) (Eq. C6): unsafe when |value| exceeds it.
+#: "both": CL, whose lift screen needs the whole interval inside the ±tolerance band.
+SAFE_SIDES = {"CL": "both", "CD": "upper", "Cm_alpha": "upper", "Cl_p": "upper", "Cm_q": "upper",
+              "F_YV": "upper", "F_ZW": "upper", "M_alpha": "upper", "N_beta": "lower", "L_p": "upper",
+              "N_r": "upper", "C_shear": "magnitude", "C_bend": "magnitude", "C_twist": "magnitude"}
+_BEYOND = {"CD": "more drag than certified", "Cm_alpha": "less pitch-stable than the sign screen's bound",
+           "Cl_p": "less roll damping than the sign screen's bound", "Cm_q": "less pitch damping than the sign "
+           "screen's bound", "N_r": "less yaw damping than J_dir's bound", "N_beta": "less weathercock stability "
+           "than J_dir's bound", "F_YV": "less side-force damping than certified", "F_ZW": "less heave damping "
+           "than certified", "M_alpha": "less pitch-stable than certified", "L_p": "less roll damping than certified"}
+_WITHIN = {"CD": "less drag than certified", "N_beta": "more weathercock-stable than certified"}
+
+
+def miss_side(target: str, truth: float, lo: float, hi: float) -> tuple[str, str]:
+    """("safe" | "unsafe", what the miss means) of a solver value outside [lo, hi]."""
+    kind = SAFE_SIDES.get(target)
+    above = truth > hi
+    if kind == "both":
+        return "unsafe", ("above" if above else "below") + " the lift interval the screen relied on"
+    if kind == "magnitude":
+        if abs(truth) > max(abs(lo), abs(hi)):
+            return "unsafe", "larger magnitude than the certified bound"
+        return "safe", "magnitude within the certified bound"
+    if kind is None:
+        return DASH, "not an optimisation output"
+    unsafe = above if kind == "upper" else not above
+    where = "above the upper bound" if above else "below the lower bound"
+    if unsafe:
+        return "unsafe", f"{where}: {_BEYOND.get(target, 'worse than certified')}"
+    return "safe", f"{where}: {_WITHIN.get(target, 'more stable or damped than certified')}"
+
 
 def external_misses(s: Study) -> Table:
     misses = s.m("verify")["joint_misses"]
     rows = []
+    n_unsafe = 0
     for k in sorted(misses, key=method_order):
         name = EXTERNAL_METHOD_NAMES.get(k, k)
+        sides = [miss_side(r["target"], r["truth"], r["lo"], r["hi"]) for r in misses[k]]
         if len(misses[k]) > MISSES_LISTED:  # e.g. the raw spread: counted per target and speed, not listed
             by = sorted({(r["target"], r["V"]) for r in misses[k]})
+            unsafe = sum(1 for side, _ in sides if side == "unsafe")
             rows.append([name, f"{len({r['candidate_id'] for r in misses[k]})} designs", DASH,
                          "; ".join(f"{t} at {v:g}: {sum(1 for r in misses[k] if (r['target'], r['V']) == (t, v))}"
-                                   for t, v in by), f"{len(misses[k])} misses", DASH])
+                                   for t, v in by), f"{len(misses[k])} misses", DASH,
+                         f"{unsafe} unsafe, {len(misses[k]) - unsafe} safe", DASH])
             continue
+        n_unsafe += sum(1 for side, _ in sides if side == "unsafe")
         rows += [[name, str(r["candidate_id"]), f"{r['V']:g}", r["target"], f"{r['truth']:.5g}",
-                  f"[{r['lo']:.5g}, {r['hi']:.5g}]"] for r in misses[k]]
+                  f"[{r['lo']:.5g}, {r['hi']:.5g}]", side, meaning] for r, (side, meaning) in zip(misses[k], sides)]
     if not rows:
-        rows = [["every method", DASH, DASH, "none", DASH, DASH]]
-    return _table("external_misses", "Which targets miss their interval, at which speed", "Table 10",
-                  ["Method", "Design", "V [m/s]", "Target", "Solver value", "Interval"], rows,
-                  "Each (design, speed, target) of the 14 optimisation outputs outside its frozen interval: the runs "
-                  "that fail joint coverage in Table 10. The paper reports two misses of the global 95% interval "
-                  "(58/60) without listing them per target.")
+        rows = [["every method", DASH, DASH, "none", DASH, DASH, DASH, DASH]]
+    first_paper = len(rows)
+    for cid, v, target, truth, hi in paper.GLOBAL_95_MISSES:
+        side, meaning = miss_side(target, truth, -math.inf, hi)
+        rows.append(["paper: Global joint 95%", str(cid), f"{v:g}", target, f"{truth:.6g}", f"upper bound {hi:.6g}",
+                     side, meaning])
+    t = _table("external_misses", "Which targets miss their interval, at which speed, on which side", "Table 10, §4.5.2",
+               ["Method", "Design", "V [m/s]", "Target", "Solver value", "Interval", "Side", "What it means"], rows,
+               "Each (design, speed, target) of the 14 optimisation outputs outside its frozen interval: the runs "
+               "that fail joint coverage in Table 10. Side: unsafe when the solver value lies beyond the bound a "
+               "screen or objective relied on, or is less stable or damped than certified (for CL, either side; "
+               "for the root loads, a magnitude above max(|lo|, |hi|)); safe otherwise. "
+               f"Listed misses on the unsafe side: {n_unsafe}. The paper's two misses of the global 95% interval "
+               "(§4.5.2, the last rows; it states the upper bound only) are both CD at 38 m/s above the upper bound.")
+    t.paper_rows = set(range(first_paper, len(rows)))
+    return t
 
 
 def constraints(s: Study) -> Table:
@@ -435,7 +595,9 @@ def constraints(s: Study) -> Table:
         rows.append([name, f"{r['passing']}/{r['n']}", pct(r["success"], 1), f"{p}/{paper.N_RUNS}",
                      pct(p / paper.N_RUNS, 1)])
     note = (f"Largest lift mismatch {s.m('verify')['lift_error_max']:.2%} of W (paper {paper.LIFT_ERROR_MAX:.2%}). "
-            "Support is the frozen input-state criterion, checked before the solver runs.")
+            "Support is the frozen input-state criterion, checked before the solver runs. Largest absolute "
+            f"difference between the solver's inputs and the frozen operating points: "
+            f"{num(s.m('verify').get('input_mismatch_max'), '.2g')} (paper {paper.INPUT_MISMATCH_MAX:.1e}).")
     return _table("constraints", "Hard-constraint success on the new solver runs", "Table 11",
                   ["Constraint", "Passing runs", "Success", "paper passing", "paper success"], rows, note)
 
@@ -458,6 +620,14 @@ def named_objectives(s: Study) -> Table:
                   ["Role", "ID", "Drag [N]", "Bending [kN m]", "Directional", "paper ID", "paper drag",
                    "paper bending", "paper directional"], rows, "Each cell: realised / frozen upper bound."
                   + _realised_minima_note(s.m("verify")))
+
+
+def _realised_min(v: dict, objective: str) -> str:
+    """``"0.397 (design 5647)"`` from verify's realised minima, or a dash."""
+    r = v.get("realised_minima", {}).get(objective)
+    if not isinstance(r, dict):
+        return DASH
+    return f"{r['value']:.3f} (design{'s' if len(r['ids']) > 1 else ''} {', '.join(map(str, r['ids']))})"
 
 
 def _realised_minima_note(v: dict) -> str:
@@ -490,7 +660,10 @@ def objective_bounds(s: Study) -> Table:
     ok = m["bounds_ok"]
     note = (f"Bounds met: drag {ok['drag']}/{m['n_designs']}, bending {ok['bending']}/{m['n_designs']}, directional "
             f"{ok['directional']}/{m['n_designs']} (paper {paper.BOUNDS_OK['drag']}/{paper.N_DESIGNS} each); realised "
-            f"nondominated {m['nondominated']}/{m['n_designs']} (paper {paper.NONDOMINATED}/{paper.N_DESIGNS}).")
+            f"nondominated {m['nondominated']}/{m['n_designs']} (paper {paper.NONDOMINATED}/{paper.N_DESIGNS}: "
+            f"{paper.REALISED_DOMINATED[0]} is dominated by {paper.REALISED_DOMINATED[1]}, §4.5.4). Smallest realised "
+            f"J_dir: {_realised_min(m, 'J_dir')} (paper {paper.REALISED_J_DIR_MIN[1]:.3f}, design "
+            f"{paper.REALISED_J_DIR_MIN[0]}, §4.5.3).")
     return _table("objective_bounds", "Objective bounds per frozen design", "Tables 11–12, §4.5.4",
                   ["Rank", "ID", "Roles", "Drag [N]", "Bending [kN m]", "Directional", "Bounds met",
                    "Hard-feasible", "Nondominated", "Worst lift error"], rows,
@@ -619,8 +792,11 @@ TABLES = {
     benchmark: ("train", "evaluate"),
     coverage: ("evaluate",),
     spread_error: ("evaluate",),
+    calibration_constants: ("calibrate",),
     screening: ("search",),
+    front_and_limits: ("search",),
     representatives: ("freeze",),
+    named_trim: ("freeze",),
     directional: ("search",),
     sensitivity: ("search",),
     external_targets: ("verify",),
