@@ -20,6 +20,7 @@ import pytest
 from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, TARGET_COLUMNS
 from wingopt.data.splitting import OOD_CATEGORIES
 from wingopt.pipeline import Runner, load_definitions, partition_sizes
+from wingopt.pipeline.contract import ChunkCache
 from wingopt.pipeline.proclock import WorkspaceLock
 
 from conftest import AFTER_TRAIN, drop_stages, invoke
@@ -260,8 +261,11 @@ def test_sigkill_during_generate_leaves_nothing_and_rerun_resumes_to_same_hashes
         time.sleep(0.05)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait()
-    finished = len(list(cache.rglob("chunk-*.parquet")))
-    assert 3 <= finished < 12, finished
+    # a chunk counts as finished once its record is written (the record goes last: a kill
+    # between the two leaves a chunk without one, which the rerun discards and solves again)
+    finished = sum(p.with_name(p.name.replace(".parquet", ChunkCache.RECORD)).is_file()
+                   for p in cache.rglob("chunk-*.parquet"))
+    assert 2 <= finished < 12, finished
     assert not (ws / "artifacts").exists()
     assert not (ws / "wingopt.lock").exists() or "generate" not in json.loads((ws / "wingopt.lock").read_text())["stages"]
     stray = ws / "cache" / "generate" / ".chunk-50-00099.parquet.abc.tmp"  # as a kill mid-write leaves
