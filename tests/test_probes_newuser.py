@@ -73,9 +73,12 @@ def test_every_form_of_a_workspace_path_names_the_same_study(smoke, tmp_path, fo
     }[form]
     if form == "linked-root":
         (elsewhere / "link").symlink_to(ws)
-    check = _cli("lock", "check", "-w", name, "--against", os.path.relpath(ws / "wingopt.lock", cwd), cwd=cwd,
-                 env=env)
+    ref = "~/studies/ws/wingopt.lock" if form == "tilde" else os.path.relpath(ws / "wingopt.lock", cwd)
+    check = _cli("lock", "check", "-w", name, "--against", ref, cwd=cwd, env=env)
     assert check.returncode == 0 and "lock check passed" in check.stdout, check.stdout + check.stderr
+    if form == "tilde":  # lock compare takes ~ as well
+        same = _cli("lock", "compare", name, "~/studies/ws/wingopt.lock", cwd=cwd, env=env)
+        assert same.returncode == 0, same.stdout + same.stderr
     status = _cli("status", "--json", "-w", name, cwd=cwd, env=env)
     assert status.returncode == 0, status.stderr
     states = {s["stage"]: s["state"] for s in json.loads(status.stdout)["stages"]}

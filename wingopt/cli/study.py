@@ -156,7 +156,7 @@ def run_cmd(
                     if "=" not in item:
                         raise PipelineError(f"--input {item}: expected name=PATH")
                     k, v = item.split("=", 1)
-                    handed[k] = Path(v)
+                    handed[k] = Path(v).expanduser()
                 results = runner.make(stage, handed, force=force, deps=not no_deps)
     except PipelineError as exc:
         _fail(exc)
@@ -233,6 +233,7 @@ def lock_check_cmd(workspace: str = WORKSPACE,
 
     workspace = _ws(workspace)
     try:
+        against = against.expanduser() if against is not None else None
         if partial and against is None:
             raise PipelineError("--partial applies to --against only")
         runner = Runner(workspace)

@@ -68,7 +68,7 @@ class Difference:
 
 def open_side(arg: str | Path, name: str) -> Side:
     """A workspace folder (with ``wingopt.lock``) or a lock file; anything else a PipelineError."""
-    path = Path(arg)
+    path = Path(arg).expanduser()
     if path.is_dir():
         lock_path = path / lf.LOCK_NAME
         if not lock_path.is_file():
