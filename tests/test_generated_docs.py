@@ -1,0 +1,126 @@
+"""The docs' generated tables equal what ``bench/paper_scale_doc.py`` writes from the
+committed studies (issue 30, "Docs that cannot go stale").
+
+``docs/paper-scale.md`` has three generated blocks (``comparison``, ``timings``,
+``external``) read from ``lockfiles/``; ``docs/pipeline.md`` has one (``stages``) read from
+the stage definitions. Each is marked ``<!-- generated: bench/paper_scale_doc.py NAME -->``
+... ``<!-- end generated -->``; regenerate them with ``python bench/paper_scale_doc.py --write``.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parent.parent
+SCRIPT = ROOT / "bench" / "paper_scale_doc.py"
+
+
+def _load():
+    spec = importlib.util.spec_from_file_location("paper_scale_doc", SCRIPT)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+doc = _load()
+PAPER_SCALE = ROOT / "docs" / "paper-scale.md"
+PIPELINE = ROOT / "docs" / "pipeline.md"
+
+
+def _gens(path: Path, lockfiles: Path | None = None):
+    gens = doc.generators(lockfiles or doc.LOCKFILES)
+    return gens[doc.PAPER_SCALE if path == PAPER_SCALE else doc.PIPELINE]
+
+
+def _edit_one(text: str, line_start: str, old: str, new: str) -> tuple[str, int]:
+    """``text`` with ``old`` replaced by ``new`` once, in the one line that starts with
+    ``line_start``; returns the text and that line's number (1-based)."""
+    lines = text.split("\n")
+    hits = [i for i, line in enumerate(lines) if line.startswith(line_start)]
+    assert len(hits) == 1, f"expected one line starting {line_start!r}, found {len(hits)}"
+    i = hits[0]
+    assert lines[i].count(old) == 1, f"{old!r} not once in line {i + 1}: {lines[i]}"
+    lines[i] = lines[i].replace(old, new)
+    return "\n".join(lines), i + 1
+
+
+# ----------------------------------------------------------------------------- (a) passes on the committed studies
+
+@pytest.mark.parametrize("path, names", [(PAPER_SCALE, {"comparison", "timings", "external"}),
+                                         (PIPELINE, {"stages"})], ids=["paper-scale", "pipeline"])
+def test_generated_blocks_equal_the_committed_data(path, names):
+    text = path.read_text()
+    assert {b[0] for b in doc.blocks(text)} == names
+    assert doc.check_text(text, _gens(path), path.name) is None
+    assert doc.render(text, _gens(path)) == text
+
+
+def test_check_command_passes():
+    r = subprocess.run([sys.executable, str(SCRIPT), "--check"], capture_output=True, text=True, cwd=ROOT)
+    assert r.returncode == 0, r.stderr
+
+
+# ----------------------------------------------------------------------------- (b) fails on a doc with one number edited
+
+@pytest.mark.parametrize("path, table, line_start, old, new", [
+    # the faithful study's OOD NRMSE, 0.0959 (lockfiles/paper-metrics/evaluate.json)
+    (PAPER_SCALE, "comparison", "| Table 5: ensemble NRMSE", "0.0207 / 0.0959", "0.0207 / 0.0960"),
+    # the current preset's 57/60 support-normalised external coverage
+    (PAPER_SCALE, "comparison", "| Table 10:", "**57/60**", "**58/60**"),
+    # the paper lock's total, 8,721 s
+    (PAPER_SCALE, "timings", "| all stages |", "8,721", "8,722"),
+    # the weighted-search run's 58/60
+    (PAPER_SCALE, "external", "| current preset, search by", "58/60", "59/60"),
+    # a stage's function
+    (PIPELINE, "stages", "| `train` |", "`wingopt.stages.train:run`", "`wingopt.stages.train:fit`"),
+], ids=["nrmse", "coverage", "timing", "external", "stage"])
+def test_one_edited_number_is_reported(path, table, line_start, old, new):
+    text = path.read_text()
+    edited, line = _edit_one(text, line_start, old, new)
+    msg = doc.check_text(edited, _gens(path), path.name)
+    assert msg is not None
+    assert f"table '{table}'" in msg
+    assert msg.startswith(f"{path.name}:{line}:")
+    assert new in msg and old in msg.split("generated:")[1]
+    # --write restores the committed numbers and touches nothing outside the blocks
+    assert doc.render(edited, _gens(path)) == text
+
+
+def test_prose_outside_blocks_is_not_checked_or_rewritten():
+    text = PAPER_SCALE.read_text()
+    edited, _ = _edit_one(text, "### 3. OOD error:", "0.0595", "0.0596")
+    assert doc.check_text(edited, _gens(PAPER_SCALE), "x") is None
+    assert doc.render(edited, _gens(PAPER_SCALE)) == edited
+
+
+def test_missing_or_unclosed_block_is_reported():
+    text = PAPER_SCALE.read_text()
+    assert "without a block" in doc.check_text(text.replace("paper_scale_doc.py timings -->", "x -->"),
+                                               _gens(PAPER_SCALE), "x")
+    start = text.index("<!-- generated: bench/paper_scale_doc.py timings -->")
+    end = text.index(doc.END, start) + len(doc.END)
+    assert "'timings' missing" in doc.check_text(text[:start] + text[end:], _gens(PAPER_SCALE), "x")
+    lines = text.split("\n")
+    lines.remove(doc.END)
+    with pytest.raises(ValueError):
+        doc.blocks("\n".join(lines))
+
+
+def test_a_changed_metrics_file_is_reported(tmp_path):
+    """The blocks follow the committed JSON: a study whose evaluate metrics differ makes
+    the committed doc fail its check, naming the comparison table."""
+    lockfiles = tmp_path / "lockfiles"
+    shutil.copytree(doc.LOCKFILES, lockfiles)
+    p = lockfiles / "paper-metrics" / "evaluate.json"
+    m = json.loads(p.read_text())
+    m["nrmse"]["physics_ensemble"]["ood"] = 0.0901
+    p.write_text(json.dumps(m))
+    msg = doc.check_text(PAPER_SCALE.read_text(), _gens(PAPER_SCALE, lockfiles), "paper-scale.md")
+    assert msg is not None and "table 'comparison'" in msg and "0.0901" in msg
