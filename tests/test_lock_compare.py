@@ -115,3 +115,24 @@ def test_bad_input_is_one_line_exit_2(small, tmp_path, bad):
     res = invoke("lock", "compare", small, tmp_path / bad)
     assert res.exit_code == 2, res.output
     assert res.output.strip().startswith("error:") and len(res.output.strip().splitlines()) == 1, res.output
+
+
+def test_a_case_id_in_several_rows_is_matched_row_for_row(tmp_path):
+    """A long table (one row per member, method or speed) holds each case id several
+    times: the k-th row of an id is compared with the k-th row of that id on the other
+    side, so a difference in any of them is seen (review: only the last was compared)."""
+    import pyarrow.parquet as pq
+
+    from wingopt.conventions import ID_COLUMN
+    from wingopt.pipeline.compare import _table_difference
+
+    ids = [1, 1, 2, 2]
+    a = pa.table({ID_COLUMN: ids, "y": [1.0, 2.0, 3.0, 4.0]})
+    b = pa.table({ID_COLUMN: ids, "y": [1.5, 2.0, 3.0, 4.0]})  # the first row of id 1 differs
+    pq.write_table(a, tmp_path / "a.parquet")
+    pq.write_table(b, tmp_path / "b.parquet")
+    worst, where = _table_difference(tmp_path / "a.parquet", tmp_path / "b.parquet")
+    assert where == "y" and worst == pytest.approx(0.5 / 4.0)
+    shuffled = b.take(pa.array([2, 0, 3, 1]))  # rows in another order, ids kept in order per id
+    pq.write_table(shuffled, tmp_path / "c.parquet")
+    assert _table_difference(tmp_path / "b.parquet", tmp_path / "c.parquet")[0] == 0.0

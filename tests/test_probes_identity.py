@@ -179,7 +179,47 @@ def test_a_moved_parent_is_an_error_and_the_new_place_can_be_given(family, tmp_p
     assert res.exit_code == 0, res.output
 
 
-def test_a_relative_parent_pointer_is_refused(family):
+def test_a_relative_parent_pointer_is_made_absolute_from_the_current_folder(family, tmp_path):
+    """``--set study.parent=moved`` is taken from the current folder, as ``ingest.source``
+    and ``-w`` are (the recorded setting is absolute); a relative value given to the
+    settings model directly (no CLI) is refused."""
+    from contextlib import chdir
+
+    from wingopt.pipeline.definitions import load_preset
+    from wingopt.pipeline.errors import ConfigError
+
     _, ws = family
-    res = invoke("run", "ingest", "--workspace", ws, "--set", "study.parent=moved")
-    assert res.exit_code == 2 and "absolute path" in _one_line(res), res.output
+    with chdir(tmp_path):
+        res = invoke("run", "ingest", "--workspace", ws, "--set", "study.parent=moved")
+    assert res.exit_code == 0, res.output  # this ingest needs no lineage: the pointer is only recorded
+    assert f"study.parent={tmp_path / 'moved'}" in json.loads((ws / "study.json").read_text())["overrides"]
+    with pytest.raises(ConfigError, match="absolute path"):
+        load_preset("smoke", ["study.parent=moved"])
+
+
+def test_a_new_study_does_not_inherit_its_parents_pointer_to_its_own_parent(smoke, tmp_path):
+    """``study.parent`` says where a study's parent is; a study made ``--from`` it follows
+    the study itself, so the pointer is not copied with the other settings (review: the
+    child then compared the grandparent's lineage and failed)."""
+    parent = tmp_path / "parent"
+    shutil.copytree(smoke, parent)
+    record = json.loads((parent / "study.json").read_text())
+    record["overrides"] = [*record.get("overrides", []), f"study.parent={tmp_path / 'grandparent'}"]
+    (parent / "study.json").write_text(json.dumps(record))
+    child = tmp_path / "child"
+    res = invoke("study", "new", child, "--from", parent, "--set", "study.seed=11")
+    assert res.exit_code == 0, res.output
+    overrides = json.loads((child / "study.json").read_text())["overrides"]
+    assert not any(o.startswith("study.parent=") for o in overrides), overrides
+    assert "study.seed=11" in overrides
+
+
+def test_the_hint_for_a_moved_ancestor_runs_nothing_that_reads_test_labels(tmp_path):
+    """For a study up the lineage, the hint records the pointer through ``run ingest``
+    (up to date, it runs nothing; ingest reads no sealed label), never ``run all``, which
+    would run the ancestor's pending stages and spend its test labels (review)."""
+    from wingopt.pipeline.rows import _hint
+
+    assert "run ingest --set study.parent=NEW_FOLDER" in _hint(tmp_path / "p", first=False, stage="ingest")
+    assert "run all" not in _hint(tmp_path / "p", first=False, stage="split")
+    assert "run split --set study.parent=NEW_FOLDER" in _hint(tmp_path / "c", first=True, stage="split")

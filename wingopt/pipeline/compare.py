@@ -133,8 +133,20 @@ def _table_difference(pa_: Path, pb: Path) -> tuple[float, str]:
     return worst, where
 
 
+def _occurrences(ids: list) -> list[tuple]:
+    """Each row's ``(case id, how many rows of that id came before it)``."""
+    seen: dict = {}
+    out = []
+    for v in ids:
+        out.append((v, seen.get(v, 0)))
+        seen[v] = seen.get(v, 0) + 1
+    return out
+
+
 def _match_by_id(ta: pa.Table, tb: pa.Table) -> tuple[pa.Table, pa.Table, str]:
-    ida, idb = ta.column(ID_COLUMN).to_pylist(), tb.column(ID_COLUMN).to_pylist()
+    # a case id may stand in several rows (one per member, method or speed): the k-th row
+    # of an id in A is matched with the k-th row of that id in B
+    ida, idb = _occurrences(ta.column(ID_COLUMN).to_pylist()), _occurrences(tb.column(ID_COLUMN).to_pylist())
     pos_a = {v: i for i, v in enumerate(ida)}
     pos_b = {v: i for i, v in enumerate(idb)}
     common = [v for v in ida if v in pos_b]

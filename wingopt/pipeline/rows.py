@@ -264,7 +264,10 @@ def _read_study(ws: Path) -> dict:
 
 
 def _hint(ws: Path, first: bool, stage: str | None) -> str:
-    run = f"run {stage}" if first and stage else "run all"
+    # for a study up the lineage, the stage whose run records the setting and reads no
+    # sealed label: up to date, it runs nothing (study.parent is not hashed); `run all`
+    # would run the ancestor's pending stages, evaluate's read of its test labels included
+    run = f"run {stage}" if first and stage else "run ingest"
     return f"`{command(f'{run} --set study.parent=NEW_FOLDER', ws)}`"
 
 

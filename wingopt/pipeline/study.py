@@ -18,7 +18,7 @@ from wingopt.pipeline import policy
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, is_preset_file, load_definitions,
                                           load_preset, merge_overrides)
-from wingopt.pipeline.errors import ConfigError, TamperError
+from wingopt.pipeline.errors import ConfigError, TamperError, command
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 
 STUDY_NAME = "study.json"
@@ -52,10 +52,10 @@ def absolute_preset(preset: str | None) -> str | None:
 
 
 def absolute_source(definitions: Definitions, item: str) -> str:
-    """``--set`` of an external-source folder, made absolute so the study does not depend
-    on the directory it is run from; other overrides as given."""
+    """``--set`` of an external-source folder or of ``study.parent``, made absolute so the
+    study does not depend on the directory it is run from; other overrides as given."""
     key, _, value = item.partition("=")
-    sources = {s.external_source for s in definitions.stages if s.external_source}
+    sources = {s.external_source for s in definitions.stages if s.external_source} | {"study.parent"}
     if key.strip() in sources and value:
         return f"{key.strip()}={Path(value).expanduser().resolve()}"
     return item
@@ -150,7 +150,7 @@ def _parent_record(parent: Path) -> tuple[dict, str, list[str]]:
     problems = StageStates(Path(parent), definitions, settings).check()
     if problems:
         raise TamperError(f"--from {parent}: its lock does not match its artifacts ({problems[0]}); "
-                          f"`wingopt lock check --workspace {parent}` lists every mismatch")
+                          f"`{command('lock check', parent)}` lists every mismatch")
     lock = lf.load(Path(parent))
     disagreement = _lock_disagreement(lock, settings)
     if disagreement:
@@ -182,7 +182,9 @@ def start_study(workspace: Path, preset: str | None = None, overrides: Iterable[
         parent = store.workspace_path(parent)
         parent_record, old_preset, old_overrides = _parent_record(parent)
         preset = preset or old_preset
-        base = old_overrides if preset == old_preset else []
+        # the parent's own pointer to its parent is not the new study's (it follows the parent)
+        base = [o for o in old_overrides if o.split("=", 1)[0].strip() != "study.parent"] \
+            if preset == old_preset else []
     preset = absolute_preset(preset) or DEFAULT_PRESET
     merged = merge_overrides(base, overrides or [])
     chosen = load_preset(preset, merged)  # refuses bad settings before anything is written
