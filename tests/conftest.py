@@ -135,3 +135,17 @@ def frozen(copy) -> Path:
     """A private copy of the smoke study through ``freeze``, before verification."""
     drop_stages(copy, "verify")
     return copy
+
+
+def write_source(folder: Path, tables: dict, fmt: str = "parquet") -> Path:
+    """An external-source folder (one ``<name>.parquet`` or ``.csv`` per table, without the
+    tables' embedded metadata, as another solver would write it) for ``ingest.source``."""
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    folder.mkdir()
+    for n, t in tables.items():
+        t = t.replace_schema_metadata(None)
+        pacsv.write_csv(t, folder / f"{n}.csv") if fmt == "csv" else pq.write_table(t, folder / f"{n}.parquet")
+    return folder
+

@@ -12,7 +12,6 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 import pyarrow.compute as pc
-import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
 
@@ -20,16 +19,9 @@ from wingopt.conventions import BOUNDS, ID_COLUMN
 from wingopt.pipeline import policy, rows
 
 from conftest import invoke
+from conftest import write_source as _source
 
 TABLES = ("inputs", "aero", "dynamics")
-
-
-def _source(folder: Path, tables: dict[str, pa.Table], fmt: str = "parquet") -> Path:
-    folder.mkdir()
-    for n, t in tables.items():
-        t = t.replace_schema_metadata(None)
-        pacsv.write_csv(t, folder / f"{n}.csv") if fmt == "csv" else pq.write_table(t, folder / f"{n}.parquet")
-    return folder
 
 
 def _generated(ws: Path) -> dict[str, pa.Table]:

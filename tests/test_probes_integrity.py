@@ -9,7 +9,6 @@ import sys
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 import pytest
 
@@ -18,7 +17,7 @@ from wingopt.pipeline import policy
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline.runner import UNSEAL_LEDGER
 
-from conftest import drop_lock_entries, drop_stages, invoke
+from conftest import drop_lock_entries, drop_stages, invoke, write_source
 
 sys.path.insert(0, str(Path(__file__).parent))
 from test_pipeline_core import run_base, runner  # noqa: E402
@@ -96,12 +95,7 @@ def test_digest_and_content_hash_leave_the_content_hashes_alone(tmp_path):
 # --------------------------------------------- sealed and verified cases as a source
 
 def _source(tmp_path: Path, name: str, tables: dict[str, pa.Table], fmt: str = "parquet") -> Path:
-    src = tmp_path / name
-    src.mkdir()
-    for n, t in tables.items():
-        t = t.replace_schema_metadata(None)
-        pacsv.write_csv(t, src / f"{n}.csv") if fmt == "csv" else pq.write_table(t, src / f"{n}.parquet")
-    return src
+    return write_source(tmp_path / name, tables, fmt)
 
 
 def _generated(ws: Path) -> dict[str, pa.Table]:
