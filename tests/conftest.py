@@ -1,3 +1,4 @@
+import os
 import shutil
 from contextlib import chdir
 from pathlib import Path
@@ -10,6 +11,10 @@ from wingopt.cli.main import app
 
 from wingopt.conventions import BOUNDS, INPUT_COLUMNS
 from wingopt.solver import LatticeSettings, SolverConfig, WingBatch
+
+#: The suite solves in-process: a test must not leave a warm solver process behind
+#: (tests/test_warm_solver.py turns it on, in a private folder, and stops it).
+os.environ["WINGOPT_WARM_SOLVER"] = "0"
 
 
 def random_cases(n: int, seed: int) -> dict[str, np.ndarray]:

@@ -93,14 +93,10 @@ def solve_cmd(
     n_span: int = typer.Option(40, help="Spanwise panels per semi-span."),
     batch_size: int = typer.Option(8, help="Cases per solver batch (memory ~20 MB per case at 20 x 40)."),
     allow_outside_bounds: bool = typer.Option(False, help="Accept cases outside the design box of paper Table 1."),
+    warm: bool = typer.Option(True, help="One wing: ask the warm solver process (started on first use, exits "
+                              "after 300 s idle; WINGOPT_WARM_SOLVER=0 turns it off) instead of loading the solver here."),
 ):
     """Run the vortex-lattice solver on one wing (flags) or a table of wings (--input)."""
-    import pyarrow as pa
-    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
-
-    from wingopt.conventions import INPUT_COLUMNS
-    from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, solve
-
     flags = dict(c_r=c_r, alpha=alpha, sweep=sweep, b=b, twist=twist, taper=taper, dihedral=dihedral, V=V)
     given = {k: v for k, v in flags.items() if v is not None}
     if input is not None and given:
@@ -109,10 +105,27 @@ def solve_cmd(
         if count < 1:
             _fail(f"{flag} must be at least 1 (got {count})")
     if input is None:
-        missing = [k for k in INPUT_COLUMNS if k not in given]
+        missing = [k for k in flags if k not in given]
         if missing:
             _fail("missing wing flag(s): " + ", ".join("--" + k.replace("_", "-") for k in missing)
                   + " (or use --input cases.csv)")
+        if output is None and warm:
+            from wingopt.cli import warm as warm_solver
+
+            reply = warm_solver.solve_warm(given, n_chord, n_span, not allow_outside_bounds) \
+                if warm_solver.enabled() else None
+            if reply is not None:
+                if not reply["ok"]:
+                    _fail(reply["error"])
+                _print_rows(reply["rows"], 1)
+                return
+    import pyarrow as pa
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from wingopt.conventions import INPUT_COLUMNS
+    from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, solve
+
+    if input is None:
         table = pa.table({k: [float(given[k])] for k in INPUT_COLUMNS})
     else:
         table = _read_table(input)
@@ -144,25 +157,26 @@ def solve_cmd(
 
 
 def _print_cases(result: pa.Table, max_rows: int = 5) -> None:
+    from wingopt.cli.warm import table_rows
+
+    _print_rows(table_rows(result), result.num_rows, max_rows)
+
+
+def _print_rows(rows: list, n_cases: int, max_rows: int = 5) -> None:
+    """The solve table: one row per ``[name, unit, values]``, the first ``max_rows`` cases."""
     from rich.table import Table
 
-    from wingopt.conventions import INPUT_COLUMNS, INPUT_UNITS, OUTPUT_COLUMNS, OUTPUT_UNITS
-
-    show = min(result.num_rows, max_rows)
+    show = min(n_cases, max_rows)
     t = Table(title="wingopt solve", show_lines=False)
     t.add_column("quantity")
     t.add_column("unit")
     for i in range(show):
         t.add_column(f"case {i}", justify="right")
-    for name in INPUT_COLUMNS + OUTPUT_COLUMNS:
-        if name not in result.column_names:
-            continue
-        unit = INPUT_UNITS.get(name) or OUTPUT_UNITS.get(name, "")
-        vals = result.column(name).to_pylist()[:show]
-        t.add_row(name, unit, *(f"{v:.6g}" for v in vals))
+    for name, unit, values in rows:
+        t.add_row(name, unit, *(f"{v:.6g}" for v in values[:show]))
     out.print(t)
-    if result.num_rows > show:
-        out.print(f"({result.num_rows - show} more case(s) not shown; use --output)")
+    if n_cases > show:
+        out.print(f"({n_cases - show} more case(s) not shown; use --output)")
 
 
 from wingopt.cli import compare as _compare  # noqa: E402
