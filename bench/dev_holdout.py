@@ -36,7 +36,7 @@ import pyarrow.parquet as pq
 
 from wingopt.conventions import TARGET_COLUMNS
 from wingopt.data.splitting import OOD_CATEGORIES, assign_ood
-from wingopt.pipeline.definitions import load_preset
+from wingopt.pipeline.presets import load_preset
 from wingopt.surrogate.bundle import Bundle, features_matrix, targets_matrix
 from wingopt.surrogate.fit import FitConfig, fit_networks
 from wingopt.surrogate.priors import GROUPS, PhysicsPrior

@@ -33,7 +33,7 @@ import pyarrow.parquet as pq
 sys.path.insert(0, str(Path(__file__).parent))
 import search_bench  # noqa: E402  (the bench's evaluator of a study)
 
-from wingopt.pipeline.definitions import load_preset  # noqa: E402
+from wingopt.pipeline.presets import load_preset  # noqa: E402
 from wingopt.search import optimise as op  # noqa: E402
 from wingopt.search.mission import sobol_geometries  # noqa: E402
 from wingopt.search.pareto import nondominated  # noqa: E402

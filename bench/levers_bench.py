@@ -29,7 +29,7 @@ import numpy as np
 from wingopt.calibration.conformal import ConformalIntervals
 from wingopt.calibration.shift import ShiftIntervals
 from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, INPUT_COLUMNS, derived_features
-from wingopt.pipeline.definitions import load_preset
+from wingopt.pipeline.presets import load_preset
 from wingopt.surrogate.fit import FitConfig
 from wingopt.surrogate.suite import fit_suite
 

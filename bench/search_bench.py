@@ -38,7 +38,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
-from wingopt.pipeline.definitions import ExecutionSettings, SearchSettings, StudySettings
+from wingopt.pipeline.settings import ExecutionSettings, StudySettings
+from wingopt.search.settings import SearchSettings
 from wingopt.search.trim import bisect_trim
 from wingopt.stages import search
 from wingopt.surrogate.bundle import Bundle

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from wingopt.pipeline.definitions import load_preset
+from wingopt.pipeline.presets import load_preset
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm
 from wingopt.surrogate.bundle import Bundle
 from wingopt.surrogate.fit import FitConfig, fit_networks

@@ -8,7 +8,7 @@ import pyarrow as pa
 
 from wingopt.pipeline import Definitions
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import SplitSettings, StudySettings
+from wingopt.pipeline.settings import SplitSettings, StudySettings
 
 
 class NoInputs(StageInputs):

@@ -430,7 +430,7 @@ def test_directional_signs_by_hand():
 
 
 def test_calibration_summaries_and_settings():
-    from wingopt.pipeline.definitions import CalibrateSettings
+    from wingopt.calibration.settings import CalibrateSettings
 
     settings = CalibrateSettings(levels=[0.8, 0.9], certificate_level=0.9, floor_fraction=0.02,
                                  support_percentiles=[25.0, 75.0])

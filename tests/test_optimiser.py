@@ -127,7 +127,7 @@ def test_unit_coordinates_span_the_design_box():
 # ---------------------------------------------------- the stage on the smoke surrogate
 
 class Ctx:
-    from wingopt.pipeline.definitions import ExecutionSettings
+    from wingopt.pipeline.settings import ExecutionSettings
 
     execution = ExecutionSettings(workers=1)
     progress = staticmethod(lambda *a: None)
@@ -137,7 +137,8 @@ class Ctx:
 def _search(ws, **kw):
     import pyarrow.parquet as pq
 
-    from wingopt.pipeline.definitions import SearchSettings, StudySettings
+    from wingopt.pipeline.settings import StudySettings
+    from wingopt.search.settings import SearchSettings
     from wingopt.stages import search
 
     art = lambda s, o: pq.read_table(ws / "artifacts" / s / f"{o}.parquet")  # noqa: E731
@@ -160,7 +161,7 @@ def _same(a, b) -> bool:
 
 
 def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front(smoke):
-    from wingopt.pipeline.definitions import FreezeSettings
+    from wingopt.search.settings import FreezeSettings
     from wingopt.stages import freeze
 
     _, sobol = _search(smoke)

@@ -382,7 +382,7 @@ def test_split_at_paper_scale_gives_table_3_and_six_disjoint_ood_categories(tmp_
     """The split function alone on a synthetic 150,000-row database (no solver)."""
     from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, ID_COLUMN, INPUT_COLUMNS, TARGET_COLUMNS
     from wingopt.pipeline.contract import ChunkCache, Context
-    from wingopt.pipeline.definitions import ExecutionSettings, SplitSettings, StudySettings
+    from wingopt.pipeline.settings import ExecutionSettings, SplitSettings, StudySettings
     from wingopt.pipeline.executor import Executor
     from wingopt.stages import split
 

@@ -8,7 +8,7 @@ from pydantic import ValidationError
 
 from conftest import random_cases
 from wingopt.conventions import FEATURE_COLUMNS, TARGET_COLUMNS, derived_features
-from wingopt.pipeline.definitions import TrainSettings
+from wingopt.surrogate.settings import TrainSettings
 from wingopt.surrogate.bundle import Bundle
 from wingopt.surrogate.fit import FitConfig, fit_networks
 from wingopt.surrogate.priors import BASES, GROUPS, PhysicsPrior, basis, check_groups, quantities
@@ -110,7 +110,7 @@ def test_targets_without_a_prior_get_zero_and_groups_are_checked():
 def test_bundle_adds_the_prior_to_every_model_and_round_trips(tmp_path):
     """The ensemble learns the correction; its predictions are prior + correction, its
     spread is the correction's, and the stored table reloads bit for bit."""
-    from wingopt.pipeline.definitions import LightGBMSettings
+    from wingopt.surrogate.settings import LightGBMSettings
     from wingopt.surrogate.suite import fit_suite
 
     x, xv = features(400, 5), features(100, 6)
@@ -206,7 +206,7 @@ def test_residual_scaling_learns_each_correction_at_unit_scale_and_round_trips()
     training sd, the others are the standardised labels unchanged; restoring a learned
     target gives the labels back; the bundle stores the scale and reloads bit for bit, and
     the member spread is the scaled correction's."""
-    from wingopt.pipeline.definitions import LightGBMSettings
+    from wingopt.surrogate.settings import LightGBMSettings
     from wingopt.surrogate.suite import fit_suite
 
     x, xv = features(400, 13), features(100, 14)
@@ -245,7 +245,7 @@ def test_residual_scaling_learns_each_correction_at_unit_scale_and_round_trips()
 def test_a_damaged_prior_scale_row_is_refused(tmp_path):
     import pyarrow as pa
 
-    from wingopt.pipeline.definitions import LightGBMSettings
+    from wingopt.surrogate.settings import LightGBMSettings
     from wingopt.surrogate.suite import fit_suite
 
     x, xv = features(200, 16), features(50, 17)

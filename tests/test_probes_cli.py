@@ -15,8 +15,8 @@ import pytest
 from typer.testing import CliRunner
 
 from wingopt.cli.main import app
-from wingopt.pipeline.definitions import load_preset
-from wingopt.pipeline.errors import ConfigError, PipelineError, printable
+from wingopt.pipeline.presets import load_preset
+from wingopt.errors import ConfigError, PipelineError, printable
 from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, WingBatch, solve
 
 runner = CliRunner()

@@ -17,7 +17,7 @@ from wingopt.pipeline import Definitions, Runner, SealError, TamperError, Worksp
 from wingopt.pipeline import ledger, store
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline.contract import ChunkCache
-from wingopt.pipeline.errors import command
+from wingopt.errors import command
 from wingopt.pipeline.proclock import PROCESS_LOCK_NAME, WorkspaceLock
 from wingopt.pipeline.seals import Seal
 from wingopt.pipeline.study import STUDY_NAME, record_study

@@ -10,7 +10,7 @@ import pytest
 
 from conftest import invoke
 from wingopt.pipeline.contract import ChunkCache
-from wingopt.pipeline.errors import PipelineError
+from wingopt.errors import PipelineError
 from wingopt.pipeline.hashing import canonical_json, sha256_file, table_content_hash
 
 TINY = ["--preset", "smoke", "--set", "study.n_cases=300", "--set", "execution.executor=inline"]

@@ -177,8 +177,8 @@ def test_a_relative_parent_pointer_is_made_absolute_from_the_current_folder(fami
     settings model directly (no CLI) is refused."""
     from contextlib import chdir
 
-    from wingopt.pipeline.definitions import load_preset
-    from wingopt.pipeline.errors import ConfigError
+    from wingopt.pipeline.presets import load_preset
+    from wingopt.errors import ConfigError
 
     _, ws = family
     with chdir(tmp_path):

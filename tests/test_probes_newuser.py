@@ -23,7 +23,7 @@ import pytest
 
 from conftest import invoke
 
-from wingopt.pipeline.errors import command, printable, shell_quote
+from wingopt.errors import command, printable, shell_quote
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -15,7 +15,8 @@ import numpy as np
 import pytest
 
 from wingopt.pipeline import lockfile as lf
-from wingopt.pipeline.definitions import load_definitions, load_preset
+from wingopt.pipeline.definitions import load_definitions
+from wingopt.pipeline.presets import load_preset
 from wingopt.pipeline.hashing import json_content_hash
 from wingopt.pipeline.store import VOLATILE_KEYS, VOLATILE_SUFFIX, read_json
 

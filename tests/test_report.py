@@ -16,7 +16,7 @@ from PIL import Image
 
 from conftest import AFTER_TRAIN, drop_stages, invoke
 from wingopt.pipeline.proclock import WorkspaceLock
-from wingopt.pipeline.errors import WorkspaceBusy
+from wingopt.errors import WorkspaceBusy
 from wingopt.report import ReportError, Study, build
 from wingopt.report import paper
 from wingopt.report import tables as T

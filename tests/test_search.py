@@ -9,7 +9,7 @@ from scipy.optimize import brentq
 
 from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, TARGET_COLUMNS, dynamic_pressure, reference_geometry
 from wingopt.conventions import GEOMETRY_COLUMNS
-from wingopt.pipeline.definitions import SearchSettings
+from wingopt.search.settings import SearchSettings
 from wingopt.search.mission import Mission, features, sobol_geometries
 from wingopt.search.pareto import nondominated, normalise, representatives, ties
 from wingopt.search.robust import Directional, Limits, lift_error, magnitude_bound, objectives, screens

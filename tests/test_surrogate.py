@@ -11,7 +11,7 @@ import torch
 import torch.nn.functional as F
 
 from wingopt.conventions import AERO_TARGETS, DYNAMICS_TARGETS, FEATURE_COLUMNS, SIMILARITY_COLUMNS, TARGET_COLUMNS
-from wingopt.pipeline.definitions import LightGBMSettings, TrainSettings
+from wingopt.surrogate.settings import LightGBMSettings, TrainSettings
 from wingopt.pipeline.hashing import table_content_hash
 from wingopt.surrogate import selection
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm, predict_lightgbm

@@ -11,7 +11,8 @@ from collections.abc import Callable
 
 
 def lazy_exports(package: str, exports: dict[str, str], namespace: dict) -> tuple[Callable, Callable]:
-    """``(__getattr__, __dir__)`` for ``package`` whose names ``exports`` live in submodules;
+    """``(__getattr__, __dir__)`` for ``package`` whose names ``exports`` live in submodules
+    (relative names) or in other wingopt modules (``wingopt.``-prefixed names);
     a loaded name is stored in the package's ``namespace`` so later look-ups are direct."""
     public = sorted(exports)
 
@@ -19,7 +20,8 @@ def lazy_exports(package: str, exports: dict[str, str], namespace: dict) -> tupl
         module = exports.get(name)
         if module is None:  # also the path by which `from package import submodule` finds one
             raise AttributeError(f"module {package!r} has no attribute {name!r}")
-        value = getattr(importlib.import_module(f"{package}.{module}"), name)
+        target = module if module.startswith("wingopt.") else f"{package}.{module}"
+        value = getattr(importlib.import_module(target), name)
         namespace[name] = value
         return value
 

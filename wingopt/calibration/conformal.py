@@ -31,7 +31,7 @@ from scipy.stats import norm
 
 from wingopt.calibration.support import support_bin, support_thresholds
 from wingopt.conventions import TARGET_COLUMNS
-from wingopt.pipeline.definitions import CalibrateSettings
+from wingopt.calibration.settings import CalibrateSettings
 
 DIAGNOSTIC_TARGETS = ("Cm", "L_beta")
 OPT_TARGETS = tuple(t for t in TARGET_COLUMNS if t not in DIAGNOSTIC_TARGETS)

@@ -1,4 +1,4 @@
-"""Shift-aware certificates of the joint max-score (issue 21 part 2; beyond the paper, App. D).
+"""Shift-aware certificates of the joint max-score (beyond the paper, App. D).
 
 The paper's global-joint certificate (``conformal.ConformalIntervals``) is valid when the
 calibration rows and the query are exchangeable; its own future work (§6) names weighted

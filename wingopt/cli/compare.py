@@ -1,4 +1,4 @@
-"""``wingopt lock compare A B``: artifact by artifact, equal or how far apart (issue 28).
+"""``wingopt lock compare A B``: artifact by artifact, equal or how far apart.
 
 Display only; :mod:`wingopt.pipeline.compare` does the work and is imported inside the
 command, so ``wingopt --help`` stays light.
@@ -29,7 +29,7 @@ def lock_compare_cmd(a: str = typer.Argument(..., metavar="A", help="A workspace
     from rich.table import Table
 
     from wingopt.pipeline.compare import compare, open_side
-    from wingopt.pipeline.errors import PipelineError
+    from wingopt.errors import PipelineError
 
     try:
         rows = compare(open_side(a, "A"), open_side(b, "B"))

@@ -1,7 +1,7 @@
 """What the CLI prints of text it did not write itself, and the one error boundary of every command.
 
 Every path, value and message that reaches the terminal through rich goes through
-:func:`shown`: control characters are escaped (``wingopt.pipeline.errors.printable``, so a
+:func:`shown`: control characters are escaped (``wingopt.errors.printable``, so a
 file's bytes cannot move the cursor or recolour the terminal) and rich markup is escaped
 (a folder named ``a[/]b`` or ``[bold red]`` is printed as it is, never parsed).
 
@@ -19,7 +19,7 @@ from rich.console import Console
 from rich.markup import escape
 from typer.core import TyperGroup
 
-from wingopt.pipeline.errors import os_error_message, printable
+from wingopt.errors import os_error_message, printable
 
 
 def shown(text: object) -> str:

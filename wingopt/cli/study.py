@@ -14,7 +14,7 @@ from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, T
 from rich.table import Table
 
 from wingopt.cli.render import error_line, shown
-from wingopt.pipeline.errors import PipelineError, StageFailed, command, new_study_command
+from wingopt.errors import PipelineError, StageFailed, command, new_study_command
 
 if TYPE_CHECKING:
     from wingopt.pipeline.status import StatusReport

@@ -1,4 +1,4 @@
-"""``wingopt lock compare A B``: how far apart two studies' artifacts are (issue 28).
+"""``wingopt lock compare A B``: how far apart two studies' artifacts are.
 
 Content hashes say *whether* two artifacts are equal; across CPUs the solver tables
 differ in their last bits (docs/pipeline.md, "Reproducibility"), so a mismatch needs a
@@ -32,7 +32,7 @@ import pyarrow.compute as pc
 from wingopt.conventions import ID_COLUMN
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
-from wingopt.pipeline.errors import PipelineError
+from wingopt.errors import PipelineError
 
 TINY = np.finfo(float).tiny
 

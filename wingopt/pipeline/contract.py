@@ -38,8 +38,10 @@ import pyarrow.parquet as pq
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from wingopt.pipeline import store
-from wingopt.pipeline.definitions import ExecutionSettings, Preset, StageDef
-from wingopt.pipeline.errors import PipelineError, first_error
+from wingopt.pipeline.definitions import StageDef
+from wingopt.pipeline.presets import Preset
+from wingopt.pipeline.settings import ExecutionSettings
+from wingopt.errors import PipelineError, first_error
 from wingopt.pipeline.hashing import canonical_json, sha256_file, table_content_hash
 from wingopt.pipeline.executor import Executor
 
@@ -70,7 +72,7 @@ class ChunkCache:
     ``workspace``: the workspace the folder lies in; its writes are path-checked
     (``store.safe_path``), and so is the folder when the cache is made.
 
-    Each chunk ``<key>.parquet`` is written with a record ``<key>.record.json`` (issue 28):
+    Each chunk ``<key>.parquet`` is written with a record ``<key>.record.json``:
     the sha256 of the file's bytes, its content hash, its column names and types. A chunk
     is reused only if its record is there and its bytes, content and schema match it, its
     schema is the one the caller expects and its float columns are finite; anything else
@@ -151,7 +153,7 @@ class ChunkCache:
 
     @classmethod
     def remove_stage(cls, workspace: Path, stage: str) -> None:
-        """Remove what the chunk caches of ``stage`` wrote under ``cache/<stage>/`` (issue 28):
+        """Remove what the chunk caches of ``stage`` wrote under ``cache/<stage>/``:
         the chunks, their records and interrupted writes in each ``<16 hex digits>`` folder,
         then each such folder and ``cache/<stage>`` if they are empty. Anything else there
         (a user's file or folder) is left, with the folders that hold it."""

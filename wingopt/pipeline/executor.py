@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import multiprocessing as mp
 
-from wingopt.pipeline.errors import ConfigError, PipelineError
+from wingopt.errors import ConfigError, PipelineError
 
 
 class ExecutorError(PipelineError):

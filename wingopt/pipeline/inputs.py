@@ -23,7 +23,7 @@ from wingopt.pipeline import policy
 from wingopt.pipeline import rows
 from wingopt.pipeline import store
 from wingopt.pipeline.definitions import Definitions, StageDef
-from wingopt.pipeline.errors import ConfigError, StaleError, TamperError, command
+from wingopt.errors import ConfigError, StaleError, TamperError, command
 from wingopt.pipeline.seals import Seal
 from wingopt.pipeline.sources import read_source
 
@@ -105,7 +105,7 @@ def load_inputs(s: StageDef, src: Sources, overrides: dict[str, Path]):
 def _run_first(src: Sources, producer: str) -> str:
     """What to do about a missing or stale input of ``producer``: run it first, or, where
     a seal freezes it (that command would be refused), say so and point to a new study."""
-    from wingopt.pipeline.errors import SealError
+    from wingopt.errors import SealError
 
     try:
         policy.refuse_rerun(src.definitions.get(producer), src.definitions, src.workspace, src.lock)

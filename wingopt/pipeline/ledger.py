@@ -19,7 +19,7 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from wingopt.pipeline import lockfile as lf
-from wingopt.pipeline.errors import LockfileError, first_error
+from wingopt.errors import LockfileError, first_error
 from wingopt.pipeline.hashing import canonical_json
 from wingopt.pipeline.store import write_text_atomic
 

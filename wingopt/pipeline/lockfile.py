@@ -16,7 +16,7 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from wingopt.pipeline.errors import LockfileError, first_error
+from wingopt.errors import LockfileError, first_error
 from wingopt.pipeline.hashing import canonical_json, params_hash
 from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 from wingopt.pipeline.store import write_text_atomic

@@ -20,7 +20,7 @@ import stat
 import time
 from pathlib import Path
 
-from wingopt.pipeline.errors import WorkspaceBusy, WorkspacePathError
+from wingopt.errors import WorkspaceBusy, WorkspacePathError
 from wingopt.pipeline.store import safe_path
 
 PROCESS_LOCK_NAME = ".wingopt-process"

@@ -34,7 +34,7 @@ import pyarrow as pa
 from wingopt.conventions import BOUNDS, ID_COLUMN, INPUT_COLUMNS
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
-from wingopt.pipeline.errors import ConfigError, PipelineError, command, printable
+from wingopt.errors import ConfigError, PipelineError, command, printable
 from wingopt.pipeline.seals import EXTERNAL_RESULTS, SEALED_LABELS
 
 #: Grid of the exact case identity (:func:`case_keys`), as a fraction of each input's

@@ -32,8 +32,9 @@ from wingopt.pipeline import ledger as unseal_ledger
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import policy, store
 from wingopt.pipeline.contract import ChunkCache, Context, call_stage
-from wingopt.pipeline.definitions import Definitions, Preset, StageDef, is_preset_file, load_definitions, load_preset
-from wingopt.pipeline.errors import ConfigError, PipelineError, TamperError, command, os_error_message
+from wingopt.pipeline.definitions import Definitions, StageDef, load_definitions
+from wingopt.pipeline.presets import Preset, is_preset_file, load_preset
+from wingopt.errors import ConfigError, PipelineError, TamperError, command, os_error_message
 from wingopt.pipeline.executor import Executor
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.inputs import Sources, load_inputs

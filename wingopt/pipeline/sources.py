@@ -10,7 +10,7 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from wingopt.conventions import ID_COLUMN
-from wingopt.pipeline.errors import ConfigError
+from wingopt.errors import ConfigError
 from wingopt.pipeline.store import META_KEY, seal_from_meta
 
 SUFFIXES = (".parquet", ".csv")

@@ -22,8 +22,9 @@ from pathlib import Path
 from wingopt import __version__
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
-from wingopt.pipeline.definitions import Definitions, Preset, StageDef
-from wingopt.pipeline.errors import LockfileError, PipelineError
+from wingopt.pipeline.definitions import Definitions, StageDef
+from wingopt.pipeline.presets import Preset
+from wingopt.errors import LockfileError, PipelineError
 from wingopt.pipeline.hashing import params_hash, sha256_file
 from wingopt.pipeline.inputs import absent_optional
 from wingopt.pipeline.outputs import on_disk

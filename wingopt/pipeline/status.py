@@ -6,7 +6,7 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass, field
 
-from wingopt.pipeline.errors import command
+from wingopt.errors import command
 
 
 @dataclass(frozen=True)

@@ -25,7 +25,7 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from wingopt.pipeline.errors import PipelineError, WorkspacePathError
+from wingopt.errors import PipelineError, WorkspacePathError
 from wingopt.pipeline.hashing import canonical_json, finite_json, json_content_hash, sha256_file, table_content_hash
 from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 

@@ -16,9 +16,9 @@ from pathlib import Path
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import policy
 from wingopt.pipeline import store
-from wingopt.pipeline.definitions import (DEFAULT_PRESET, Definitions, Preset, is_preset_file, load_definitions,
-                                          load_preset, merge_overrides)
-from wingopt.pipeline.errors import ConfigError, TamperError, command
+from wingopt.pipeline.definitions import Definitions, load_definitions
+from wingopt.pipeline.presets import DEFAULT_PRESET, Preset, is_preset_file, load_preset, merge_overrides
+from wingopt.errors import ConfigError, TamperError, command
 from wingopt.pipeline.hashing import canonical_json, params_hash, sha256_file
 
 STUDY_NAME = "study.json"
@@ -133,7 +133,7 @@ _ABSENT = object()
 def _parent_record(parent: Path) -> tuple[dict, str, list[str]]:
     """What a new study records of its parent, and the parent's preset and overrides.
 
-    The parent's lock is the authority (issue 28): its entries record the parameters
+    The parent's lock is the authority: its entries record the parameters
     each stage ran with, bound to their files by the run digests that ``lock check``
     verifies. ``study.json`` only names those settings (a preset and overrides) and can be
     edited, so it must reproduce every parameter the lock records, or the parent is

@@ -214,7 +214,7 @@ def ood_category_coverage(s: Study) -> Plot:
     x = np.arange(len(cats))
     fig = _figure(7.2, 3.8)
     ax = fig.add_subplot()
-    # the paper's four methods, then the shift-aware ones when calibrate fitted them (issue 21)
+    # the paper's four methods, then the shift-aware ones when calibrate fitted them
     methods = {**METHOD_NAMES, **{k: v for k, v in SHIFT_METHOD_NAMES.items() if k in cov}}
     w = 0.8 / len(methods)
     for i, (k, name) in enumerate(methods.items()):
@@ -555,7 +555,7 @@ def realised_pareto(s: Study) -> Plot:
                 "joined; crosses: dominated among the frozen designs in all three realised objectives.", fig)
 
 
-# ------------------------------------------------------------------ optimiser (issue 22)
+# ----------------------------------------------------------------------------- optimiser
 
 def optimiser_fronts(s: Study) -> Plot | None:
     """The Sobol and the optimised fronts in (J_D, J_B): predicted (the certified fronts

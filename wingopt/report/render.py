@@ -17,7 +17,7 @@ from pathlib import Path
 
 from wingopt import __version__
 from wingopt.conventions import method_key
-from wingopt.pipeline.errors import command
+from wingopt.errors import command
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline import store
 from wingopt.pipeline.store import write_text_atomic

@@ -16,7 +16,7 @@ import pyarrow as pa
 from wingopt.pipeline import Runner
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
-from wingopt.pipeline.errors import PipelineError, command
+from wingopt.errors import PipelineError, command
 from wingopt.pipeline.seals import SEALED_LABELS
 
 
@@ -41,10 +41,10 @@ class Study:
     stage_order: list[str]
     metrics: dict[str, dict]
     #: ``search.optimizer`` of the study's settings: an optimiser study's report has the
-    #: Sobol/optimised comparison (issue 22), a faithful one's has not, even before search runs
+    #: Sobol/optimised comparison, a faithful one's has not, even before search runs
     optimizer: str = "sobol"
     #: ``calibrate.shift_methods`` of the study's settings: the shift-aware certificates'
-    #: tables (issue 21) belong to a study that fits them, even before evaluate runs
+    #: tables belong to a study that fits them, even before evaluate runs
     shift_methods: tuple[str, ...] = ()
     _cache: dict = field(default_factory=dict, repr=False)
 

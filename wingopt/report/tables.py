@@ -510,7 +510,7 @@ def external_coverage(s: Study) -> Table:
 MISSES_LISTED = 12
 
 #: Which side of its certified interval a solver value may fall on without making the
-#: certificate's decision unsafe (issue 30), per optimisation output:
+#: certificate's decision unsafe, per optimisation output:
 #: "upper": a value above the upper bound is unsafe. CD (J_D uses its upper bound), the
 #: sign screens' Cm_alpha, Cl_p, Cm_q (upper bound < 0), N_r (J_dir uses its upper bound),
 #: and F_YV, F_ZW, M_alpha, L_p, whose stable or damped sign is negative (docs/conventions.md).
@@ -670,7 +670,7 @@ def objective_bounds(s: Study) -> Table:
                   note + " Cells: realised / frozen upper bound.")
 
 
-# ------------------------------------------------------- beyond the paper (issue 21)
+# ------------------------- beyond the paper: physics priors and shift-aware certificates
 
 #: The shift-aware certificates of ``calibrate.shift_methods`` (wingopt.calibration.shift).
 SHIFT_METHOD_NAMES = {"support_normalised": "Support-normalised", "weighted_joint": "Weighted joint"}
@@ -695,7 +695,7 @@ def shift_coverage(s: Study) -> Table | None:
         rows.append([name, num(c["id"]), pct(c.get("id_not_certifiable", 0.0)), num(c["ood"]),
                      pct(c.get("ood_not_certifiable", 0.0)), num(c["id_width"]), num(c["ood_width"])])
     return _table("shift_coverage", f"Shift-aware certificates beside the paper's methods at {level:.0%}",
-                  "beyond the paper (issue 21)",
+                  "beyond the paper: physics priors and shift-aware certificates",
                   ["Method", "ID coverage", "ID not certifiable", "OOD coverage", "OOD not certifiable", "ID width",
                    "OOD width"], rows,
                   "Joint coverage of the 14 optimisation outputs; a point declared not certifiable (infinite "
@@ -720,7 +720,7 @@ def shift_categories(s: Study) -> Table | None:
             rows.append([cat.replace("_", " ") + label, name, num(c["ood_category"][cat]),
                          pct(c.get("ood_category_not_certifiable", {}).get(cat, 0.0)),
                          num(width) if width is not None else DASH])
-    return _table("shift_categories", "Coverage and width per OOD category", "beyond the paper (issue 21)",
+    return _table("shift_categories", "Coverage and width per OOD category", "beyond the paper: physics priors and shift-aware certificates",
                   ["Category", "Method", "Joint coverage", "Not certifiable", "OOD width"], rows,
                   "Categories marked 'by labels' are selected by output values (extreme root loads; closeness of "
                   "F_YV, N_beta, N_r to a sign change): a shift in the outputs that no covariate weighting can "
@@ -728,7 +728,7 @@ def shift_categories(s: Study) -> Table | None:
                   "coverage there is not guaranteed. Widths are given for the methods that report them per category.")
 
 
-# ------------------------------------------------------------------ optimiser (issue 22)
+# ----------------------------------------------------------------------------- optimiser
 
 def optimiser_comparison(s: Study) -> Table | None:
     """The Sobol and the optimised fronts, predicted (``search.metrics.comparison``) and,
@@ -775,14 +775,14 @@ def optimiser_comparison(s: Study) -> Table | None:
                          f"{ch['designs']} challengers, {frac(ch['hard_feasible'], ch['designs'])} hard-feasible"])
         note += (f" Realised: the frozen designs of each front verified by the solver in this study; "
                  f"{d['count']} of the {d['of']} Sobol designs ({pct(d['share'], 0)}) are dominated by a "
-                 "hard-feasible realised optimised design (issue 22 asks for at least half); optimised bounds "
+                 "hard-feasible realised optimised design (the optimiser's target is at least half); optimised bounds "
                  + ("all met." if v["acceptance"]["optimised_covered"] else "NOT all met."))
         if ch is not None:
             note += (" Challengers: for each frozen Sobol design, the optimised front design that dominates its "
                      "frozen bounds by the widest margin, verified by the solver too; realised, a challenger "
                      "dominates only when it is hard-feasible at every speed.")
     return _table("optimiser_comparison", "Certified optimisation against the Sobol front",
-                  "beyond the paper (issue 22)",
+                  "beyond the paper: the certified optimiser",
                   ["Quantity", "Sobol", "NSGA-II, same budget", f"NSGA-II, {c['budget_multiple']}x"], rows, note)
 
 
@@ -812,7 +812,7 @@ TABLES = {
 }
 #: Tables of an optimiser study only (a builder returns None otherwise).
 OPTIMISER_TABLES = ("optimiser_comparison",)
-#: Tables of a study with ``calibrate.shift_methods`` only (issue 21).
+#: Tables of a study with ``calibrate.shift_methods`` only.
 SHIFT_TABLES = ("shift_coverage", "shift_categories")
 
 #: Table keys and titles, for tests and the page's contents, without a study.

@@ -5,7 +5,7 @@ The search's ``metrics`` are for people and the report; the decisions that ``fre
 whose schema is the model below and which is validated when it is read. It holds the
 certificate's interval method and level, the hard-constraint thresholds it was screened
 with, the directional scales of ``J_dir`` and the mission; with ``method =
-weighted_joint`` (issue 21) also the density ratio fitted to the search's operating
+weighted_joint`` also the density ratio fitted to the search's operating
 points, so that ``freeze`` weighs the frozen points exactly as the search did.
 """
 

@@ -24,7 +24,7 @@ from wingopt.search.screening import CANDIDATE, point_factors
 
 
 class ComparisonSets(BaseModel):
-    """The frozen sets beside the representatives in an optimiser study (issue 22):
+    """The frozen sets beside the representatives in an optimiser study:
     ``freeze`` writes them, ``verify`` reads them (both contracts take these fields), and
     each is None in a faithful study."""
 
@@ -46,7 +46,7 @@ _BOUND_COLUMNS = (CANDIDATE, "point", "method", "level", "target", "mu", "sigma"
 def interval_methods(ci: ConformalIntervals, level: float, method: str = "global_joint") -> list[tuple[str, float]]:
     """The (method, level) pairs frozen for verification (paper Table 10): the raw spread
     and support-Mondrian at the certificate level, global joint at every level, and the
-    certificate's own ``method`` at its level where it is none of those (issue 21)."""
+    certificate's own ``method`` at its level where it is none of those."""
     out = [("raw", level), *(("global_joint", v) for v in ci.levels), ("support_mondrian", level)]
     return out if (method, level) in out else [*out, (method, level)]
 
@@ -138,7 +138,7 @@ def certificate_record(cert: SearchCertificate, ci: ConformalIntervals) -> dict:
 
 
 def _shift_record(cert: SearchCertificate, ci: ConformalIntervals) -> dict:
-    """A shift-aware certificate's own calibration (issue 21); ``{}`` for the paper's methods."""
+    """A shift-aware certificate's own calibration; ``{}`` for the paper's methods."""
     if cert.method == "support_normalised":
         rec = ci.shift_record()["support_normalised"]
         return {"support_normalised": {"d_ref": rec["d_ref"], "slope": rec["slope"], "quantiles": rec["quantiles"]}}

@@ -4,7 +4,7 @@ Paper App. E: a geometry ``g = (c_r, sweep, b, twist, taper, dihedral)`` is flow
 three speeds ``V_k`` with mission weights ``w_k`` and must carry ``W`` at each. The
 geometries are a scrambled Sobol sample of the frozen design box of paper Table 1.
 
-The mission's values are ``SearchSettings``' (``wingopt.pipeline.definitions``), where
+The mission's values are ``SearchSettings``' (``wingopt.search.settings``), where
 every default is defined once: build it with ``Mission.from_settings``. ``scipy.stats``
 is imported by ``sobol_geometries`` alone, so validating the settings (at CLI start-up)
 does not pay for it.

@@ -1,4 +1,4 @@
-"""Certified multi-objective optimisation of the robust search (issue 22; beyond the paper).
+"""Certified multi-objective optimisation of the robust search (beyond the paper).
 
 ``search.optimizer = "nsga2"`` replaces the finite Sobol sample by a population-based
 constrained multi-objective optimiser (pymoo's NSGA-II) over the continuous 6-D design

@@ -117,7 +117,7 @@ def challengers(J_ref, J_front, ids_front) -> np.ndarray:
     objective: 1): the challenger that is better in every objective by the widest
     normalised gap, the one most likely to stay better once the solver replaces the
     bounds. Dominance is no worse in every objective and better in one (minimised); equal
-    margins go to the smallest id. Beyond the paper (issue 22): the matched designs of the
+    margins go to the smallest id. Beyond the paper: the matched designs of the
     realised comparison against the Sobol front.
     """
     J_ref, J_front = _objective_matrix(J_ref), _objective_matrix(J_front)

@@ -223,7 +223,7 @@ class OperatingPoints:
         lo, hi = self.bounds(ci, method, level)
         qS, trimmed = self.qS.reshape(self.n, self.K), self.trimmed
         passed = screens(lo, hi, self.d20.reshape(self.n, self.K), qS, limits, trimmed)
-        # a geometry the certificate cannot certify (an infinite bound; issue 21's
+        # a geometry the certificate cannot certify (an infinite bound; the shift-aware methods'
         # weighted_joint) fails it, whatever the screens made of the infinite bound
         passed["all"] = passed["all"] & np.isfinite(lo).all(axis=(1, 2)) & np.isfinite(hi).all(axis=(1, 2))
         J = objectives(lo, hi, qS, self.qSB.reshape(self.n, self.K), mission.speed_weights, Directional.of(scales))

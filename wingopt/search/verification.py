@@ -15,7 +15,7 @@ Plain functions on arrays; the solver's outputs at the ``m = n K`` frozen operat
   realised nondominance among the frozen designs (paper Table 12, §4.5.4);
 * ``realised_comparison`` -- an optimiser study's frozen Sobol and optimised designs,
   both verified here: realised objectives, how many realised Sobol designs a realised
-  hard-feasible optimised design dominates, feasibility and bounds of both (issue 22).
+  hard-feasible optimised design dominates, feasibility and bounds of both.
 """
 
 from __future__ import annotations
@@ -252,7 +252,7 @@ def _set_record(v: VerifiedSet) -> dict:
 
 def realised_comparison(optimised: VerifiedSet, sobol: VerifiedSet, challengers: VerifiedSet | None = None,
                         pairs: dict | None = None) -> dict:
-    """``verify.metrics.comparison`` of an optimiser study (issue 22): both sets of frozen
+    """``verify.metrics.comparison`` of an optimiser study: both sets of frozen
     designs verified in this study, each with its feasibility, bounds met, frozen bounds
     and realised objectives, and the realised Sobol designs that a realised optimised
     design dominates. Only a design that passes every hard constraint at every speed on

@@ -56,7 +56,7 @@ def chunk_tasks(ids: np.ndarray, x: np.ndarray, size: int, solver, batch_size: i
 def check_backend(stage: str, solver) -> None:
     """A backend this machine cannot run (torch without CUDA) as a one-line error naming
     ``stage``, before any work (``generate`` and ``verify``; ``solver``: a ``SolverSettings``)."""
-    from wingopt.pipeline.errors import ConfigError
+    from wingopt.errors import ConfigError
     from wingopt.solver.devices import resolve_device
 
     try:
@@ -69,7 +69,7 @@ def check_memory(solver, execution) -> None:
     """Refuse, before any work, solver settings whose batches (one per worker) would not
     fit in this machine's memory (``solver``: a ``SolverSettings``, ``execution``: an
     ``ExecutionSettings``); a one-line ``PipelineError`` that says how much is needed."""
-    from wingopt.pipeline.errors import ConfigError
+    from wingopt.errors import ConfigError
     from wingopt.solver.geometry import LatticeSettings, ReferenceAircraft
     from wingopt.solver.memory import MemoryLimitError, check_fits
 
@@ -120,7 +120,7 @@ def _torch_threads(n: int | None):
 def solve_chunk(task: ChunkTask) -> tuple[int, pa.Table]:
     """Solve one chunk; returns the solving process's id and a table of ``case_id`` and
     the task's solver output columns."""
-    from wingopt.pipeline.errors import PipelineError
+    from wingopt.errors import PipelineError
     from wingopt.solver.geometry import GeometryError
     from wingopt.solver.table import CaseError
 

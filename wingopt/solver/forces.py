@@ -13,7 +13,7 @@ def panel_sum(a):
     Each case's sum is a left-to-right accumulation over its own panels, whatever the
     batch size or the memory layout: ``ndarray.sum`` switches to pairwise summation when
     the panel axis is the innermost one (a batch of one case), which changed the last
-    bits of the root loads with ``execution.batch_size`` (issue 28). The accumulation is
+    bits of the root loads with ``execution.batch_size``. The accumulation is
     the one numpy does for a batch of two or more, so those results are unchanged.
     """
     # ``add.accumulate`` is sequential by definition (each partial sum is an output), so

@@ -8,7 +8,7 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import BOUNDS, INPUT_COLUMNS, OUTPUT_COLUMNS
-from wingopt.pipeline.errors import printable
+from wingopt.errors import printable
 from wingopt.solver.geometry import MAX_ABS_DEG, WingBatch, limit_rules, shape_rules
 from wingopt.solver.memory import MemoryLimitError, check_fits
 from wingopt.solver.vlm import SolverConfig, analyse

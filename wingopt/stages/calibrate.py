@@ -8,7 +8,7 @@ It also records the directional sign statistics of the training partition and, f
 features alone, the share of hidden-pool candidates certified for those signs.
 Evaluation on the ID-test and OOD labels is the separate stage ``evaluate``.
 
-With ``calibrate.shift_methods`` (issue 21, beyond the paper) it also fits the
+With ``calibrate.shift_methods`` (beyond the paper) it also fits the
 shift-aware methods of ``wingopt.calibration.shift``: ``support_normalised`` fits its
 ``g(d20)`` on the validation partition's max-scores (the one use of the validation
 labels), ``weighted_joint`` stores the calibration max-scores and features that its
@@ -33,8 +33,8 @@ from wingopt.calibration.summary import floor_metrics, quantile_metrics, thresho
 from wingopt.calibration.support import score_partitions, support_bin, support_summary
 from wingopt.conventions import ENSEMBLE, ID_COLUMN, PARTITIONS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import CalibrateSettings
-from wingopt.pipeline.errors import PipelineError, first_error
+from wingopt.calibration.settings import CalibrateSettings
+from wingopt.errors import PipelineError, first_error
 from wingopt.stages.partitions import StoredPredictions, labels
 from wingopt.surrogate.bundle import Bundle, features_matrix
 from wingopt.surrogate.selection import Selection

@@ -13,7 +13,7 @@ It evaluates, on the ID test, the whole OOD set and each OOD category:
   and marginal coverage over the 14 optimisation outputs, per-target coverage, and the
   mean normalised width (``wingopt.calibration.evaluation``).
 
-With the shift-aware methods of ``calibrate.shift_methods`` (issue 21) it scores them
+With the shift-aware methods of ``calibrate.shift_methods`` it scores them
 too, under the same metric keys; ``weighted_joint``'s target distribution is the ID-test
 features for the ID rows and the structured-OOD features for the OOD rows (its density
 ratio refitted on each, features only), a row it declares not certifiable counts as a
@@ -34,7 +34,7 @@ from wingopt.calibration.summary import floor_metrics, quantile_metrics, thresho
 from wingopt.conventions import ID_COLUMN, SURROGATE_MODELS, TARGET_COLUMNS, decoding_factors, level_key
 from wingopt.data.splitting import OOD_CATEGORIES
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.errors import PipelineError
+from wingopt.errors import PipelineError
 from wingopt.stages.partitions import StoredPredictions, group_rows, labels
 from wingopt.surrogate.bundle import Bundle, features_matrix
 

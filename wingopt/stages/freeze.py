@@ -11,7 +11,7 @@ read), not on the search's metrics. The numerics are in ``wingopt.search.frozen`
 they are written, nothing upstream of ``freeze`` may run again in this study (rule
 ``no-upstream-rerun-after-freeze``).
 
-In an optimiser study (``search.optimizer != "sobol"``, issue 22) the search also hands
+In an optimiser study (``search.optimizer != "sobol"``) the search also hands
 over its Sobol candidates and front; the same rule freezes their designs as
 ``sobol_designs``, ``sobol_operating_points`` and ``sobol_bounds`` (frozen as well), so
 that ``verify`` can compare the realised Sobol and optimised designs in this study. It
@@ -32,8 +32,8 @@ import pyarrow as pa
 from wingopt.calibration.shift import DensityRatio, ShiftIntervals
 from wingopt.conventions import GEOMETRY_COLUMNS, TARGET_COLUMNS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import FreezeSettings
-from wingopt.pipeline.errors import PipelineError
+from wingopt.search.settings import FreezeSettings
+from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
 from wingopt.search.frozen import (ComparisonSets, bounds_table, certificate_record, design_point_rows,
                                    designs_table, freeze_metrics, frozen_bounds, frozen_objectives,
@@ -52,7 +52,7 @@ class FreezeInputs(StageInputs):
     front: pa.Table
     certificate: dict
     intervals: dict
-    #: the Sobol search's candidates and front; an optimiser study only (issue 22)
+    #: the Sobol search's candidates and front; an optimiser study only
     sobol_candidates: pa.Table | None = None
     sobol_front: pa.Table | None = None
 

@@ -18,7 +18,8 @@ import pyarrow as pa
 
 from wingopt.conventions import AERO_TARGETS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import GenerateSettings, SolverSettings, StudySettings
+from wingopt.pipeline.settings import GenerateSettings, StudySettings
+from wingopt.solver.settings import SolverSettings
 from wingopt.sampling import design_box_sample
 from wingopt.solver.batch import ChunkTask, check_backend, check_memory, chunk_tasks, solve_chunk
 
@@ -91,7 +92,7 @@ def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -
 
 def _refuse_non_finite(table: pa.Table) -> None:
     """A one-line ``PipelineError`` naming the first case and column of ``table`` that is not finite."""
-    from wingopt.pipeline.errors import PipelineError
+    from wingopt.errors import PipelineError
 
     ids = table.column(ID_COLUMN).to_numpy()
     for name in table.column_names:

@@ -17,8 +17,8 @@ from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.data.tornado import from_tornado
 from wingopt.data.validation import REQUIRED, check_tables, database_table, schema_errors
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import IngestSettings
-from wingopt.pipeline.errors import StageFailed, printable
+from wingopt.pipeline.settings import IngestSettings
+from wingopt.errors import StageFailed, printable
 from wingopt.pipeline.rows import TOLERANCE, near_pairs, normalise
 
 

@@ -7,7 +7,7 @@ import pyarrow as pa
 
 from wingopt.conventions import ENSEMBLE, ID_COLUMN
 from wingopt.pipeline.contract import StageInputs
-from wingopt.pipeline.errors import PipelineError
+from wingopt.errors import PipelineError
 from wingopt.surrogate.bundle import targets_matrix
 
 

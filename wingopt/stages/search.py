@@ -15,11 +15,11 @@ test labels. The numerics are in ``wingopt.search`` (``screening``, ``robust``,
 ``trim``, ``pareto``); this module loads, calls and assembles. What ``freeze`` needs
 leaves as ``search.certificate`` (``wingopt.search.certificate``).
 
-With ``search.optimizer = "nsga2"`` (beyond the paper, issue 22) the Sobol search is
+With ``search.optimizer = "nsga2"`` (beyond the paper) the Sobol search is
 followed by the certified NSGA-II search of ``wingopt.search.optimise``, whose archive
 (the Sobol sample first) becomes the tables, and ``metrics.comparison`` compares the two.
 
-With ``search.method`` one of the shift-aware methods (issue 21, beyond the paper;
+With ``search.method`` one of the shift-aware methods (beyond the paper;
 ``wingopt.calibration.shift``) the certificate is that method's. For ``weighted_joint``
 the target distribution certified is the search's own operating points: the density
 ratio is fitted to their features against the calibration features, travels in
@@ -41,8 +41,9 @@ import pyarrow as pa
 from wingopt.calibration.shift import SHIFT_METHODS, ShiftIntervals
 from wingopt.calibration.support import SupportScore
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import SearchSettings, StudySettings
-from wingopt.pipeline.errors import PipelineError
+from wingopt.pipeline.settings import StudySettings
+from wingopt.search.settings import SearchSettings
+from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
 from wingopt.search.mission import Mission, sobol_geometries
 from wingopt.search.optimise import DesignEvaluator, optimised_search
@@ -74,7 +75,7 @@ class SearchOutputs(StageOutputs):
     front: pa.Table
     certificate: dict
     metrics: dict
-    #: the Sobol search's candidates and front; an optimiser study only (issue 22)
+    #: the Sobol search's candidates and front; an optimiser study only
     sobol_candidates: pa.Table | None = None
     sobol_front: pa.Table | None = None
 

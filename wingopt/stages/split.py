@@ -12,7 +12,7 @@ import pyarrow as pa
 from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, PARTITIONS, TARGET_COLUMNS
 from wingopt.data.splitting import OOD_CATEGORIES, STRATA, assign_ood, draw_partitions
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import SplitSettings, StudySettings, partition_sizes
+from wingopt.pipeline.settings import SplitSettings, StudySettings, partition_sizes
 
 
 class SplitInputs(StageInputs):

@@ -16,8 +16,9 @@ import pyarrow as pa
 
 from wingopt.conventions import ID_COLUMN, PARTITIONS, TARGET_COLUMNS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import LightGBMSettings, StudySettings, TrainSettings
-from wingopt.pipeline.errors import ConfigError, PipelineError
+from wingopt.pipeline.settings import StudySettings
+from wingopt.surrogate.settings import LightGBMSettings, TrainSettings
+from wingopt.errors import ConfigError, PipelineError
 from wingopt.stages.partitions import labels
 from wingopt.surrogate import selection
 from wingopt.surrogate.bundle import Bundle, features_matrix

@@ -15,7 +15,7 @@ the new outputs with the frozen predictions, bounds and objectives
 * per design: realised objectives against their frozen upper bounds, feasibility at
   every speed, and nondominance among the frozen designs (paper Table 12, §4.5.4).
 
-In an optimiser study (issue 22) freeze also froze designs of the Sobol front by the same
+In an optimiser study freeze also froze designs of the Sobol front by the same
 rule; they are verified here too, in the same study (``sobol_truth``,
 ``sobol_objectives``), and ``metrics.comparison`` compares the realised Sobol and
 optimised designs (``wingopt.search.verification.realised_comparison``). The metrics of
@@ -37,8 +37,8 @@ import pyarrow as pa
 from wingopt.conventions import DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLUMNS, OUTPUT_UNITS, TARGET_COLUMNS, \
     decoding_factors, method_key
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.definitions import SolverSettings
-from wingopt.pipeline.errors import PipelineError
+from wingopt.solver.settings import SolverSettings
+from wingopt.errors import PipelineError
 from wingopt.search.frozen import ComparisonSets
 from wingopt.search.robust import OBJECTIVES, Directional, Limits, lift_error
 from wingopt.search.screening import CANDIDATE

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wingopt.pipeline.definitions import LightGBMSettings
+from wingopt.surrogate.settings import LightGBMSettings
 
 
 @dataclass(frozen=True)

@@ -7,7 +7,7 @@ shape, values, text``):
 * ``physics_ensemble``: every parameter tensor of every member (member axis removed);
 * ``compact_mlp``: its parameter tensors; ``ridge``: ``coef[12x16]``, ``intercept[16]``;
 * ``lightgbm``: one LightGBM model text per target (``member`` = target index);
-* ``prior`` (only with ``train.priors``, issue 21): ``groups`` (the group names, comma
+* ``prior`` (only with ``train.priors``): ``groups`` (the group names, comma
   separated, in ``text``), ``centre[16]``, one coefficient vector per target with a
   baseline and, with ``train.prior_scaling = residual``, ``scale[16]``; every model's
   standardised output is then a correction, multiplied by ``scale`` and added to the

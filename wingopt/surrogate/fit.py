@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import torch
 
-from wingopt.pipeline.definitions import TrainSettings
+from wingopt.surrogate.settings import TrainSettings
 from wingopt.surrogate.nets import AERO_INDEX, DYNAMICS_INDEX, DualHeadEnsemble, StackedMLP, compact_mlp
 
 EVAL_CHUNK = 16384

@@ -1,4 +1,4 @@
-"""Closed-form physics priors: residual baselines that extrapolate with the physics (issue 21).
+"""Closed-form physics priors: residual baselines that extrapolate with the physics.
 
 Beyond the paper. With ``train.priors`` naming one or more groups, every surrogate learns the
 *correction* to a closed-form baseline instead of the whole output::

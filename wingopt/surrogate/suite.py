@@ -13,7 +13,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from wingopt.pipeline.definitions import LightGBMSettings
+from wingopt.surrogate.settings import LightGBMSettings
 from wingopt.surrogate.baselines import Ridge, fit_lightgbm
 from wingopt.surrogate.bundle import Bundle
 from wingopt.surrogate.fit import FitConfig, FitResult, fit_networks
@@ -67,7 +67,7 @@ def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray
     threads : int
         LightGBM threads for fitting and predicting (never changes results).
     priors : sequence of str
-        Groups of ``wingopt.surrogate.priors.GROUPS`` (``train.priors``, issue 21): their
+        Groups of ``wingopt.surrogate.priors.GROUPS`` (``train.priors``): their
         closed-form baselines are fitted on the training rows and every model learns the
         standardised correction to them. Empty: the paper's models.
     prior_scaling : str

@@ -1,4 +1,9 @@
-"""Errors of the pipeline layer. Every refusal is one of these, with a one-line message."""
+"""Errors of wingopt, every refusal one of these with a one-line message, and the helpers
+that make messages safe to print and hints safe to paste.
+
+A leaf module (it imports nothing of wingopt): the domain packages (solver, surrogate,
+calibration, search) raise ``ConfigError``/``PipelineError`` from here without importing
+the pipeline layer, and the runner (``call_stage``) prefixes the stage's name once."""
 
 from __future__ import annotations
 
