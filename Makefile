@@ -5,7 +5,7 @@ WORKSPACE ?= workspace
 # the preset of `make run` and `make profile`
 PRESET ?= quick
 
-.PHONY: install run test test-slow bench profile browser clean
+.PHONY: install run test test-fast test-slow lint bench profile browser clean
 
 install:
 	$(PIP) install -q -e ".[dev]"
@@ -20,6 +20,15 @@ run: install
 
 test: install
 	$(PYTHON) -m pytest -q
+
+# The unit tests alone (no study, subprocess, browser, wheel build or external solver;
+# marker `integration`, tests/conftest.py): about a minute on 2 cores, for the edit-test loop.
+test-fast:
+	$(PYTHON) -m pytest -q -m "not slow and not integration"
+
+# The lint .ci/run enforces (rules: [tool.ruff] in pyproject.toml).
+lint: install
+	$(PYTHON) -m ruff check .
 
 test-slow: install
 	$(PYTHON) -m pytest -q -m slow

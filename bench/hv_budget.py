@@ -31,12 +31,12 @@ import numpy as np
 import pyarrow.parquet as pq
 
 sys.path.insert(0, str(Path(__file__).parent))
-import search_bench  # noqa: E402  (the bench's evaluator of a study)
+import search_bench
 
-from wingopt.pipeline.presets import load_preset  # noqa: E402
-from wingopt.search import optimise as op  # noqa: E402
-from wingopt.search.mission import sobol_geometries  # noqa: E402
-from wingopt.search.pareto import nondominated  # noqa: E402
+from wingopt.pipeline.presets import load_preset
+from wingopt.search import optimise as op
+from wingopt.search.mission import sobol_geometries
+from wingopt.search.pareto import nondominated
 
 
 def algorithm(name: str, pop: int, X0: np.ndarray):

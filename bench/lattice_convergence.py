@@ -13,7 +13,8 @@ for nc, ns in [(6, 12), (8, 16), (10, 20)]:
     t = solve_chunk(ChunkTask(0, np.arange(48), x, nc, ns, 16))
     errs = {}
     for c in TARGET_COLUMNS:
-        r = ref.column(c).to_numpy(); v = t.column(c).to_numpy()
+        r = ref.column(c).to_numpy()
+        v = t.column(c).to_numpy()
         errs[c] = np.sqrt(np.mean((v - r) ** 2)) / np.std(r)
     worst = sorted(errs.items(), key=lambda kv: -kv[1])[:4]
     print(f"{nc}x{ns}: mean NRMSE vs 20x40 = {np.mean(list(errs.values())):.4f}; worst " + ", ".join(f"{k} {v:.3f}" for k, v in worst))

@@ -25,11 +25,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from conftest import random_wings  # noqa: E402
+from conftest import random_wings
 
-from wingopt.solver import LatticeSettings, SolverConfig, analyse  # noqa: E402
-from wingopt.solver.influence import normal_wash_matrices  # noqa: E402
-from wingopt.solver.mesh import WING, build_lattice  # noqa: E402
+from wingopt.solver import LatticeSettings, SolverConfig, analyse
+from wingopt.solver.influence import normal_wash_matrices
+from wingopt.solver.mesh import WING, build_lattice
 
 
 def best_of(fn, repeats=3):

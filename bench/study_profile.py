@@ -144,7 +144,7 @@ def main(argv=None) -> int:
     out = a.out or ROOT / "bench/results" / f"profile-{a.preset}.json"
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(json.dumps(result, indent=2) + "\n")
-    print(f"\n| stage | wall [s] | CPU user+sys [s] | peak RSS, tree [MiB] | largest process [MiB] |")
+    print("\n| stage | wall [s] | CPU user+sys [s] | peak RSS, tree [MiB] | largest process [MiB] |")
     print("|---|---:|---:|---:|---:|")
     for r in rows:
         cpu = r.get("user_s", 0) + r.get("sys_s", 0)

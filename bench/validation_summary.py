@@ -12,11 +12,11 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
-from conftest import random_wings  # noqa: E402
-from test_validation import (glauert_lifting_line, helmbold, planar_wing, richardson,  # noqa: E402
+from conftest import random_wings
+from test_validation import (glauert_lifting_line, helmbold, planar_wing, richardson,
                              span_efficiency, wing_alone)
 
-from wingopt.solver import SolverConfig, analyse  # noqa: E402
+from wingopt.solver import SolverConfig, analyse
 
 
 def main():

@@ -12,6 +12,18 @@ from wingopt.cli.main import app
 from wingopt.conventions import BOUNDS, INPUT_COLUMNS
 from wingopt.solver import LatticeSettings, SolverConfig, WingBatch
 
+#: Fixtures that run a whole study: a test that uses one (directly or through another
+#: fixture) is marked ``integration``, so ``make test-fast`` (``-m "not slow and not
+#: integration"``) leaves it out.
+STUDY_FIXTURES = {"smoke", "smoke_opt"}
+
+
+def pytest_collection_modifyitems(config, items):
+    for item in items:
+        if STUDY_FIXTURES & set(getattr(item, "fixturenames", ())):
+            item.add_marker(pytest.mark.integration)
+
+
 #: The suite solves in-process: a test must not leave a warm solver process behind
 #: (tests/test_warm_solver.py turns it on, in a private folder, and stops it).
 os.environ["WINGOPT_WARM_SOLVER"] = "0"

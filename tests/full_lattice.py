@@ -22,7 +22,9 @@ def full_panels(lattice, b: int, whole_aircraft: bool):
     keep_V = np.arange(lat.n_mirrored, lat.n_panels) if whole_aircraft else np.array([], int)
     A, E = lat.nodes[b, lat.ia], lat.nodes[b, lat.ib]
     R, V = keep_R, keep_V
-    cat = lambda r, l, v: np.concatenate([r, l, v])  # noqa: E731
+    def cat(right, left, fin):
+        return np.concatenate([right, left, fin])
+
     return dict(
         cp=cat(lat.cp[b, R], lat.cp[b, R] * MIRROR, lat.cp[b, V]),
         n=cat(lat.normal[b, R], lat.normal[b, R] * MIRROR, lat.normal[b, V]),

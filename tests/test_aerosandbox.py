@@ -17,17 +17,20 @@ import pytest
 if os.environ.get("WINGOPT_REQUIRE_AEROSANDBOX") == "1":
     try:
         import aerosandbox  # noqa: F401
-    except Exception as exc:  # noqa: BLE001 - any import failure means the check cannot run
+    except Exception as exc:
         pytest.fail(f"WINGOPT_REQUIRE_AEROSANDBOX=1 but aerosandbox cannot be imported ({exc!r}): "
                     "install it with `pip install -e .[dev]`", pytrace=False)
 else:
     pytest.importorskip("aerosandbox", reason="aerosandbox is not installed (pip install -e .[dev]): "
                         "the AeroSandbox cross-check did not run")
 
-from asb_crosscheck import asb_vlm  # noqa: E402
-from conftest import random_wings  # noqa: E402
+from asb_crosscheck import asb_vlm
+from conftest import random_wings
 
-from wingopt.solver import SolverConfig, analyse  # noqa: E402
+from wingopt.solver import SolverConfig, analyse
+
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
 
 N_WINGS = 20
 

@@ -23,6 +23,9 @@ from wingopt.stages.partitions import StoredPredictions
 from wingopt.data.splitting import OOD_CATEGORIES
 from wingopt.surrogate.bundle import MODELS, features_matrix, targets_matrix
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 PARTS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
 
 

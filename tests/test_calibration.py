@@ -240,7 +240,9 @@ def test_interval_half_widths_are_the_stated_formulas():
     ci = fitted()
     _, mu, sigma, d = synthetic(200, np.random.default_rng(10))
     eps = ci.floors_
-    h = lambda m: ci.half_width(sigma, m, 0.95, support=d)
+    def h(m):
+        return ci.half_width(sigma, m, 0.95, support=d)
+
     assert np.allclose(h("raw"), norm.ppf(0.975) * sigma, rtol=1e-15)
     assert np.allclose(h("marginal"), ci.quantile("marginal") * (sigma + eps), rtol=1e-15)
     g = h("global_joint")

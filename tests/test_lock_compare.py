@@ -13,6 +13,9 @@ from wingopt.pipeline import store
 from wingopt.pipeline.compare import compare, open_side
 from wingopt.pipeline.hashing import sha256_file
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 
 @pytest.fixture(scope="module")
 def small(tmp_path_factory):
@@ -72,7 +75,7 @@ def test_a_perturbed_artifact_is_reported_with_its_relative_difference(small, tm
     assert all(r.equal for r in rows.values()), rows
     res = invoke("lock", "compare", small, b)
     assert res.exit_code == 1, res.output
-    line = next(l for l in res.output.splitlines() if "generate.aero" in l)
+    line = next(ln for ln in res.output.splitlines() if "generate.aero" in ln)
     assert "differs" in line and "1e-12" in line and "F_root" in line, res.output
     assert "1 of" in res.output
 

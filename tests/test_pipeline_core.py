@@ -20,7 +20,7 @@ from wingopt.pipeline.hashing import json_content_hash, sha256_file, table_conte
 from wingopt.pipeline.proclock import PROCESS_LOCK_NAME, WorkspaceLock
 
 sys.path.insert(0, str(Path(__file__).parent))
-import pipeline_stages as ps  # noqa: E402
+import pipeline_stages as ps
 
 T0 = 1_800_000_000.0  # 2027-01-15T08:00:00Z: a fixed clock makes the lock byte-exact
 

@@ -25,6 +25,9 @@ from wingopt.pipeline.proclock import WorkspaceLock
 
 from conftest import AFTER_TRAIN, drop_stages, invoke
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 SMALL = ["--set", "study.n_cases=600", "--set", "execution.chunk_size=100"]
 
 
@@ -308,13 +311,13 @@ def _pad(line: str) -> str:
 CSV_CASES = {
     "empty field": (lambda n, ls: [ls[0]] + [ls[1].rsplit(",", 1)[0] + ","] + ls[2:] if n == "dynamics" else ls,
                     2, "id 0: N_r is missing"),
-    "duplicate header": (lambda n, ls: [ls[0] + ',"CL"'] + [l + ",1" for l in ls[1:]] if n == "aero" else ls,
+    "duplicate header": (lambda n, ls: [ls[0] + ',"CL"'] + [ln + ",1" for ln in ls[1:]] if n == "aero" else ls,
                          2, "table 'aero': duplicate column(s) CL"),
     "no rows": (lambda n, ls: ls[:1] if n == "inputs" else ls, 2, "table 'inputs' has no rows"),
-    "zero-padded ids in one table": (lambda n, ls: [ls[0]] + [_pad(l) if n == "inputs" else l for l in ls[1:]], 2,
+    "zero-padded ids in one table": (lambda n, ls: [ls[0]] + [_pad(ln) if n == "inputs" else ln for ln in ls[1:]], 2,
                                      "column 'case_id' has different types across tables (int64, string)"),
-    "zero-padded ids": (lambda n, ls: [ls[0]] + [_pad(l) for l in ls[1:]], 0, ""),
-    "extra empty column": (lambda n, ls: [ls[0] + ',"note"'] + [l + "," for l in ls[1:]], 0, ""),
+    "zero-padded ids": (lambda n, ls: [ls[0]] + [_pad(ln) for ln in ls[1:]], 0, ""),
+    "extra empty column": (lambda n, ls: [ls[0] + ',"note"'] + [ln + "," for ln in ls[1:]], 0, ""),
 }
 
 

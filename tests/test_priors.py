@@ -107,6 +107,7 @@ def test_targets_without_a_prior_get_zero_and_groups_are_checked():
     assert TrainSettings().priors == []
 
 
+@pytest.mark.integration
 def test_bundle_adds_the_prior_to_every_model_and_round_trips(tmp_path):
     """The ensemble learns the correction; its predictions are prior + correction, its
     spread is the correction's, and the stored table reloads bit for bit."""
@@ -143,6 +144,7 @@ def test_bundle_adds_the_prior_to_every_model_and_round_trips(tmp_path):
     assert "prior" not in set(no_prior.to_table().column("model").to_pylist())
 
 
+@pytest.mark.integration
 def test_the_prior_carries_a_linear_trend_beyond_the_training_box():
     """Trained on short spans only, the CL prior + network extrapolates to long spans far
     better than the network alone: the lift slope's aspect-ratio trend is in the prior."""
@@ -201,6 +203,7 @@ def test_the_extra_groups_add_columns_to_a_base_basis_or_stand_alone_with_a_cons
     assert prior.coefficients["N_beta"].shape == (1 + len(tail),)
 
 
+@pytest.mark.integration
 def test_residual_scaling_learns_each_correction_at_unit_scale_and_round_trips():
     """``train.prior_scaling = residual``: the prior targets' learned corrections have unit
     training sd, the others are the standardised labels unchanged; restoring a learned

@@ -16,7 +16,7 @@ from typer.testing import CliRunner
 
 from wingopt.cli.main import app
 from wingopt.pipeline.presets import load_preset
-from wingopt.errors import ConfigError, PipelineError, printable
+from wingopt.errors import PipelineError, printable
 from wingopt.solver import CaseError, GeometryError, LatticeSettings, SolverConfig, WingBatch, solve
 
 runner = CliRunner()

@@ -23,8 +23,11 @@ from wingopt.pipeline.seals import Seal
 from wingopt.pipeline.study import STUDY_NAME, record_study
 
 sys.path.insert(0, str(Path(__file__).parent))
-import pipeline_stages as ps  # noqa: E402
-from conftest import invoke  # noqa: E402
+import pipeline_stages as ps
+from conftest import invoke
+
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
 
 T0 = 1_800_000_000.0
 VERIFY = ps.stage("verify", "verify", inputs=["gamma.model"], reads_labels=["train"],

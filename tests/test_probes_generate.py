@@ -13,6 +13,9 @@ from wingopt.pipeline.contract import ChunkCache
 from wingopt.errors import PipelineError
 from wingopt.pipeline.hashing import canonical_json, sha256_file, table_content_hash
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 TINY = ["--preset", "smoke", "--set", "study.n_cases=300", "--set", "execution.executor=inline"]
 
 

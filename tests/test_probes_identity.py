@@ -21,6 +21,9 @@ from wingopt.pipeline import policy, rows
 from conftest import invoke
 from conftest import write_source as _source
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 TABLES = ("inputs", "aero", "dynamics")
 
 

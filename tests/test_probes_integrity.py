@@ -20,7 +20,10 @@ from wingopt.pipeline.runner import UNSEAL_LEDGER
 from conftest import drop_lock_entries, drop_stages, invoke, write_source
 
 sys.path.insert(0, str(Path(__file__).parent))
-from test_pipeline_core import run_base, runner  # noqa: E402
+from test_pipeline_core import run_base, runner
+
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
 
 TABLES = ("inputs", "aero", "dynamics")
 

@@ -9,12 +9,16 @@ import json
 from pathlib import Path
 
 import pyarrow.parquet as pq
+import pytest
 
 from wingopt.pipeline import policy
 from wingopt.pipeline.runner import UNSEAL_LEDGER
 from wingopt.pipeline.store import META_KEY, PARQUET_OPTIONS
 
 from conftest import drop_lock_entries, invoke
+
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
 
 LABELS = "artifacts/split/id_test_labels.parquet"
 

@@ -25,6 +25,9 @@ from conftest import invoke
 
 from wingopt.errors import command, printable, shell_quote
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 ROOT = Path(__file__).resolve().parents[1]
 
 

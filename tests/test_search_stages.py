@@ -20,6 +20,9 @@ from wingopt.conventions import GEOMETRY_COLUMNS
 from wingopt.search.robust import OBJECTIVES, SCREENS
 from wingopt.search.frozen import interval_methods
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 T = {t: j for j, t in enumerate(TARGET_COLUMNS)}
 P = len(TARGET_COLUMNS)
 

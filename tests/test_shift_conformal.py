@@ -289,6 +289,7 @@ def test_shift_intervals_refuse_bad_use_in_one_line():
 
 # ------------------------------------------------------------------ the study, end to end
 
+@pytest.mark.integration
 def test_smoke_study_with_the_shift_certificates_runs_through_verify(tmp_path):
     # ratio_penalty 1000: with the smoke study's 240 calibration rows, the default penalty
     # (1) lets the classifier separate the Sobol operating points (three speeds, trim

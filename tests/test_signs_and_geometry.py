@@ -99,6 +99,7 @@ def test_reference_aircraft_lattice_placement():
     assert lat.cp[0, vt, 2].max() < 1.3 and lat.cp[0, vt, 2].min() > 0
 
 
+@pytest.mark.integration
 def test_tail_derivatives_are_smooth_in_span():
     """The wing wake lies in the tail plane; the core keeps the tail's response smooth."""
     b = np.linspace(5.0, 10.0, 41)

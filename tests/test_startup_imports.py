@@ -45,7 +45,7 @@ def test_lazy_package_exports_all_resolve():
         for name in pkg.__all__:
             assert getattr(pkg, name) is not None, f"{pkg.__name__}.{name}"
         with pytest.raises(AttributeError):
-            pkg.no_such_name  # noqa: B018
+            pkg.no_such_name
 
 
 def test_importing_the_packages_loads_no_heavy_library():

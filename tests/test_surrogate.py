@@ -225,6 +225,7 @@ def _fit(seed: int, epochs: int = 3):
     return suite.networks, suite.bundle, xv, yv
 
 
+@pytest.mark.integration
 def test_same_seed_same_weights_hash_on_cpu_and_another_seed_differs():
     _, a, _, _ = _fit(11)
     _, b, _, _ = _fit(11)
@@ -233,6 +234,7 @@ def test_same_seed_same_weights_hash_on_cpu_and_another_seed_differs():
     assert table_content_hash(a.to_table()) != table_content_hash(c.to_table())
 
 
+@pytest.mark.integration
 def test_training_learns_and_keeps_the_best_validation_epoch():
     fit, bundle, xv, yv = _fit(5, epochs=12)
     hist = fit.history

@@ -15,6 +15,9 @@ from wingopt.pipeline import policy
 from wingopt.surrogate import selection
 from wingopt.surrogate.bundle import MODELS, Bundle, features_matrix, targets_matrix
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 PARTS = ("train", "validation", "calibration", "id_test", "ood", "hidden")
 
 

@@ -14,6 +14,9 @@ import pytest
 
 from wingopt.cli import warm
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 WING = {"c_r": 0.9, "alpha": 3.0, "sweep": 2.0, "b": 7.0, "twist": 2.0, "taper": 0.45, "dihedral": 3.0, "V": 45.0}
 SMALL = ["--n-chord", "4", "--n-span", "8"]
 

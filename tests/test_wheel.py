@@ -32,6 +32,9 @@ from pathlib import Path
 
 import pytest
 
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
+
 ROOT = Path(__file__).resolve().parents[1]
 
 #: A .pth line (run by `site` at start-up of every venv process, workers included) that

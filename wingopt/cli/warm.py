@@ -198,7 +198,7 @@ def serve(path: Path, keepalive: float) -> None:
     """Bind ``path`` (atomically, through a temporary name), answer requests until idle."""
     import fcntl
 
-    lock = open(path.with_suffix(".lock"), "a")  # noqa: SIM115 - held for the start-up only
+    lock = open(path.with_suffix(".lock"), "a")
     fcntl.flock(lock, fcntl.LOCK_EX)  # one server starts at a time per fingerprint
     try:
         with contextlib.suppress(OSError, ValueError):
@@ -230,7 +230,7 @@ def serve(path: Path, keepalive: float) -> None:
                     line = conn.makefile("rb").readline()
                     request = json.loads(line)
                     reply = {"ok": True, "pong": True} if request.get("ping") else _answer(request)
-                except Exception as exc:  # noqa: BLE001 - a bad request must not end the server
+                except Exception as exc:
                     reply = {"ok": None, "error": f"{type(exc).__name__}: {exc}"}
                 with contextlib.suppress(OSError):
                     conn.sendall(json.dumps(reply).encode() + b"\n")

@@ -29,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 import pyarrow as pa
 
+from wingopt.calibration.conformal import ConformalIntervals
 from wingopt.calibration.shift import DensityRatio, ShiftIntervals
 from wingopt.conventions import GEOMETRY_COLUMNS, TARGET_COLUMNS
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
