@@ -18,14 +18,19 @@ from conftest import AFTER_TRAIN, drop_stages, invoke
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.errors import WorkspaceBusy
 from wingopt.report import ReportError, Study, build
+from wingopt.report import data as D
+from wingopt.report import names as N
 from wingopt.report import paper
-from wingopt.report import tables as T
+from wingopt.report import sections
 from wingopt.report.differences import differences, setting_differences
-from wingopt.report.figures import FIGURE_KEYS, OPTIMISER_FIGURES, optimiser_fronts, planform_outline
+from wingopt.report.sections import FIGURE_KEYS, OPTIMISER_FIGURES, OPTIMISER_TABLES, SHIFT_TABLES, TABLE_KEYS
+from wingopt.report.sections.optimiser import optimiser_fronts
+from wingopt.report.sections.search import planform_outline
+from wingopt.report.table import DASH, Table
 
 #: a faithful study's page: every figure and table but the optimiser's (issue 22)
 FIGURES_ON_PAGE = tuple(k for k in FIGURE_KEYS if k not in OPTIMISER_FIGURES)
-TABLES_ON_PAGE = tuple(k for k in T.TABLE_KEYS if k not in T.OPTIMISER_TABLES + T.SHIFT_TABLES)
+TABLES_ON_PAGE = tuple(k for k in TABLE_KEYS if k not in OPTIMISER_TABLES + SHIFT_TABLES)
 IMG = re.compile(r'data-figure="([a-z0-9_]+)"><img alt="[^"]*" src="data:image/png;base64,([A-Za-z0-9+/=]+)"')
 
 
@@ -88,7 +93,7 @@ def test_same_study_gives_the_same_report(reported):
     assert page(reported) == before and md.read_bytes() == before_md
 
 
-def _row(table: T.Table, first: str) -> list[str]:
+def _row(table: Table, first: str) -> list[str]:
     return next(r for r in table.rows if r[0] == first)
 
 
@@ -96,12 +101,12 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
     s = Study.load(reported)
     search, verify, split = s.m("search"), s.m("verify"), s.m("split")
 
-    part = T.partitions(s)
+    part = sections.database.partitions(s)
     assert _row(part, "Training")[1:] == [f"{split['sizes']['train']:,}",
                                           f"{100 * split['sizes']['train'] / split['n_cases']:.2f}%", "73,000", "48.67%"]
 
-    scr = T.screening(s)
-    for key, name in T.SCREEN_NAMES.items():
+    scr = sections.search.screening(s)
+    for key, name in N.SCREEN_NAMES.items():
         here = {**search["counts"], "nondominated": search["nondominated"],
                 "frozen": s.m("freeze")["n_designs"]}[key]
         assert _row(scr, name)[1] == f"{here:,}"
@@ -111,20 +116,20 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
     trimmed = cand[cand.trimmed]
     for key in ("lift", "signs", "support", "shear", "twist"):
         n_pass = int(trimmed[f"pass_{key}"].sum())
-        assert _row(scr, T.SCREEN_NAMES[key])[3:5] == [f"{n_pass:,}", f"{100 * n_pass / len(trimmed):.2f}%"]
-    assert _row(scr, T.SCREEN_NAMES["all"])[3] == f"{int(trimmed.feasible.sum()):,}"
+        assert _row(scr, N.SCREEN_NAMES[key])[3:5] == [f"{n_pass:,}", f"{100 * n_pass / len(trimmed):.2f}%"]
+    assert _row(scr, N.SCREEN_NAMES["all"])[3] == f"{int(trimmed.feasible.sum()):,}"
 
-    d = T.directional(s)
+    d = sections.search.directional(s)
     assert _row(d, "Front designs nondominated only because of J_dir")[1] == (
         f"{search['front_structure']['nondominated_only_by_J_dir']:,} of {search['nondominated']:,}")
     assert _row(d, "Training rows with N_beta > 0 / N_r < 0 / both")[2] == "24.63% / 73.66% / 0.64%"
-    se = T.spread_error(s)
+    se = sections.calibration.spread_error(s)
     c = s.m("evaluate")["spread_error_correlation"]["pearson"]
     assert _row(se, "CD")[1] == f"{c['per_target']['CD']:.3f}" and "0.067" in se.note
 
-    bench = T.benchmark(s)
+    bench = sections.surrogates.benchmark(s)
     models, nr = s.m("train")["models"], s.m("evaluate")["nrmse"]
-    for key, name in T.MODEL_NAMES.items():
+    for key, name in N.MODEL_NAMES.items():
         row = _row(bench, name + (" (selected)" if key == s.m("train")["selected"] else ""))
         m = models[key]
         assert row[1::2] == [f"{v:.5f}" for v in (m["val_nrmse"], m["boundary"], m["rank"], m["score"],
@@ -134,42 +139,42 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
                                                                 "0.02234", "0.05951"]
     assert _row(bench, "Ridge")[2::2] == ["0.24585", "0.80464", "0.99656", "0.27567", "0.24662", "0.35830"]
 
-    cov = T.coverage(s)
+    cov = sections.calibration.coverage(s)
     levels = s.m("evaluate")["coverage"]
-    for key, name in T.METHOD_NAMES.items():
+    for key, name in N.METHOD_NAMES.items():
         c = levels[key]["by_level"]["95"]
         assert _row(cov, name)[1::2] == [f"{c[k]:.4f}" for k in ("id", "ood", "id_width", "ood_width")]
     assert _row(cov, "Global joint")[2::2] == ["0.9471", "0.7381", "0.1733", "0.2316"]
     assert _row(cov, "Support-Mondrian")[2::2] == ["0.9497", "0.9108", "0.1763", "0.3599"]
 
-    dim = T.dimensional(s)
+    dim = sections.verification.dimensional(s)
     for r in s.table("verify.dimensional").to_pylist():
-        row = _row(dim, f"{T.DECODED_NAMES[r['quantity']]} [{r['unit']}]")
-        f = T.DECODED_FORMATS[r["quantity"]]
+        row = _row(dim, f"{N.DECODED_NAMES[r['quantity']]} [{r['unit']}]")
+        f = sections.verification.DECODED_FORMATS[r["quantity"]]
         assert [row[1], row[3], row[5], row[7]] == [f"{r['mae']:{f}}", f"{r['rmse']:{f}}",
                                                     f"{100 * r['relative_mae']:.2f}%", f"{100 * r['coverage']:.2f}%"]
     assert _row(dim, "Drag [N]")[2::2] == ["0.726", "1.215", "1.33%", "96.67%"]
     assert _row(dim, "Root bending [N m]")[2::2] == ["81.75", "113.09", "0.82%", "100.00%"]
     assert _row(dim, "Lift [N]")[2] == "35.336"
 
-    targets = T.external_targets(s)
+    targets = sections.verification.external_targets(s)
     for r in s.table("verify.targets").to_pylist():
         row = _row(targets, r["target"])
         assert (row[4], row[6]) == (f"{r['nrmse']:.4f}", f"{r['r2']:.5f}")
     assert _row(targets, "CD")[5::2] == ["0.0357", "0.99873"]
     assert _row(targets, "L_beta")[5::2] == ["0.0135", "0.99982"]
 
-    cov = T.external_coverage(s)
-    assert [r[0] for r in cov.rows] == list(T.EXTERNAL_METHOD_NAMES.values())
+    cov = sections.verification.external_coverage(s)
+    assert [r[0] for r in cov.rows] == list(N.EXTERNAL_METHOD_NAMES.values())
     g95 = _row(cov, "Global joint 95%")
     n = verify["n_runs"]
     assert g95[1] == f"{round(verify['joint_coverage']['global_joint_95'] * n)}/{n}" and g95[3] == "58/60"
     assert _row(cov, "Raw ensemble 95%")[3] == "10/60"
 
-    con = T.constraints(s)
+    con = sections.verification.constraints(s)
     assert _row(con, "All hard constraints simultaneously")[1] == f"{verify['constraints']['all']}/{n}"
 
-    sens = T.sensitivity(s)
+    sens = sections.search.sensitivity(s)
     # the smoke preset screens at +-15% lift (the paper: 5%), with sensitivity at 12/15/20%
     assert [r[0] for r in sens.rows] == [
         "Mean-only bounds", "Global joint 90%", "Global joint 95%", "95% without support limit",
@@ -188,13 +193,13 @@ def test_tables_hold_the_study_metrics_beside_the_paper(reported):
     baseline = _row(sens, "Global joint 95%")
     assert baseline[1:3] == [f"{search['feasible']:,}", f"{search['nondominated']:,}"]
     # no paper row has a 15% lift tolerance, so no scenario is paired with the paper's
-    assert all(r[3:] == [T.DASH, T.DASH] for r in sens.rows)
+    assert all(r[3:] == [DASH, DASH] for r in sens.rows)
     assert "lift tolerance 15% (paper 5%)" in sens.note and "lift tolerance 15% (paper 5%)" in scr.note
 
 
 def test_sensitivity_pairs_the_paper_row_with_the_same_settings():
     """At the paper's baseline settings every F3 row pairs with its own paper row."""
-    from wingopt.report.tables import _paper_scenario
+    from wingopt.report.data import paper_scenario
 
     class Fake:
         def params(self, stage, section):
@@ -212,28 +217,29 @@ def test_sensitivity_pairs_the_paper_row_with_the_same_settings():
                 "load_q90": (2170, 166), "load_q99": (4031, 201), "directional_margin_0": (2998, 198)}
     cases["directional_margin_0"] = ("global_joint", 0.95, lim(0.05))  # tau = 0: the paper's own objective
     for key, (method, level, limits) in cases.items():
-        assert _paper_scenario(Fake(), key, {"method": method, "level": level, "limits": limits}) == expected[key]
+        assert paper_scenario(Fake(), key, {"method": method, "level": level, "limits": limits}) == expected[key]
     # a scenario at a tolerance the paper did not run has no paper row
-    assert _paper_scenario(Fake(), "lift_tolerance_4", {"method": "global_joint", "level": 0.95,
-                                                        "limits": lim(0.04)}) is None
+    assert paper_scenario(Fake(), "lift_tolerance_4", {"method": "global_joint", "level": 0.95,
+                                                       "limits": lim(0.04)}) is None
 
 
 def test_figures_draw_the_study_data(reported):
-    from wingopt.report import figures as F
+    from wingopt.conventions import TARGET_COLUMNS
+    from wingopt.report.plot import style
 
     s = Study.load(reported)
-    with F.style():
-        hist = F.history(s)
+    with style():
+        hist = sections.surrogates.history(s)
     epochs = s.table("train.history").column("epoch").to_pylist()
-    line = next(l for l in hist.figure.axes[0].get_lines() if l.get_label() == "physics ensemble")
+    line = next(ln for ln in hist.figure.axes[0].get_lines() if ln.get_label() == "physics ensemble")
     np.testing.assert_array_equal(line.get_xdata(), epochs)
     assert epochs[0] == 1
     np.testing.assert_array_equal(line.get_ydata(), s.table("train.history").column("val_rmse_physics_ensemble"))
     # the parity plot's predictions: the frozen certificate means, decoded; their error is verify's
-    truth, mu, lo, hi = F._external(s)
+    truth, mu, lo, hi = D.external_bounds(s)
     dim = {r["quantity"]: r for r in s.table("verify.dimensional").to_pylist()}
     q, S, b = (np.asarray(truth[k]) for k in ("q", "S", "b"))
-    j_d, j_b = F.TARGET_COLUMNS.index("CD"), F.TARGET_COLUMNS.index("C_bend")
+    j_d, j_b = TARGET_COLUMNS.index("CD"), TARGET_COLUMNS.index("C_bend")
     np.testing.assert_allclose(np.abs(mu[:, j_d] * q * S - np.asarray(truth["D"])).mean(), dim["D"]["mae"], rtol=1e-12)
     np.testing.assert_allclose(np.abs(mu[:, j_b] * q * S * 2 * b - np.asarray(truth["M_bend"])).mean(),
                                dim["M_bend"]["mae"], rtol=1e-12)
@@ -243,8 +249,8 @@ def test_figures_draw_the_study_data(reported):
 def test_named_representatives_are_the_frozen_roles(reported):
     s = Study.load(reported)
     designs = {r["candidate_id"]: r for r in s.table("freeze.designs").to_pylist()}
-    rep = T.representatives(s)
-    by_role = dict(zip(T.NAMED_ROLES, rep.rows[0::2]))
+    rep = sections.search.representatives(s)
+    by_role = dict(zip(N.NAMED_ROLES, rep.rows[0::2]))
     for role, row in by_role.items():
         cid = int(row[2])
         assert role in designs[cid]["roles"].split("+")
@@ -252,13 +258,13 @@ def test_named_representatives_are_the_frozen_roles(reported):
     assert [r[2] for r in rep.rows[1::2]] == ["3055", "12349", "16074", "6996"]
     assert rep.rows[1][3:] == ["0.702", "19.863", "0.400", "2.194", "29.81", "14.03", "1.561"]
     assert rep.paper_rows == {1, 3, 5, 7}
-    named = T.named_objectives(s)
+    named = sections.verification.named_objectives(s)
     assert named.rows[0][5:] == ["3055", "27.15 / 29.81", "13.38 / 14.03", "1.363 / 1.561"]
     obj = {r["candidate_id"]: r for r in s.table("verify.objectives").to_pylist()}
     for row in named.rows:
         r = obj[int(row[1])]
         assert row[2] == f"{r['J_D_realised']:.2f} / {r['J_D_bound']:.2f}"
-    bounds = T.objective_bounds(s)
+    bounds = sections.verification.objective_bounds(s)
     assert len(bounds.rows) == s.m("freeze")["n_designs"]
 
 
@@ -377,7 +383,7 @@ def reported_opt(smoke_opt, tmp_path_factory) -> Path:
 
 def test_optimiser_study_adds_the_front_comparison_predicted_and_realised(reported_opt):
     html = page(reported_opt)
-    assert sorted(re.findall(r'data-table="([a-z_]+)"', html)) == sorted(set(T.TABLE_KEYS) - set(T.SHIFT_TABLES))
+    assert sorted(re.findall(r'data-table="([a-z_]+)"', html)) == sorted(set(TABLE_KEYS) - set(SHIFT_TABLES))
     images = dict(IMG.findall(html))
     assert sorted(images) == sorted(FIGURE_KEYS)
     assert 'id="optimiser"' in html and "data-missing" not in html
@@ -394,7 +400,7 @@ def test_optimiser_study_adds_the_front_comparison_predicted_and_realised(report
                                                               for k in ("sobol", "optimised", "optimised_4x")]
     d, o = v["sobol_dominated"], v["optimised"]
     assert rows["Realised: designs dominated by the other set"][0] == f"{d['count']}/20"
-    assert rows["Realised: hard-feasible runs"] == [f"{v['sobol']['hard_feasible_runs']}/60", T.DASH,
+    assert rows["Realised: hard-feasible runs"] == [f"{v['sobol']['hard_feasible_runs']}/60", DASH,
                                                     f"{o['hard_feasible_runs']}/60"]
     assert rows["Realised: drag bound met"][2] == f"{o['bounds_ok']['drag']}/20"
     # the figure's realised panel draws the verified designs of both sets
@@ -406,3 +412,63 @@ def test_optimiser_study_adds_the_front_comparison_predicted_and_realised(report
     assert len(left.collections[0].get_offsets()) + len(left.collections[2].get_offsets()) == n_front
     md = (reported_opt / "report" / "summary.md").read_text(encoding="utf-8")
     assert "## Certified optimisation against the Sobol front (beyond the paper)" in md
+
+
+# ------------------------------------------------------------ the sections' registries
+
+SECTION_HTML = re.compile(r'<section id="([a-z_]+)"><h2>[^<]*</h2>(.*?)</section>', re.S)
+ITEM = re.compile(r'data-(?:table|figure|missing)="([a-z0-9_]+)"')
+
+
+@pytest.mark.parametrize("name", ["reported", "reported_opt"])
+def test_each_section_shows_its_registry_in_the_order_it_declares(name, request):
+    """The page's sections, in the order of ``sections.SECTIONS``, each with the items its
+    module's registry declares for the study, in that order (the summary's headings too)."""
+    ws = request.getfixturevalue(name)
+    s = Study.load(ws)
+    expected = [(sec.anchor, [i.key for i in sec.items if i.applies(s)]) for sec in sections.SECTIONS]
+    expected = [(anchor, keys) for anchor, keys in expected if keys]
+    shown = [(anchor, ITEM.findall(body)) for anchor, body in SECTION_HTML.findall(page(ws))]
+    assert [(anchor, keys) for anchor, keys in shown if keys] == expected
+    md = (ws / "report" / "summary.md").read_text(encoding="utf-8")
+    titles = {sec.anchor: sec.title for sec in sections.SECTIONS}
+    headings = re.findall(r"^## (.+)$", md, re.M)
+    assert [h for h in headings if h in titles.values()] == [titles[anchor] for anchor, _ in expected]
+
+
+def test_an_item_added_to_a_section_registry_is_shown_in_its_place(reported, monkeypatch):
+    """The renderer shows what the sections declare: one more table in one section's
+    registry is on the page and in the summary, where that registry puts it."""
+    import dataclasses
+
+    from wingopt.report import registry, render
+    from wingopt.report.table import make_table
+
+    def extra_table(s):
+        return make_table("extra_table", "An extra table", "beyond the paper: a test", ["Quantity", "Value"],
+                          [["n", "1"]])
+
+    sec = sections.calibration.SECTION
+    items = (sec.items[0], registry.table(extra_table, "evaluate"), *sec.items[1:])
+    monkeypatch.setattr(render, "SECTIONS", tuple(dataclasses.replace(x, items=items) if x is sec else x
+                                                  for x in sections.SECTIONS))
+    rep = build(Study.load(reported))
+    body = dict(SECTION_HTML.findall(render.to_html(rep)))["calibration"]
+    assert ITEM.findall(body)[:3] == ["coverage", "extra_table", "spread_error"]
+    assert "### An extra table (beyond the paper: a test)" in render.to_markdown(rep)
+
+
+def test_section_registries_name_each_item_once():
+    items = [i for sec in sections.SECTIONS for i in sec.items]
+    assert len({i.key for i in items}) == len(items)
+    assert {i.kind for i in items} == {"table", "figure"} and {i.only for i in items} == {"", "optimiser", "shift"}
+    assert sorted(TABLE_KEYS + FIGURE_KEYS) == sorted(i.key for i in items)
+
+
+def test_no_report_module_exceeds_450_lines():
+    import wingopt.report
+
+    root = Path(wingopt.report.__file__).parent
+    lines = {str(p.relative_to(root)): len(p.read_text(encoding="utf-8").splitlines()) for p in root.rglob("*.py")}
+    assert "sections/search.py" in lines
+    assert all(n <= 450 for n in lines.values()), {p: n for p, n in lines.items() if n > 450}

@@ -14,8 +14,10 @@ import pytest
 from PIL import Image
 
 from conftest import invoke
-from wingopt.report.figures import FIGURE_KEYS, OPTIMISER_FIGURES
-from wingopt.report.tables import OPTIMISER_TABLES, SHIFT_TABLES, TABLE_KEYS
+from wingopt.report.sections import FIGURE_KEYS, OPTIMISER_FIGURES, OPTIMISER_TABLES, SHIFT_TABLES, TABLE_KEYS
+
+#: end to end (studies, subprocesses or external tools): not in `make test-fast`
+pytestmark = pytest.mark.integration
 
 CHROMIUM = shutil.which("chromium") or shutil.which("chromium-browser")
 ARTIFACTS = Path(os.environ.get("WINGOPT_TEST_ARTIFACTS", Path(__file__).resolve().parents[1] / "test-artifacts"))

@@ -10,9 +10,11 @@ from pathlib import Path
 import pytest
 
 from wingopt.report import Study, build, paper
-from wingopt.report import tables as T
+from wingopt.report import data as D
+from wingopt.report import sections
 from wingopt.report.differences import differences
 from wingopt.report.render import _headline, to_markdown
+from wingopt.report.table import Table
 
 LOCKS = Path(__file__).resolve().parents[1] / "lockfiles"
 
@@ -27,12 +29,12 @@ def summary(study) -> str:
     return to_markdown(build(study))
 
 
-def _row(table: T.Table, first: str) -> list[str]:
+def _row(table: Table, first: str) -> list[str]:
     return next(r for r in table.rows if r[0] == first)
 
 
 def test_summary_lists_the_papers_front_ranges_beside_the_studys(study, summary):
-    t = T.front_and_limits(study)
+    t = sections.search.front_and_limits(study)
     fr = study.m("search")["front_ranges"]
     assert _row(t, "J_D on the front, min – max [N]")[1:] == [f"{fr['J_D'][0]:.2f} – {fr['J_D'][1]:.2f}",
                                                              "29.81 – 105.19"]
@@ -48,7 +50,7 @@ def test_summary_lists_the_papers_front_ranges_beside_the_studys(study, summary)
 
 def test_summary_lists_the_papers_quantiles_and_support_scores_beside_the_studys(study, summary):
     c = study.m("calibrate")
-    t = T.calibration_constants(study)
+    t = sections.calibration.calibration_constants(study)
     assert _row(t, "Global max-score quantile, 90%")[1:] == [f"{c['quantiles']['global_90']:.5f}", "2.71379"]
     assert _row(t, "Global max-score quantile, 95% (the certificate's)")[1:] == [
         f"{c['quantiles']['global_95']:.5f}", "3.33918"]
@@ -68,9 +70,9 @@ def test_summary_lists_the_papers_quantiles_and_support_scores_beside_the_studys
 
 
 def test_trim_angles_of_the_named_four_beside_the_papers(study, summary):
-    t = T.named_trim(study)
+    t = sections.search.named_trim(study)
     op = study.table("freeze.operating_points").to_pylist()
-    drag = T.designs_by_role(study)["min_drag"]["candidate_id"]
+    drag = D.designs_by_role(study)["min_drag"]["candidate_id"]
     a38 = next(r["alpha"] for r in op if r["candidate_id"] == drag and r["V"] == 38.0)
     assert _row(t, "Minimum drag")[1:3] == [str(drag), f"{a38:.2f}"] and _row(t, "Minimum drag")[-1] == "5.14"
     assert _row(t, "Minimum bending")[-1] == "7.31"
@@ -96,7 +98,7 @@ def test_trim_angles_of_the_named_four_beside_the_papers(study, summary):
     ("CL", 0.64, 0.65, 0.70, "unsafe"),
 ])
 def test_miss_side(target, truth, lo, hi, side):
-    assert T.miss_side(target, truth, lo, hi)[0] == side
+    assert sections.verification.miss_side(target, truth, lo, hi)[0] == side
 
 
 def test_the_seven_group_siblings_cd_miss_on_design_14581_is_unsafe():
@@ -105,9 +107,10 @@ def test_the_seven_group_siblings_cd_miss_on_design_14581_is_unsafe():
     v = json.loads((LOCKS / "paper-ext-seven" / "metrics" / "verify.json").read_text())
     hit = [r for r in v["joint_misses"]["support_normalised_95"] if r["candidate_id"] == 14581]
     assert [(r["target"], r["V"]) for r in hit] == [("CD", 38.0)] and hit[0]["truth"] > hit[0]["hi"]
-    side, meaning = T.miss_side("CD", hit[0]["truth"], hit[0]["lo"], hit[0]["hi"])
+    side, meaning = sections.verification.miss_side("CD", hit[0]["truth"], hit[0]["lo"], hit[0]["hi"])
     assert side == "unsafe" and "more drag" in meaning
-    sides = {(r["candidate_id"], r["target"], r["V"]): T.miss_side(r["target"], r["truth"], r["lo"], r["hi"])[0]
+    miss_side = sections.verification.miss_side
+    sides = {(r["candidate_id"], r["target"], r["V"]): miss_side(r["target"], r["truth"], r["lo"], r["hi"])[0]
              for r in v["joint_misses"]["support_normalised_95"]}
     assert sides[(13626, "CD", 38.0)] == "safe" and sides[(13550, "N_r", 45.0)] == "safe"
     assert sides[(2475, "Cm_alpha", 38.0)] == "unsafe"
@@ -120,7 +123,7 @@ def test_every_listed_miss_carries_its_side(study):
     s.metrics["verify"]["joint_misses"] = {"global_joint_95": [
         {"V": 38.0, "candidate_id": 14581, "target": "CD", "truth": 0.0201, "lo": 0.0180, "hi": 0.0200},
         {"V": 45.0, "candidate_id": 13626, "target": "Cl_p", "truth": -0.70, "lo": -0.60, "hi": -0.45}]}
-    t = T.external_misses(s)
+    t = sections.verification.external_misses(s)
     assert t.columns[6] == "Side"
     cd = next(r for r in t.rows if r[1] == "14581")
     clp = next(r for r in t.rows if r[1] == "13626")
@@ -130,7 +133,7 @@ def test_every_listed_miss_carries_its_side(study):
     # the paper's two misses (§4.5.2) are listed as paper rows, both CD at 38 m/s above the upper bound
     theirs = [t.rows[i] for i in sorted(t.paper_rows)]
     assert [(r[1], r[3], r[6]) for r in theirs] == [("12349", "CD", "unsafe"), ("16074", "CD", "unsafe")]
-    assert all(r[6] in ("safe", "unsafe") for r in T.external_misses(study).rows if r[1].isdigit())
+    assert all(r[6] in ("safe", "unsafe") for r in sections.verification.external_misses(study).rows if r[1].isdigit())
 
 
 def test_headline_names_the_interval_method(study):

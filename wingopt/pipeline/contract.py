@@ -174,6 +174,26 @@ class ChunkCache:
         _rmdir_if_empty(workspace, top)
 
 
+def reuse_chunks(cache: ChunkCache, tasks, key: Callable, id_column: str, log: Callable) -> dict:
+    """``{task.index: table}`` of the tasks whose chunk an interrupted run cached and that
+    can be reused: the chunk matches its recorded hash, has the task's columns (``id_column``
+    int64, then ``task.columns`` float64), is finite (``ChunkCache.get``) and holds exactly
+    the task's ``case_id``. Every chunk set aside is logged with its reason."""
+    done = {}
+    for t in tasks:
+        schema = pa.schema([(id_column, pa.int64())] + [(c, pa.float64()) for c in t.columns])
+        cached = cache.get(key(t), schema)
+        if cached is None:
+            continue
+        if cached.num_rows == len(t.case_id) and np.array_equal(cached.column(id_column).to_numpy(), t.case_id):
+            done[t.index] = cached
+        else:
+            log(f"discarded cached chunk {key(t)} (it holds other cases); solving it again")
+    for k, why in getattr(cache, "discarded", []):
+        log(f"discarded cached chunk {k} ({why}); solving it again")
+    return done
+
+
 def _rmdir_if_empty(workspace: Path, folder: Path) -> None:
     path = store.safe_path(workspace, folder, "remove")
     try:

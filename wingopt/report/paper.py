@@ -7,8 +7,10 @@ The paper's study: 150,000 Tornado cases on a 20 x 40 lattice, 16,384 Sobol geom
 
 from __future__ import annotations
 
-from wingopt.conventions import PAPER_CASES as N_CASES
-from wingopt.conventions import PAPER_PARTITIONS as PARTITIONS  # Table 4 (tab:frozen_splits): rows per partition
+from wingopt.conventions import PAPER_CASES, PAPER_PARTITIONS
+
+N_CASES = PAPER_CASES
+PARTITIONS = PAPER_PARTITIONS  # Table 4 (tab:frozen_splits): rows per partition
 
 LATTICE = (20, 40)
 N_GEOMETRIES = 16_384

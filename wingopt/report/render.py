@@ -21,39 +21,23 @@ from wingopt.errors import command
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline import store
 from wingopt.pipeline.store import write_text_atomic
-from wingopt.report import figures as F
-from wingopt.report import tables as T
+from wingopt.report.data import coverage_at_95
 from wingopt.report.differences import differences, setting_differences
+from wingopt.report.names import MODEL_NAMES, method_name
+from wingopt.report.plot import Plot, png, style
+from wingopt.report.registry import Item
+from wingopt.report.sections import SECTIONS
 from wingopt.report.study import Study
+from wingopt.report.table import Table
 
 REPORT_DIR = "report"
 LIBRARIES = ("numpy", "scipy", "torch", "lightgbm", "pyarrow", "matplotlib", "moocore")
 
-#: Page sections: (anchor, title, table and figure keys in reading order).
-SECTIONS = (
-    ("data", "Data and partitions", ("partitions", "naca2412")),
-    ("surrogates", "Surrogates", ("benchmark", "history", "benchmark_bars", "ood_heatmap", "ood_map")),
-    ("calibration", "Calibration and support",
-     ("coverage", "spread_error", "calibration_constants", "joint_coverage", "coverage_width", "support_ecdf", "ood_category_coverage",
-      "shift_coverage", "shift_categories")),
-    ("search", "Robust three-speed search",
-     ("screening", "screening_bars", "front_and_limits", "pareto_drag_bending", "pareto_drag_directional", "directional",
-      "directional_coexistence", "representatives",
-      "planforms", "trim_angles", "named_trim", "sensitivity")),
-    ("verification", "Verification on new solver runs",
-     ("external_targets", "external_nrmse", "dimensional", "parity", "external_coverage",
-      "external_coverage_bars", "external_misses", "constraints", "lift_error", "named_objectives", "objective_bounds",
-      "realised_vs_bound", "realised_pareto")),
-    ("optimiser", "Certified optimisation against the Sobol front (beyond the paper)",
-     ("optimiser_comparison", "optimiser_fronts")),
-)
-
-
 @dataclass
 class Report:
     study: Study
-    tables: dict[str, T.Table] = field(default_factory=dict)
-    images: dict[str, tuple[F.Plot, bytes]] = field(default_factory=dict)
+    tables: dict[str, Table] = field(default_factory=dict)
+    images: dict[str, tuple[Plot, bytes]] = field(default_factory=dict)
     unavailable: dict[str, str] = field(default_factory=dict)  # item -> why it is not shown
     # the page's text parts, built once for both formats
     headline: list[tuple[str, str]] = field(default_factory=list)
@@ -91,30 +75,30 @@ def _attempt(rep: Report, key: str, needs: tuple[str, ...], make):
 
 
 def build(study: Study) -> Report:
-    """Every table and figure the study's locked stages allow."""
+    """Every table and figure the study's locked stages allow, section by section in the
+    order each section's registry declares them."""
     rep = Report(study)
-    skip = set(T.OPTIMISER_TABLES) | set(F.OPTIMISER_FIGURES) if study.optimizer == "sobol" else set()
-    if not study.shift_methods:
-        skip |= set(T.SHIFT_TABLES)
-    for builder, needs in T.TABLES.items():
-        if builder.__name__ in skip:
-            continue
-        table = _attempt(rep, builder.__name__, needs, lambda: builder(study))
-        if table is not None:
-            rep.tables[builder.__name__] = table
-    with F.style():
-        for builder, needs in F.FIGURES:
-            key = builder.__name__
-            if key in skip:
-                continue
-            plot = _attempt(rep, key, needs, lambda: builder(study))
-            if plot is not None:
-                rep.images[key] = (plot, F.png(plot))
-                plot.figure.clear()
+    with style():
+        for section in SECTIONS:
+            for item in section.items:
+                if item.applies(study):
+                    _add(rep, item)
     rep.headline, rep.status_note, rep.provenance, rep.versions = (_headline(rep), _status_note(rep),
                                                                    _provenance(rep), _versions())
     rep.differences, rep.settings = differences(study), setting_differences(study)
     return rep
+
+
+def _add(rep: Report, item: Item) -> None:
+    """Build one item of a section's registry into the report (or record why it is missing)."""
+    made = _attempt(rep, item.key, item.needs, lambda: item.builder(rep.study))
+    if made is None:
+        return
+    if item.kind == "table":
+        rep.tables[item.key] = made
+    else:
+        rep.images[item.key] = (made, png(made))
+        made.figure.clear()
 
 
 def write_report(workspace: Path) -> tuple[Path, Path, Report]:
@@ -142,7 +126,7 @@ def _headline(rep: Report) -> list[tuple[str, str]]:
         items.append(("Database", f"{g['n_cases']:,} solver cases, {g['lattice']['n_chord']} x "
                                   f"{g['lattice']['n_span']} lattice"))
     if s.has("train"):
-        items.append(("Selected surrogate", T.MODEL_NAMES.get(s.m("train")["selected"], s.m("train")["selected"])))
+        items.append(("Selected surrogate", MODEL_NAMES.get(s.m("train")["selected"], s.m("train")["selected"])))
     if s.has("evaluate"):
         items += _coverage_headline(s)
     if s.has("search"):
@@ -153,7 +137,7 @@ def _headline(rep: Report) -> list[tuple[str, str]]:
         v = s.m("verify")
         cert = s.json("freeze.certificate")["certificate"]
         key = method_key(cert["method"], cert["level"])
-        name = T.SHIFT_METHOD_NAMES.get(cert["method"], T.METHOD_NAMES.get(cert["method"], cert["method"]))
+        name = method_name(cert["method"])
         items.append(("Verification", f"{v['n_runs']} runs: joint coverage of the frozen certificate "
                                       f"({name} {cert['level']:.0%}) "
                                       f"{v['joint_coverage'].get(key, float('nan')):.2%}, hard "
@@ -166,14 +150,14 @@ def _coverage_headline(s: Study) -> list[tuple[str, str]]:
     """Sealed-test joint coverage of the global joint interval (the paper's certificate) and,
     where the search was certified by another method (``search.certificate``), of that one:
     each labelled by its method, so the global interval is never called the search's."""
-    cov, level = T.coverage_at_95(s)
+    cov, level = coverage_at_95(s)
     g = cov["global_joint"]
     method = s.m("search").get("certificate", {}).get("method", "global_joint")
     same = method == "global_joint"
     items = [(f"Global joint coverage ({level:.0%})" + (", the search's certificate" if same and s.has("search")
                                                         else ""), f"ID {g['id']:.2%}, OOD {g['ood']:.2%}")]
     if not same:
-        name = T.SHIFT_METHOD_NAMES.get(method, T.METHOD_NAMES.get(method, method))
+        name = method_name(method)
         c = cov.get(method)
         if c is None:
             items.append((f"Search certificate ({name})", "no sealed-test coverage in evaluate"))
@@ -255,7 +239,7 @@ def _cls(i: int, cell: str, paper_columns: set[int]) -> str:
     return f' class="{" ".join(c)}"' if c else ""
 
 
-def _html_table(t: T.Table) -> str:
+def _html_table(t: Table) -> str:
     head = "".join(f'<th{" class=paper" if i in t.paper_columns else ""}>{_E(c.strip())}</th>'
                    for i, c in enumerate(t.columns))
     every = set(range(len(t.columns)))
@@ -267,7 +251,7 @@ def _html_table(t: T.Table) -> str:
             f"<tbody>{body}</tbody></table>{note}</div>")
 
 
-def _html_figure(key: str, plot: F.Plot, data: bytes) -> str:
+def _html_figure(key: str, plot: Plot, data: bytes) -> str:
     src = base64.b64encode(data).decode("ascii")
     return (f'<figure id="figure-{key}" data-figure="{key}"><img alt="{_E(plot.title)}" '
             f'src="data:image/png;base64,{src}"><figcaption><b>{_E(plot.title)}.</b> {_E(plot.caption)}</figcaption>'
@@ -289,7 +273,7 @@ def _sections(rep: Report):
     """The page's sections that hold anything for this study (an optimiser section is
     empty, and left out, in a faithful study)."""
     shown = set(rep.tables) | set(rep.images) | set(rep.unavailable)
-    return [sec for sec in SECTIONS if shown.intersection(sec[2])]
+    return [sec for sec in SECTIONS if shown.intersection(sec.keys)]
 
 
 def to_html(rep: Report) -> str:
@@ -300,7 +284,7 @@ def to_html(rep: Report) -> str:
              f"<style>{CSS}</style></head><body>",
              f"<header><h1>wingopt design-study report</h1><div>{_E(str(s.workspace))} · preset {_E(s.preset)} · "
              f"wingopt {_E(__version__)}</div></header><nav>"
-             + "".join(f'<a href="#{a}">{_E(t)}</a>' for a, t, _ in sections)
+             + "".join(f'<a href="#{sec.anchor}">{_E(sec.title)}</a>' for sec in sections)
              + '<a href="#differences">Differences</a><a href="#provenance">Provenance</a></nav><main>']
     parts.append('<section id="summary"><h2>Summary</h2><dl class="head">'
                  + "".join(f"<dt>{_E(k)}</dt><dd>{_E(v)}</dd>" for k, v in rep.headline) + "</dl>")
@@ -310,9 +294,9 @@ def to_html(rep: Report) -> str:
     parts.append('<p class="note">Columns shaded beige hold the paper\'s published values. Every number comes '
                  "from the locked artifacts of this workspace (lock check passed when the page was written).</p>"
                  "</section>")
-    for anchor, title, keys in sections:
-        parts.append(f'<section id="{anchor}"><h2>{_E(title)}</h2>')
-        for k in keys:
+    for sec in sections:
+        parts.append(f'<section id="{sec.anchor}"><h2>{_E(sec.title)}</h2>')
+        for k in sec.keys:
             if k in rep.tables:
                 parts.append(_html_table(rep.tables[k]))
             elif k in rep.images:
@@ -371,9 +355,9 @@ def to_markdown(rep: Report) -> str:
     note = rep.status_note
     if note:
         out += ["", f"> {note}"]
-    for _, title, keys in _sections(rep):
-        out += ["", f"## {title}"]
-        for k in keys:
+    for sec in _sections(rep):
+        out += ["", f"## {sec.title}"]
+        for k in sec.keys:
             if k in rep.tables:
                 t = rep.tables[k]
                 out += ["", f"### {t.title} ({source_label(t.source)})", "", _md_rows(t.rows, [c.strip() for c in t.columns])]

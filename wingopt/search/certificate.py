@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Literal
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
 from wingopt.search.mission import Mission
@@ -100,3 +101,24 @@ class SearchCertificate(_Record):
     @property
     def n_speeds(self) -> int:
         return len(self.mission.speeds)
+
+
+def shift_target(ci, x):
+    """A ``weighted_joint`` certificate bound to the search's own operating points: the
+    intervals weighted by the density ratio fitted to their features ``x``, the ratio's
+    record, and its metrics (effective calibration size, target weights, convergence).
+    ``ci``: the calibrated ``ShiftIntervals``. Raises ``ValueError`` where the ratio cannot
+    be fitted."""
+    ratio = ci.fit_ratio(x)
+    w = ci.weights(ratio, x)
+    return ci.for_target(w), ratio.to_dict(), {
+        "effective_calibration_size": w.effective_size, "target_weight_median": float(np.median(w.target)),
+        "target_weight_max": float(w.target.max()), "ratio_converged": ratio.converged_}
+
+
+def not_certifiable(method: str, lo, hi, extra: dict) -> dict:
+    """``metrics.shift`` of a shift-aware certificate (bounds ``lo, hi[n, K, targets]``): its
+    non-certifiable points and geometries (an infinite bound), with ``extra``."""
+    bad = ~(np.isfinite(lo).all(axis=2) & np.isfinite(hi).all(axis=2))
+    return {"shift": {"method": method, "not_certifiable_points": int(bad.sum()),
+                      "not_certifiable_geometries": int(bad.any(axis=1).sum()), **extra}}

@@ -10,6 +10,8 @@ Arrays are per frozen point ``[m = n K]`` in design order, speeds in order withi
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pyarrow as pa
 from pydantic import BaseModel, ConfigDict
@@ -18,7 +20,8 @@ from wingopt.calibration.conformal import ConformalIntervals
 from wingopt.calibration.support import support_bin
 from wingopt.conventions import FEATURE_COLUMNS, GEOMETRY_COLUMNS, TARGET_COLUMNS, level_key, method_key
 from wingopt.search.certificate import SearchCertificate
-from wingopt.search.pareto import KNEE, MINIMUM_ROLES, normalise, ties
+from wingopt.search.mission import features
+from wingopt.search.pareto import KNEE, MINIMUM_ROLES, normalise, representatives, ties
 from wingopt.search.robust import OBJECTIVES, objectives
 from wingopt.search.screening import CANDIDATE, point_factors
 
@@ -159,3 +162,66 @@ def freeze_metrics(order, roles: dict, J_front, n_points: int) -> dict:
         "ties": dict(zip(OBJECTIVES, ties(J_front))),
         "distinct_named_designs": len({int(i) for i in order if set(roles[i]) & {*MINIMUM_ROLES, KNEE}}),
     }
+
+
+#: Relative tolerance between the frozen objectives and the search's.
+OBJECTIVE_RTOL = 1e-9
+
+
+@dataclass(frozen=True)
+class FrozenSet:
+    """One front's frozen designs (the tables of ``freeze``) and how many it could choose from."""
+
+    designs: pa.Table
+    operating_points: pa.Table
+    bounds: pa.Table
+    metrics: dict
+    n_front: int
+
+
+def _chosen(cand: dict, k: int, chosen, what: str) -> tuple[list, dict, np.ndarray, np.ndarray, np.ndarray]:
+    """``(order, roles, rows, J_all, is_front)``: the designs to freeze (the representatives,
+    or ``chosen``'s ``[(id, roles)]``) and their rows of ``cand``."""
+    is_front = cand["nondominated"].astype(bool)
+    if not is_front.any():
+        raise ValueError("the search found no geometry that passes every hard screen, so there is nothing to "
+                         "freeze (see search's metrics: counts)")
+    ids_all = cand[CANDIDATE]
+    if len(np.unique(ids_all)) != len(ids_all):
+        raise ValueError(f"{what} holds a candidate id twice")
+    J_all = np.column_stack([cand[o] for o in OBJECTIVES])
+    if chosen is None:
+        chosen = representatives(J_all[is_front], ids_all[is_front], k)
+    order, roles = [i for i, _ in chosen], dict(chosen)
+    row_of = {int(i): r for r, i in enumerate(ids_all)}
+    return order, roles, np.array([row_of[i] for i in order]), J_all, is_front
+
+
+def freeze_front(cand: dict, front: dict, ci: ConformalIntervals, cert: SearchCertificate, k: int,
+                 chosen=None, what: str = "search.candidates", weights=None) -> FrozenSet:
+    """Freeze ``k`` representatives of one front (or ``chosen``'s ``[(id, roles)]``).
+
+    ``cand``: the candidates' columns (id, ``nondominated``, objectives, geometry);
+    ``front``: the front's point columns (id, point, d20, alpha, V, ``mu_*``, ``sigma_*``);
+    ``weights(x)``: the frozen points' target weights (a ``weighted_joint`` certificate).
+    The conservative objectives are recomputed from the frozen bounds and must equal the
+    search's (``OBJECTIVE_RTOL``). Raises ``ValueError`` naming ``what`` for inputs that do
+    not belong together.
+    """
+    order, roles, rows, J_all, is_front = _chosen(cand, k, chosen, what)
+    K = cert.n_speeds
+    pts = design_point_rows(front[CANDIDATE], front["point"], order, K)
+    mu, sigma = (np.column_stack([front[f"{p}_{t}"][pts] for t in TARGET_COLUMNS]) for p in ("mu", "sigma"))
+    d20 = front["d20"][pts]
+    G = np.column_stack([cand[c][rows] for c in GEOMETRY_COLUMNS])
+    x = features(np.repeat(G, K, axis=0), front["alpha"][pts], front["V"][pts])
+    frozen = frozen_bounds(ci, mu, sigma, d20, cert.level, cert.method, None if weights is None else weights(x))
+    J = frozen_objectives(*frozen[(cert.method, cert.level)], x, K, cert)
+    if not np.allclose(J, J_all[rows], rtol=OBJECTIVE_RTOL, atol=0.0):
+        raise ValueError(f"the objectives recomputed from {what.replace('candidates', 'front')} differ from "
+                         f"{what}; the search's artifacts do not belong together")
+    ids_front = cand[CANDIDATE][is_front]
+    return FrozenSet(designs_table(order, roles, G, J, J_all[is_front], ids_front),
+                     operating_points_table(order, front["point"][pts], x, d20, ci.support_thresholds_, K),
+                     bounds_table(front[CANDIDATE][pts], front["point"][pts], mu, sigma, frozen),
+                     freeze_metrics(order, roles, J_all[is_front], len(mu)), int(is_front.sum()))

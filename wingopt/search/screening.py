@@ -391,3 +391,25 @@ def search_metrics(ops: OperatingPoints, scr: Screening, search, scales: dict, b
                         "certified_front": directional_shares(scr, scr.front, d)},
         "mission": mission_record(mission, search.bisection_steps),
     }
+
+
+#: float64 values held per operating point and ensemble member at the peak of the search
+#: (the members' predictions of 16 targets, and their concatenation), and per point besides
+#: (features, means, spreads, bounds and screens of 16 targets)
+_VALUES_PER_MEMBER, _VALUES_PER_POINT = 2 * 16, 20 * 16
+
+
+def check_memory(log2_geometries: int, n_speeds: int, members: int) -> None:
+    """Refuse, before any work, a search whose operating points (``2**log2_geometries`` x
+    speeds) would not fit in this machine's memory: ``ValueError``, one line that says how
+    much it needs."""
+    from wingopt.solver.memory import available_bytes, size
+
+    points = 2**log2_geometries * n_speeds
+    need = 8 * points * (members * _VALUES_PER_MEMBER + _VALUES_PER_POINT)
+    have = available_bytes()
+    if have is not None and need > 0.8 * have:
+        raise ValueError(f"{points:,} operating points (2**search.log2_geometries = 2**{log2_geometries} "
+                         f"geometries x {n_speeds} speeds) with {members} ensemble members need about "
+                         f"{size(need)}, more than the {size(have)} of memory available: lower "
+                         "search.log2_geometries")

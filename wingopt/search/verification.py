@@ -26,10 +26,10 @@ import numpy as np
 
 from wingopt.calibration.conformal import OPT_TARGETS
 from wingopt.calibration.evaluation import covered, joint_coverage, marginal_coverage
-from wingopt.conventions import DECODED, OUTPUT_UNITS, TARGET_COLUMNS, method_key
+from wingopt.conventions import DECODED, OUTPUT_UNITS, TARGET_COLUMNS, decoding_factors, method_key
 from wingopt.search.pareto import KNEE, MINIMUM_ROLES, nondominated
-from wingopt.search.robust import (OBJECTIVES, SCREENS, SIGN_TARGETS, Directional, Limits, point_screens,
-                                   realised_objectives)
+from wingopt.search.robust import (OBJECTIVES, SCREENS, SIGN_TARGETS, Directional, Limits, lift_error,
+                                   point_screens, realised_objectives)
 from wingopt.surrogate.selection import nrmse_truth_sd, r2, rmse
 
 #: The hard constraints checked on the new outputs, and all of them together.
@@ -315,3 +315,29 @@ def _matched(sobol: VerifiedSet, ch: VerifiedSet, pairs: dict, record) -> dict:
         real[n] = bool(ch.feasible[r]) and dominated_by(sobol.check.J_real[n:n + 1], ch.check.J_real[r:r + 1])[0]
     return {"pairs": {str(int(s)): of.get(int(s)) for s in sobol.ids},
             "sobol_dominated_predicted": record(pred, sobol.ids), "sobol_dominated": record(real, sobol.ids)}
+
+
+@dataclass(frozen=True)
+class DesignChecks:
+    """One set of frozen designs checked on the solver's outputs: the decoding factors,
+    every hard constraint's pass mask per run, the realised objectives against the
+    frozen bounds, and each design's worst lift error over its speeds."""
+
+    factor: dict
+    run_pass: dict
+    J_bound: np.ndarray
+    check: ObjectiveCheck
+    lift_max: np.ndarray
+
+
+def check_designs(y, points: dict, J_bound, cert: dict, K: int) -> DesignChecks:
+    """:class:`DesignChecks` of the solver's outputs ``y[m, 16]`` at the frozen points
+    (``points``: their ``q, S, b, mac, d20`` [m]), the designs' frozen objective bounds
+    ``J_bound[n, 3]`` and the certificate record ``cert`` (limits, mission, scales)."""
+    factor = decoding_factors(points["q"], points["S"], points["b"], points["mac"])
+    limits = Limits(**cert["limits"])
+    y3, qS = y.reshape(-1, K, len(TARGET_COLUMNS)), factor["qS"].reshape(-1, K)
+    run_pass = hard_constraints(y3, points["d20"].reshape(-1, K), qS, limits)
+    check = objective_check(y3, qS, factor["qSB"].reshape(-1, K), J_bound, cert["mission"]["speed_weights"],
+                            Directional.of(cert["scales"]))
+    return DesignChecks(factor, run_pass, J_bound, check, lift_error(y3, y3, qS, limits.weight).max(axis=1))

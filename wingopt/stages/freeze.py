@@ -36,16 +36,10 @@ from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageP
 from wingopt.search.settings import FreezeSettings
 from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
-from wingopt.search.frozen import (ComparisonSets, bounds_table, certificate_record, design_point_rows,
-                                   designs_table, freeze_metrics, frozen_bounds, frozen_objectives,
-                                   operating_points_table)
-from wingopt.search.mission import features
-from wingopt.search.pareto import challengers, representatives
+from wingopt.search.frozen import ComparisonSets, certificate_record, freeze_front
+from wingopt.search.pareto import challengers
 from wingopt.search.robust import OBJECTIVES
 from wingopt.search.screening import CANDIDATE
-
-#: Relative tolerance between the frozen objectives and the search's.
-OBJECTIVE_RTOL = 1e-9
 
 
 class FreezeInputs(StageInputs):
@@ -77,14 +71,12 @@ def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:
     return {c: table.column(c).to_numpy(zero_copy_only=False) for c in names}
 
 
-def _weights(ci: ShiftIntervals, cert: SearchCertificate, x: np.ndarray):
-    """The frozen points' weights under the search's density ratio (a weighted_joint certificate), else None."""
+def _weights(ci: ShiftIntervals, cert: SearchCertificate):
+    """``x -> `` the frozen points' weights under the search's density ratio (a
+    weighted_joint certificate), else None."""
     if cert.method != "weighted_joint":
         return None
-    try:
-        return ci.weights(DensityRatio.from_dict(cert.density_ratio), x)
-    except ValueError as exc:
-        raise PipelineError(f"freeze: {exc}") from None
+    return lambda x: ci.weights(DensityRatio.from_dict(cert.density_ratio), x)
 
 
 def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutputs:
@@ -134,47 +126,16 @@ def _freeze(candidates: pa.Table, front_table: pa.Table, ci: ConformalIntervals,
             ctx: Context, prefix: str, chosen: list | None = None) -> tuple[pa.Table, pa.Table, pa.Table, dict]:
     """The representatives of one front (``prefix``: ``search`` or ``search.sobol``, whose
     ``_candidates`` and ``_front`` they come from): designs, operating points, bounds and
-    metrics. ``chosen``, ``[(id, roles)]`` of front designs, replaces the representatives
-    (the challengers)."""
+    metrics (``wingopt.search.frozen.freeze_front``). ``chosen``, ``[(id, roles)]`` of
+    front designs, replaces the representatives (the challengers)."""
     what = f"{prefix}.candidates" if prefix == "search" else f"{prefix}_candidates"
     cand = _columns(candidates, (CANDIDATE, "nondominated", *OBJECTIVES, *GEOMETRY_COLUMNS), what)
-    is_front = cand["nondominated"].astype(bool)
-    if not is_front.any():
-        raise PipelineError("freeze: the search found no geometry that passes every hard screen, so there is "
-                            "nothing to freeze (see search's metrics: counts)")
-    ids_all = cand[CANDIDATE]
-    if len(np.unique(ids_all)) != len(ids_all):
-        raise PipelineError(f"freeze: {what} holds a candidate id twice")
-    J_all = np.column_stack([cand[o] for o in OBJECTIVES])
-    representative = chosen is None
-    if representative:
-        chosen = representatives(J_all[is_front], ids_all[is_front], k)
-    if representative and len(chosen) < k:
-        ctx.log(f"freeze: the front holds {len(chosen)} designs, fewer than freeze.designs = {k}; all are frozen")
-    order, roles = [i for i, _ in chosen], dict(chosen)
-    row_of = {int(i): r for r, i in enumerate(ids_all)}
-    rows = np.array([row_of[i] for i in order])
-
-    # operating points and their frozen bounds (from the search's stored mean and spread)
-    K = cert.n_speeds
     names = (CANDIDATE, "point", "d20", "alpha", "V", *(f"{p}_{t}" for p in ("mu", "sigma") for t in TARGET_COLUMNS))
     front = _columns(front_table, names, what.replace("candidates", "front"))
     try:
-        pts = design_point_rows(front[CANDIDATE], front["point"], order, K)
+        fs = freeze_front(cand, front, ci, cert, k, chosen, what, weights=_weights(ci, cert))
     except ValueError as exc:
         raise PipelineError(f"freeze: {exc}") from None
-    mu, sigma = (np.column_stack([front[f"{p}_{t}"][pts] for t in TARGET_COLUMNS]) for p in ("mu", "sigma"))
-    d20 = front["d20"][pts]
-    G = np.column_stack([cand[c][rows] for c in GEOMETRY_COLUMNS])
-    x = features(np.repeat(G, K, axis=0), front["alpha"][pts], front["V"][pts])
-    frozen = frozen_bounds(ci, mu, sigma, d20, cert.level, cert.method, _weights(ci, cert, x))
-
-    # the frozen objectives are the search's, recomputed from the frozen bounds
-    J = frozen_objectives(*frozen[(cert.method, cert.level)], x, K, cert)
-    if not np.allclose(J, J_all[rows], rtol=OBJECTIVE_RTOL, atol=0.0):
-        raise PipelineError(f"freeze: the objectives recomputed from {what.replace('candidates', 'front')} differ "
-                            f"from {what}; the search's artifacts do not belong together")
-    return (designs_table(order, roles, G, J, J_all[is_front], ids_all[is_front]),
-            operating_points_table(order, front["point"][pts], x, d20, ci.support_thresholds_, K),
-            bounds_table(front[CANDIDATE][pts], front["point"][pts], mu, sigma, frozen),
-            freeze_metrics(order, roles, J_all[is_front], len(mu)))
+    if chosen is None and fs.n_front < k:
+        ctx.log(f"freeze: the front holds {fs.n_front} designs, fewer than freeze.designs = {k}; all are frozen")
+    return fs.designs, fs.operating_points, fs.bounds, fs.metrics

@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import AERO_TARGETS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
+from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams, reuse_chunks
 from wingopt.pipeline.settings import GenerateSettings, StudySettings
 from wingopt.solver.settings import SolverSettings
 from wingopt.sampling import design_box_sample
@@ -49,21 +49,10 @@ def sample_box(n: int, seed: int, sampler: str = "sobol") -> np.ndarray:
 
 def _solve_resumable(tasks: list[ChunkTask], chunk: int, n: int, ctx: Context) -> tuple[dict[int, pa.Table], dict]:
     """Every task's table by index, reusing the chunks cached by an interrupted run, and the timing metrics."""
-    key = lambda t: f"chunk-{chunk}-{t.index:05d}"  # noqa: E731
-    done: dict[int, pa.Table] = {}
-    for t in tasks:
-        # a chunk is reused only if it matches its recorded hash, has this run's columns,
-        # is finite (ChunkCache.get) and holds exactly this task's cases
-        schema = pa.schema([(ID_COLUMN, pa.int64())] + [(c, pa.float64()) for c in t.columns])
-        cached = ctx.cache.get(key(t), schema)
-        if cached is None:
-            continue
-        if cached.num_rows == len(t.case_id) and np.array_equal(cached.column(ID_COLUMN).to_numpy(), t.case_id):
-            done[t.index] = cached
-        else:
-            ctx.log(f"generate: discarded cached chunk {key(t)} (it holds other cases); solving it again")
-    for k, why in getattr(ctx.cache, "discarded", []):
-        ctx.log(f"generate: discarded cached chunk {k} ({why}); solving it again")
+    def key(t):
+        return f"chunk-{chunk}-{t.index:05d}"
+
+    done = reuse_chunks(ctx.cache, tasks, key, ID_COLUMN, lambda message: ctx.log(f"generate: {message}"))
     reused = len(done)
     if reused:
         ctx.log(f"generate: resuming, {reused} of {len(tasks)} chunks already solved")

@@ -44,9 +44,10 @@ from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageP
 from wingopt.pipeline.settings import StudySettings
 from wingopt.search.settings import SearchSettings
 from wingopt.errors import PipelineError
-from wingopt.search.certificate import SearchCertificate
+from wingopt.search.certificate import SearchCertificate, not_certifiable, shift_target
 from wingopt.search.mission import Mission, sobol_geometries
 from wingopt.search.optimise import DesignEvaluator, optimised_search
+from wingopt.search.screening import check_memory as check_search_memory
 from wingopt.search.screening import (DIRECTIONAL_KEYS, OperatingPoints, Surrogate, base_limits, candidates_table,
                                       directional_margins, front_table, load_percentiles, mission_record,
                                       points_table, scenarios,
@@ -99,49 +100,35 @@ def _load(inputs: SearchInputs, s: SearchSettings):
 def _shift_target(ci: ShiftIntervals, s: SearchSettings, sur: Surrogate, ops: OperatingPoints,
                   alpha_floor: float) -> tuple[ShiftIntervals, dict | None, dict]:
     """For ``weighted_joint``: the intervals bound to the weights of the operating points
-    (the density ratio fitted to their features), the ratio's record and its metrics."""
+    (``certificate.shift_target``), the ratio's record and its metrics."""
     if s.method != "weighted_joint":
         return ci, None, {}
-    x = sur.x(np.where(ops.reach, ops.alpha, alpha_floor))  # the features the bounds are taken at
-    try:
-        ratio = ci.fit_ratio(x)
-        w = ci.weights(ratio, x)
+    try:  # the features the bounds are taken at
+        return shift_target(ci, sur.x(np.where(ops.reach, ops.alpha, alpha_floor)))
     except ValueError as exc:
         raise PipelineError(f"search: {exc}") from None
-    return ci.for_target(w), ratio.to_dict(), {
-        "effective_calibration_size": w.effective_size, "target_weight_median": float(np.median(w.target)),
-        "target_weight_max": float(w.target.max()), "ratio_converged": ratio.converged_}
-
-
-def _shift_metrics(s: SearchSettings, ops: OperatingPoints, scr, extra: dict) -> dict:
-    """``metrics.shift`` of a shift-aware certificate: its non-certifiable points and
-    geometries (``{}`` for the paper's methods, whose metrics stay as they were)."""
-    if s.method not in SHIFT_METHODS:
-        return {}
-    bad = ~(np.isfinite(scr.lo).all(axis=2) & np.isfinite(scr.hi).all(axis=2))
-    return {"shift": {"method": s.method, "not_certifiable_points": int(bad.sum()),
-                      "not_certifiable_geometries": int(bad.any(axis=1).sum()), **extra}}
-
-
-#: float64 values held per operating point and ensemble member at the peak of the search
-#: (the members' predictions of 16 targets, and their concatenation), and per point besides
-#: (features, means, spreads, bounds and screens of 16 targets)
-_VALUES_PER_MEMBER, _VALUES_PER_POINT = 2 * 16, 20 * 16
 
 
 def check_memory(s: SearchSettings, members: int) -> None:
-    """Refuse, before any work, a search whose operating points (``2**log2_geometries`` x
-    speeds) would not fit in this machine's memory; one line that says how much it needs."""
-    from wingopt.solver.memory import available_bytes, size
+    """The search's memory check (``screening.check_memory``), as a one-line refusal."""
+    try:
+        check_search_memory(s.log2_geometries, len(s.speeds), members)
+    except ValueError as exc:
+        raise PipelineError(f"search: {exc}") from None
 
-    points = 2**s.log2_geometries * len(s.speeds)
-    need = 8 * points * (members * _VALUES_PER_MEMBER + _VALUES_PER_POINT)
-    have = available_bytes()
-    if have is not None and need > 0.8 * have:
-        raise PipelineError(f"search: {points:,} operating points (2**search.log2_geometries = "
-                            f"2**{s.log2_geometries} geometries x {len(s.speeds)} speeds) with {members} ensemble "
-                            f"members need about {size(need)}, more than the {size(have)} of memory available: "
-                            "lower search.log2_geometries")
+
+def _optimise(ctx: Context, s: SearchSettings, seed: int, parts: tuple, elapsed: float) -> tuple:
+    """An optimiser study's certified search from the Sobol one (``optimise.optimised_search``):
+    the final operating points and screening, the extra surrogate calls and metrics, the
+    optimiser's timing and the Sobol search's own tables (for freeze's Sobol designs)."""
+    bundle, mission, support, ci, base, scales, ops, scr = parts
+    ev = DesignEvaluator(bundle, mission, support, ci, s.method, s.level, base, scales, s.bisection_steps,
+                         ctx.execution.workers)
+    final, comparison, timing = optimised_search(ev, ops, scr, s, seed, elapsed,
+                                                 lambda i, n: ctx.progress("optimiser", i, n))
+    sobol = {"sobol_candidates": candidates_table(ops, scr, ops.lift_error(scr, mission.weight)),
+             "sobol_front": front_table(ops, scr.front)}
+    return final.ops, final.screening, ev.calls, {"comparison": comparison}, timing, sobol
 
 
 def search_scales(inputs: SearchInputs, s: SearchSettings, y_train: np.ndarray) -> dict:
@@ -151,6 +138,15 @@ def search_scales(inputs: SearchInputs, s: SearchSettings, y_train: np.ndarray) 
                                                 scales["s_n_beta"], scales["s_n_r"])
     scales.update({k: scales["directional"][k] for k in ("tau_beta", "tau_r")})
     return scales
+
+
+def _trimmed(ctx: Context, s: SearchSettings, mission: Mission, bundle, seed: int):
+    """The Sobol geometries' surrogate and their trim angles at every speed (``bisect_trim``)."""
+    sur = Surrogate(bundle, sobol_geometries(s.log2_geometries, seed), mission.speeds)
+    ctx.progress("trim bisection", 0, 1)
+    alpha, reach = bisect_trim(sur.mean_lift, len(sur.V), *mission.alpha_range, mission.weight, s.bisection_steps)
+    ctx.progress("trim bisection", 1, 1)
+    return sur, alpha, reach
 
 
 def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutputs:
@@ -165,10 +161,7 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
         raise PipelineError(str(exc)) from None
 
     t0 = time.perf_counter()
-    sur = Surrogate(bundle, sobol_geometries(s.log2_geometries, params.study.seed), mission.speeds)
-    ctx.progress("trim bisection", 0, 1)
-    alpha, reach = bisect_trim(sur.mean_lift, len(sur.V), *mission.alpha_range, mission.weight, s.bisection_steps)
-    ctx.progress("trim bisection", 1, 1)
+    sur, alpha, reach = _trimmed(ctx, s, mission, bundle, params.study.seed)
     t1 = time.perf_counter()
     ops = OperatingPoints.evaluate(sur, alpha, reach, mission.alpha_range[0], support, ctx.execution.workers)
     ci, ratio, shift = _shift_target(ci, s, sur, ops, mission.alpha_range[0])
@@ -176,24 +169,20 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
     scr = ops.screen(ci, s.method, s.level, base, mission, scales)
     calls, extra, opt_timing, sobol = sur.calls + 1, {}, {}, {}
     if s.optimizer != "sobol":
-        ev = DesignEvaluator(bundle, mission, support, ci, s.method, s.level, base, scales, s.bisection_steps,
-                             ctx.execution.workers)
-        final, comparison, opt_timing = optimised_search(ev, ops, scr, s, params.study.seed,
-                                                         time.perf_counter() - t0,
-                                                         lambda i, n: ctx.progress("optimiser", i, n))
-        # the Sobol search's own tables, for freeze's Sobol designs (after its timing ends)
-        sobol = {"sobol_candidates": candidates_table(ops, scr, ops.lift_error(scr, mission.weight)),
-                 "sobol_front": front_table(ops, scr.front)}
-        ops, scr, calls, extra = final.ops, final.screening, calls + ev.calls, {"comparison": comparison}
+        ops, scr, more, extra, opt_timing, sobol = _optimise(ctx, s, params.study.seed, (
+            bundle, mission, support, ci, base, scales, ops, scr), time.perf_counter() - t0)
+        calls += more
     sens = sensitivity(ops, ci, scenarios(ci, s, base, scales), mission, scales)
     t3 = time.perf_counter()
 
     err = ops.lift_error(scr, mission.weight)
     if not scr.front.any():
         ctx.log("search: no geometry passes every hard screen; freeze has nothing to choose from")
+    timing = {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
+              "screen_seconds": round(t3 - t2, 3), **opt_timing}
+    shift_metrics = not_certifiable(s.method, scr.lo, scr.hi, shift) if s.method in SHIFT_METHODS else {}
     metrics = {**search_metrics(ops, scr, s, scales, base, mission), "sensitivity": sens, "surrogate_calls": calls,
-               **extra, **_shift_metrics(s, ops, scr, shift), "timing": {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
-                                   "screen_seconds": round(t3 - t2, 3), **opt_timing}}
+               **extra, **shift_metrics, "timing": timing}
     certificate = SearchCertificate(method=s.method, level=s.level, limits=base.as_dict(),
                                     scales={k: scales[k] for k in DIRECTIONAL_KEYS},
                                     mission=mission_record(mission, s.bisection_steps), density_ratio=ratio)

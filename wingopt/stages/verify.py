@@ -35,17 +35,17 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLUMNS, OUTPUT_UNITS, TARGET_COLUMNS, \
-    decoding_factors, method_key
+    method_key
 from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
 from wingopt.solver.settings import SolverSettings
 from wingopt.errors import PipelineError
 from wingopt.search.frozen import ComparisonSets
-from wingopt.search.robust import OBJECTIVES, Directional, Limits, lift_error
+from wingopt.search.robust import OBJECTIVES
 from wingopt.search.screening import CANDIDATE
-from wingopt.search.verification import (constraints_columns, coverage_by_method, coverage_misses,
-                                         dimensional_accuracy, error_table, frozen_bound_arrays, hard_constraints,
-                                         input_mismatch, minima, objective_check, objectives_columns,
-                                         VerifiedSet, realised_comparison, target_coverage, verify_metrics)
+from wingopt.search.verification import (VerifiedSet, check_designs, constraints_columns, coverage_by_method,
+                                         coverage_misses, dimensional_accuracy, error_table, frozen_bound_arrays,
+                                         input_mismatch, minima, objectives_columns, realised_comparison,
+                                         target_coverage, verify_metrics)
 from wingopt.solver.batch import check_backend, solve_on_executor
 
 #: Largest relative difference allowed between the frozen and the solver's S, AR, mac, q.
@@ -126,20 +126,6 @@ def _frozen(bounds: pa.Table, ids, pt, cert: dict) -> tuple[dict, tuple]:
     return frozen, frozen[c_key]
 
 
-def _checks(designs: pa.Table, points: pa.Table, y, cert: dict, K: int):
-    """Decoding factors, hard-constraint pass masks, objective check and worst lift error
-    of one set of frozen designs on the solver's outputs ``y[m, 16]``."""
-    factor = decoding_factors(*_col(points, "q", "S", "b", "mac"))
-    limits = Limits(**cert["limits"])
-    y3, qS = y.reshape(-1, K, len(TARGET_COLUMNS)), factor["qS"].reshape(-1, K)
-    run_pass = hard_constraints(y3, points.column("d20").to_numpy().reshape(-1, K), qS, limits)
-    J_bound = np.column_stack(_col(designs, *OBJECTIVES))
-    check = objective_check(y3, qS, factor["qSB"].reshape(-1, K), J_bound, cert["mission"]["speed_weights"],
-                            Directional.of(cert["scales"]))
-    lift_max = lift_error(y3, y3, qS, limits.weight).max(axis=1)
-    return factor, run_pass, J_bound, check, lift_max
-
-
 def _truth(ids, pt, points: pa.Table, out: dict) -> pa.Table:
     return pa.table({CANDIDATE: ids, "point": pt, **dict(zip(INPUT_COLUMNS, _col(points, *INPUT_COLUMNS))),
                      **{c: out[c] for c in _SOLVED}})
@@ -163,7 +149,7 @@ def _set_inputs(inputs: VerifyInputs, name: str):
 
 class _Solved:
     """One set of frozen designs (the representatives, the Sobol designs or the
-    challengers) through the solver and its checks."""
+    challengers) through the solver and its checks (``verification.check_designs``)."""
 
     def __init__(self, tables, params: VerifyParams, ctx: Context, cert: dict, K: int):
         self.designs, self.points, bounds = tables
@@ -172,8 +158,10 @@ class _Solved:
         self.y = np.column_stack([self.out[t] for t in TARGET_COLUMNS])
         #: every frozen method's bounds, and the certificate's ``(lo, hi, mu)``
         self.frozen, self.certified = _frozen(bounds, self.ids, self.pt, cert)
-        self.factor, self.run_pass, self.J_bound, self.check, self.lift = _checks(self.designs, self.points, self.y,
-                                                                                  cert, K)
+        at = dict(zip(("q", "S", "b", "mac", "d20"), _col(self.points, "q", "S", "b", "mac", "d20")))
+        c = check_designs(self.y, at, np.column_stack(_col(self.designs, *OBJECTIVES)), cert, K)
+        self.factor, self.run_pass, self.J_bound, self.check, self.lift = (c.factor, c.run_pass, c.J_bound, c.check,
+                                                                           c.lift_max)
         self.coverage = coverage_by_method(self.y, self.frozen)
         self.truth = _truth(self.ids, self.pt, self.points, self.out)
 
@@ -184,6 +172,30 @@ class _Solved:
     @property
     def objectives(self) -> pa.Table:
         return _objectives(self.designs, self.J_bound, self.check, self.run_pass, self.lift)
+
+
+def _comparison(v: _Solved, sets, params: VerifyParams, ctx: Context, cert: dict, K: int, metrics: dict) -> dict:
+    """An optimiser study's Sobol designs (and challengers), verified beside the optimised
+    ones: their output tables; ``metrics`` gains the comparison and their timings."""
+    sobol_in, challenger_in = sets
+    s = _Solved(sobol_in, params, ctx, cert, K)
+    ch = _Solved(challenger_in, params, ctx, cert, K) if challenger_in is not None else None
+    if ch is not None and "challenges" not in ch.designs.column_names:
+        raise PipelineError("verify: freeze.challenger_designs lacks the column challenges; rerun freeze")
+    pairs = None if ch is None else dict(zip(ch.order.tolist(), ch.designs.column("challenges").to_pylist()))
+    comparison = realised_comparison(v.verified, s.verified, None if ch is None else ch.verified, pairs)
+    comparison["joint_coverage"] = {"optimised": metrics["joint_coverage"],
+                                    "sobol": dict(zip(s.coverage["method"], s.coverage["joint_coverage"]))}
+    comparison["sobol"]["input_mismatch_max"] = s.mismatch
+    metrics["timing"].update({"sobol_solver_pids": s.pids, "sobol_solve_seconds": round(s.seconds, 3)})
+    tables = {"sobol_truth": s.truth, "sobol_objectives": s.objectives}
+    if ch is not None:
+        comparison["joint_coverage"]["challengers"] = dict(zip(ch.coverage["method"], ch.coverage["joint_coverage"]))
+        comparison["challengers"]["input_mismatch_max"] = ch.mismatch
+        metrics["timing"].update({"challenger_solver_pids": ch.pids, "challenger_solve_seconds": round(ch.seconds, 3)})
+        tables.update(challenger_truth=ch.truth, challenger_objectives=ch.objectives)
+    metrics["comparison"] = comparison
+    return tables
 
 
 def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutputs:
@@ -206,28 +218,7 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
         "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solver_pids": v.pids,
                    "stage_pid": os.getpid(), "solve_seconds": round(v.seconds, 3)},
     }
-    sobol = {}
-    if sobol_in is not None:
-        s = _Solved(sobol_in, params, ctx, cert, K)
-        ch = _Solved(challenger_in, params, ctx, cert, K) if challenger_in is not None else None
-        if ch is not None and "challenges" not in ch.designs.column_names:
-            raise PipelineError("verify: freeze.challenger_designs lacks the column challenges; rerun freeze")
-        pairs = None if ch is None else dict(zip(ch.order.tolist(), ch.designs.column("challenges").to_pylist()))
-        comparison = realised_comparison(v.verified, s.verified,
-                                         None if ch is None else ch.verified, pairs)
-        comparison["joint_coverage"] = {"optimised": metrics["joint_coverage"],
-                                        "sobol": dict(zip(s.coverage["method"], s.coverage["joint_coverage"]))}
-        comparison["sobol"]["input_mismatch_max"] = s.mismatch
-        metrics["timing"].update({"sobol_solver_pids": s.pids, "sobol_solve_seconds": round(s.seconds, 3)})
-        sobol = {"sobol_truth": s.truth, "sobol_objectives": s.objectives}
-        if ch is not None:
-            comparison["joint_coverage"]["challengers"] = dict(zip(ch.coverage["method"],
-                                                                   ch.coverage["joint_coverage"]))
-            comparison["challengers"]["input_mismatch_max"] = ch.mismatch
-            metrics["timing"].update({"challenger_solver_pids": ch.pids,
-                                      "challenger_solve_seconds": round(ch.seconds, 3)})
-            sobol.update(challenger_truth=ch.truth, challenger_objectives=ch.objectives)
-        metrics["comparison"] = comparison
+    sobol = {} if sobol_in is None else _comparison(v, (sobol_in, challenger_in), params, ctx, cert, K, metrics)
     return VerifyOutputs(
         truth=v.truth,
         targets=pa.table({"target": list(TARGET_COLUMNS), "unit": [OUTPUT_UNITS[t] for t in TARGET_COLUMNS],

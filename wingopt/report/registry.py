@@ -1,0 +1,62 @@
+"""What a section module declares: its page section (anchor and heading) and its items,
+the tables and figures in reading order. The renderer builds and shows every section's
+items in the order the section declares them.
+
+An item names its builder (a function of the :class:`~wingopt.report.study.Study`;
+the builder's name is the item's key on the page), whether it is a table or a figure,
+the stages it needs, and, for an item that only some studies have, which studies.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+from wingopt.report.study import Study
+
+#: The studies that have an ``only`` item, known from their settings even before the
+#: stage runs: an optimiser study (``search.optimizer`` other than "sobol") and a study
+#: that fits the shift-aware certificates (``calibrate.shift_methods``).
+ONLY = {"optimiser": lambda s: s.optimizer != "sobol", "shift": lambda s: bool(s.shift_methods)}
+
+
+@dataclass(frozen=True)
+class Item:
+    """A table or a figure of a section."""
+
+    builder: Callable  # study -> Table or Plot; None for an item that does not apply to the study
+    kind: str  # "table" or "figure"
+    needs: tuple[str, ...]  # the stages it needs, each with a locked result
+    only: str = ""  # a key of ONLY: the item of some studies only
+
+    @property
+    def key(self) -> str:
+        return self.builder.__name__
+
+    def applies(self, study: Study) -> bool:
+        """Whether the study has this item at all: one it has not is left out of the page,
+        not listed as missing."""
+        return not self.only or ONLY[self.only](study)
+
+
+def table(builder: Callable, *needs: str, only: str = "") -> Item:
+    """A table item: ``builder(study)`` returns a :class:`~wingopt.report.table.Table`."""
+    return Item(builder, "table", needs, only)
+
+
+def figure(builder: Callable, *needs: str, only: str = "") -> Item:
+    """A figure item: ``builder(study)`` returns a :class:`~wingopt.report.plot.Plot`."""
+    return Item(builder, "figure", needs, only)
+
+
+@dataclass(frozen=True)
+class Section:
+    """A page section: its anchor, its heading and its items in reading order."""
+
+    anchor: str
+    title: str
+    items: tuple[Item, ...]
+
+    @property
+    def keys(self) -> tuple[str, ...]:
+        return tuple(i.key for i in self.items)
