@@ -25,6 +25,7 @@ every stage in the tests).
 
 from __future__ import annotations
 
+import functools
 import json
 import re
 import typing
@@ -285,3 +286,52 @@ def call_stage(stage: StageDef, inputs: dict, preset: Preset, ctx: Context) -> d
                                 f"declared {o.kind}")
     return out
 
+
+
+@functools.cache
+def _shipped_definitions():
+    """The package's own ``stagedefs/stages.toml``, which the stage modules implement
+    (``$WINGOPT_STAGES`` may point the runner at other definitions: ``check_contract``
+    then names any stage whose declaration differs from its module's contract)."""
+    from importlib import resources
+
+    from wingopt.pipeline.definitions import load_definitions
+
+    return load_definitions(Path(str(resources.files("wingopt") / "stagedefs" / "stages.toml")))
+
+
+def _field_type(kind: str):
+    return pa.Table if kind == "table" else dict
+
+
+def stage_contract(name: str, definitions=None) -> tuple[type, type, type]:
+    """The typed contract of stage ``name``, derived from its declaration in ``stages.toml``
+    (so a stage's inputs, parameter sections and outputs are declared once, there):
+
+    * ``<Stage>Inputs``: one field per input, by its output name, ``pa.Table`` or ``dict``
+      by the producer's declared kind; an input that is an optional output is ``None``
+      where it was not written;
+    * ``<Stage>Params``: one field per parameter section, typed by the preset's settings model;
+    * ``<Stage>Outputs``: one field per output; an optional one defaults to ``None``.
+
+    A stage module says ``FreezeInputs, FreezeParams, FreezeOutputs = stage_contract("freeze")``
+    and annotates its ``run`` with them, as with hand-written models."""
+    from pydantic import create_model
+
+    defs = definitions or _shipped_definitions()
+    stage = defs.get(name)
+    title = "".join(part.capitalize() for part in name.split("_"))
+
+    def field(kind: str, optional: bool):
+        return (_field_type(kind) | None, None) if optional else (_field_type(kind), ...)
+
+    inputs = {}
+    for artifact in stage.inputs:
+        out = defs.producer(artifact).output(artifact.split(".", 1)[1])
+        inputs[out.name] = field(out.kind, out.optional)
+    params = {s: (Preset.model_fields[s].annotation, ...) for s in stage.params}
+    outputs = {o.name: field(o.kind, o.optional) for o in stage.outputs}
+    module = f"wingopt.stages.{name}"
+    return (create_model(f"{title}Inputs", __base__=StageInputs, __module__=module, **inputs),
+            create_model(f"{title}Params", __base__=StageParams, __module__=module, **params),
+            create_model(f"{title}Outputs", __base__=StageOutputs, __module__=module, **outputs))

@@ -14,7 +14,6 @@ from dataclasses import dataclass
 
 import numpy as np
 import pyarrow as pa
-from pydantic import BaseModel, ConfigDict
 
 from wingopt.calibration.conformal import ConformalIntervals
 from wingopt.calibration.support import support_bin
@@ -25,22 +24,6 @@ from wingopt.search.pareto import KNEE, MINIMUM_ROLES, normalise, representative
 from wingopt.search.robust import OBJECTIVES, objectives
 from wingopt.search.screening import CANDIDATE, point_factors
 
-
-class ComparisonSets(BaseModel):
-    """The frozen sets beside the representatives in an optimiser study:
-    ``freeze`` writes them, ``verify`` reads them (both contracts take these fields), and
-    each is None in a faithful study."""
-
-    model_config = ConfigDict(arbitrary_types_allowed=True, frozen=True, extra="forbid")
-
-    #: the designs frozen from the Sobol front by the same rule
-    sobol_designs: pa.Table | None = None
-    sobol_operating_points: pa.Table | None = None
-    sobol_bounds: pa.Table | None = None
-    #: the optimised front's challengers of those Sobol designs
-    challenger_designs: pa.Table | None = None
-    challenger_operating_points: pa.Table | None = None
-    challenger_bounds: pa.Table | None = None
 
 _N_TARGETS = len(TARGET_COLUMNS)
 _BOUND_COLUMNS = (CANDIDATE, "point", "method", "level", "target", "mu", "sigma", "lo", "hi")

@@ -32,7 +32,7 @@ from wingopt.calibration.shift import ShiftIntervals
 from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
 from wingopt.calibration.support import score_partitions, support_bin, support_summary
 from wingopt.conventions import ENSEMBLE, ID_COLUMN, PARTITIONS
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
+from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.calibration.settings import CalibrateSettings
 from wingopt.errors import PipelineError, first_error
 from wingopt.stages.partitions import StoredPredictions, labels
@@ -40,30 +40,9 @@ from wingopt.surrogate.bundle import Bundle, features_matrix
 from wingopt.surrogate.selection import Selection
 
 
-class CalibrateInputs(StageInputs):
-    train_features: pa.Table
-    train_labels: pa.Table
-    validation_features: pa.Table
-    validation_labels: pa.Table
-    calibration_features: pa.Table
-    calibration_labels: pa.Table
-    id_test_features: pa.Table
-    ood_features: pa.Table
-    hidden_features: pa.Table
-    model: pa.Table
-    predictions: pa.Table
-    ensemble_sigma: pa.Table
-    selection: dict
-
-
-class CalibrateParams(StageParams):
-    calibrate: CalibrateSettings
-
-
-class CalibrateOutputs(StageOutputs):
-    intervals: dict
-    support: pa.Table
-    metrics: dict
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+CalibrateInputs, CalibrateParams, CalibrateOutputs = stage_contract("calibrate")
 
 
 def _support_table(ids: dict[str, list], d: dict[str, np.ndarray], thresholds: np.ndarray) -> pa.Table:

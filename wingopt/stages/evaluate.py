@@ -33,7 +33,7 @@ from wingopt.calibration.shift import SHIFT_METHODS, ShiftIntervals, TargetWeigh
 from wingopt.calibration.summary import floor_metrics, quantile_metrics, threshold_metrics
 from wingopt.conventions import ID_COLUMN, SURROGATE_MODELS, TARGET_COLUMNS, decoding_factors, level_key
 from wingopt.data.splitting import OOD_CATEGORIES
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
+from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.errors import PipelineError
 from wingopt.stages.partitions import StoredPredictions, group_rows, labels
 from wingopt.surrogate.bundle import Bundle, features_matrix
@@ -43,27 +43,9 @@ EVALUATED = ("id_test", "ood")
 Subsets = dict[str, tuple[str, np.ndarray | None]]
 
 
-class EvaluateInputs(StageInputs):
-    id_test_features: pa.Table
-    id_test_labels: pa.Table
-    ood_features: pa.Table
-    ood_labels: pa.Table
-    model: pa.Table
-    predictions: pa.Table
-    ensemble_sigma: pa.Table
-    intervals: dict
-    support: pa.Table
-
-
-class EvaluateParams(StageParams):
-    """``evaluate`` has no parameters: it judges what train and calibrate locked."""
-
-
-class EvaluateOutputs(StageOutputs):
-    evaluation: pa.Table
-    coverage: pa.Table
-    ood_map: pa.Table
-    metrics: dict
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+EvaluateInputs, EvaluateParams, EvaluateOutputs = stage_contract("evaluate")
 
 
 def _subsets(ood_features: pa.Table) -> Subsets:

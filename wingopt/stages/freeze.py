@@ -32,36 +32,18 @@ import pyarrow as pa
 from wingopt.calibration.conformal import ConformalIntervals
 from wingopt.calibration.shift import DensityRatio, ShiftIntervals
 from wingopt.conventions import GEOMETRY_COLUMNS, TARGET_COLUMNS
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.search.settings import FreezeSettings
+from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
-from wingopt.search.frozen import ComparisonSets, certificate_record, freeze_front
+from wingopt.search.frozen import certificate_record, freeze_front
 from wingopt.search.pareto import challengers
 from wingopt.search.robust import OBJECTIVES
 from wingopt.search.screening import CANDIDATE
 
 
-class FreezeInputs(StageInputs):
-    candidates: pa.Table
-    front: pa.Table
-    certificate: dict
-    intervals: dict
-    #: the Sobol search's candidates and front; an optimiser study only
-    sobol_candidates: pa.Table | None = None
-    sobol_front: pa.Table | None = None
-
-
-class FreezeParams(StageParams):
-    freeze: FreezeSettings
-
-
-class FreezeOutputs(StageOutputs, ComparisonSets):
-    designs: pa.Table
-    operating_points: pa.Table
-    bounds: pa.Table
-    certificate: dict
-    metrics: dict
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+FreezeInputs, FreezeParams, FreezeOutputs = stage_contract("freeze")
 
 
 def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:

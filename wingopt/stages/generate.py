@@ -17,29 +17,15 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import AERO_TARGETS, DIMENSIONAL_COLUMNS, DYNAMICS_TARGETS, ID_COLUMN, INPUT_COLUMNS
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams, reuse_chunks
-from wingopt.pipeline.settings import GenerateSettings, StudySettings
-from wingopt.solver.settings import SolverSettings
+from wingopt.pipeline.contract import Context, stage_contract, reuse_chunks
 from wingopt.sampling import design_box_sample
 from wingopt.solver.batch import ChunkTask, check_backend, check_memory, chunk_tasks, solve_chunk
 
 AERO_COLUMNS = AERO_TARGETS + DIMENSIONAL_COLUMNS
 
-class GenerateInputs(StageInputs):
-    """``generate`` reads no artifact."""
-
-
-class GenerateParams(StageParams):
-    study: StudySettings
-    solver: SolverSettings
-    generate: GenerateSettings
-
-
-class GenerateOutputs(StageOutputs):
-    inputs: pa.Table
-    aero: pa.Table
-    dynamics: pa.Table
-    metrics: dict
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+GenerateInputs, GenerateParams, GenerateOutputs = stage_contract("generate")
 
 
 def sample_box(n: int, seed: int, sampler: str = "sobol") -> np.ndarray:

@@ -11,30 +11,18 @@ reasons; nothing is dropped or altered.
 
 from __future__ import annotations
 
-import pyarrow as pa
 
 from wingopt.conventions import ID_COLUMN, TARGET_COLUMNS
 from wingopt.data.tornado import from_tornado
 from wingopt.data.validation import REQUIRED, check_tables, database_table, schema_errors
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.settings import IngestSettings
+from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.errors import StageFailed, printable
 from wingopt.pipeline.rows import TOLERANCE, near_pairs, normalise
 
 
-class IngestInputs(StageInputs):
-    inputs: pa.Table
-    aero: pa.Table
-    dynamics: pa.Table
-
-
-class IngestParams(StageParams):
-    ingest: IngestSettings
-
-
-class IngestOutputs(StageOutputs):
-    database: pa.Table
-    metrics: dict
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+IngestInputs, IngestParams, IngestOutputs = stage_contract("ingest")
 
 
 def _refuse_near_duplicates(cols: dict) -> None:

@@ -36,12 +36,10 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import pyarrow as pa
 
 from wingopt.calibration.shift import SHIFT_METHODS, ShiftIntervals
 from wingopt.calibration.support import SupportScore
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.settings import StudySettings
+from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.search.settings import SearchSettings
 from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate, not_certifiable, shift_target
@@ -58,27 +56,9 @@ from wingopt.surrogate.bundle import Bundle, features_matrix, targets_matrix
 __all__ = ["SearchInputs", "SearchOutputs", "SearchParams", "run"]
 
 
-class SearchInputs(StageInputs):
-    train_features: pa.Table
-    train_labels: pa.Table
-    model: pa.Table
-    intervals: dict
-
-
-class SearchParams(StageParams):
-    study: StudySettings
-    search: SearchSettings
-
-
-class SearchOutputs(StageOutputs):
-    candidates: pa.Table
-    points: pa.Table
-    front: pa.Table
-    certificate: dict
-    metrics: dict
-    #: the Sobol search's candidates and front; an optimiser study only
-    sobol_candidates: pa.Table | None = None
-    sobol_front: pa.Table | None = None
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+SearchInputs, SearchParams, SearchOutputs = stage_contract("search")
 
 
 def _load(inputs: SearchInputs, s: SearchSettings):

@@ -11,33 +11,13 @@ import pyarrow as pa
 
 from wingopt.conventions import FEATURE_COLUMNS, ID_COLUMN, PARTITIONS, TARGET_COLUMNS
 from wingopt.data.splitting import OOD_CATEGORIES, STRATA, assign_ood, draw_partitions
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.settings import SplitSettings, StudySettings, partition_sizes
+from wingopt.pipeline.contract import Context, stage_contract
+from wingopt.pipeline.settings import partition_sizes
 
 
-class SplitInputs(StageInputs):
-    database: pa.Table
-
-
-class SplitParams(StageParams):
-    study: StudySettings
-    split: SplitSettings
-
-
-class SplitOutputs(StageOutputs):
-    train_features: pa.Table
-    train_labels: pa.Table
-    validation_features: pa.Table
-    validation_labels: pa.Table
-    calibration_features: pa.Table
-    calibration_labels: pa.Table
-    id_test_features: pa.Table
-    id_test_labels: pa.Table
-    ood_features: pa.Table
-    ood_labels: pa.Table
-    hidden_features: pa.Table
-    hidden_labels: pa.Table
-    metrics: dict
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+SplitInputs, SplitParams, SplitOutputs = stage_contract("split")
 
 
 def _summary(col: dict[str, np.ndarray], rows: np.ndarray) -> dict:

@@ -15,9 +15,7 @@ import numpy as np
 import pyarrow as pa
 
 from wingopt.conventions import ID_COLUMN, PARTITIONS, TARGET_COLUMNS
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.pipeline.settings import StudySettings
-from wingopt.surrogate.settings import LightGBMSettings, TrainSettings
+from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.errors import ConfigError, PipelineError
 from wingopt.stages.partitions import labels
 from wingopt.surrogate import selection
@@ -26,31 +24,9 @@ from wingopt.surrogate.fit import DivergedError, FitConfig, resolve_device
 from wingopt.surrogate.suite import FittedSuite, fit_suite
 
 
-class TrainInputs(StageInputs):
-    train_features: pa.Table
-    train_labels: pa.Table
-    validation_features: pa.Table
-    validation_labels: pa.Table
-    calibration_features: pa.Table
-    id_test_features: pa.Table
-    ood_features: pa.Table
-    hidden_features: pa.Table
-
-
-class TrainParams(StageParams):
-    study: StudySettings
-    train: TrainSettings
-    lightgbm: LightGBMSettings
-
-
-class TrainOutputs(StageOutputs):
-    model: pa.Table
-    predictions: pa.Table
-    ensemble_sigma: pa.Table
-    validation: pa.Table
-    history: pa.Table
-    selection: dict
-    metrics: dict
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+TrainInputs, TrainParams, TrainOutputs = stage_contract("train")
 
 
 #: One partition's predictions: case ids, every model's ``y[n, 16]``, the members ``y[M, n, 16]``.

@@ -36,10 +36,8 @@ import pyarrow as pa
 
 from wingopt.conventions import DERIVED_COLUMNS, DIMENSIONAL_COLUMNS, INPUT_COLUMNS, OUTPUT_UNITS, TARGET_COLUMNS, \
     method_key
-from wingopt.pipeline.contract import Context, StageInputs, StageOutputs, StageParams
-from wingopt.solver.settings import SolverSettings
+from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.errors import PipelineError
-from wingopt.search.frozen import ComparisonSets
 from wingopt.search.robust import OBJECTIVES
 from wingopt.search.screening import CANDIDATE
 from wingopt.search.verification import (VerifiedSet, check_designs, constraints_columns, coverage_by_method,
@@ -53,31 +51,9 @@ INPUT_RTOL = 1e-9
 _SOLVED = DERIVED_COLUMNS + TARGET_COLUMNS + DIMENSIONAL_COLUMNS
 
 
-class VerifyInputs(StageInputs, ComparisonSets):
-    designs: pa.Table
-    operating_points: pa.Table
-    bounds: pa.Table
-    certificate: dict
-
-
-class VerifyParams(StageParams):
-    solver: SolverSettings
-
-
-class VerifyOutputs(StageOutputs):
-    truth: pa.Table
-    targets: pa.Table
-    dimensional: pa.Table
-    coverage: pa.Table
-    constraints: pa.Table
-    objectives: pa.Table
-    metrics: dict
-    #: the frozen Sobol designs' solver outputs and objective check; an optimiser study only
-    sobol_truth: pa.Table | None = None
-    sobol_objectives: pa.Table | None = None
-    #: the challengers' solver outputs and objective check; an optimiser study only
-    challenger_truth: pa.Table | None = None
-    challenger_objectives: pa.Table | None = None
+#: The stage's contract, derived from its declaration in stages.toml (inputs, parameter
+#: sections and outputs are declared there once).
+VerifyInputs, VerifyParams, VerifyOutputs = stage_contract("verify")
 
 
 def _col(table: pa.Table, *names: str) -> list[np.ndarray]:
