@@ -75,7 +75,7 @@ def main() -> None:
     log2 = p.search.log2_geometries - (a.seed_share_log2 if a.same_budget else 0)
     ops0 = ev.operating_points(sobol_geometries(log2, p.study.seed))
     _, F0, G0 = ev.problem(ops0)
-    rows = op.seed_rows(F0, G0, a.population)
+    rows = op.seed_rows(G0, a.population)
     if a.algorithm == "smsemoa" and len(rows) > a.population:  # its survival is slow on thousands: the best ranks
         rows = rows[np.concatenate(NonDominatedSorting().do(F0[rows]))[:a.population]]
     Fs, Gs = [F0], [G0]

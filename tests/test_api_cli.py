@@ -29,14 +29,24 @@ def test_solve_returns_inputs_then_every_output_column():
     for name in OUTPUT_COLUMNS:
         assert np.all(np.isfinite(r.column(name).to_numpy())), name
     as_dict = solve({c: t.column(c).to_numpy() for c in t.column_names}, config=SMALL)
-    np.testing.assert_array_equal(as_dict["N_r"], r.column("N_r").to_numpy())
+    for name in ("id", *INPUT_COLUMNS, *OUTPUT_COLUMNS):  # same values, whatever the input type
+        np.testing.assert_array_equal(as_dict[name], r.column(name).to_numpy(), err_msg=name)
+    # each row is its own case: solving one case alone gives that row (to round-off)
+    one = solve(t.slice(1, 1), config=SMALL)
+    for name in OUTPUT_COLUMNS:
+        np.testing.assert_allclose(one.column(name).to_numpy(), r.column(name).to_numpy()[1:2], rtol=1e-12,
+                                   atol=1e-14, err_msg=name)
+    assert len({r.column("CL")[i].as_py() for i in range(3)}) == 3  # three different wings, three answers
 
 
 def test_solve_accepts_pandas_and_returns_pandas():
     pd = pytest.importorskip("pandas")
     df = good_table().to_pandas()
     r = solve(df, config=SMALL)
-    assert isinstance(r, pd.DataFrame) and "CL" in r.columns
+    assert isinstance(r, pd.DataFrame) and list(r.columns) == ["id", *INPUT_COLUMNS, *OUTPUT_COLUMNS]
+    expected = solve(good_table(), config=SMALL)
+    for name in OUTPUT_COLUMNS:
+        np.testing.assert_array_equal(r[name].to_numpy(), expected.column(name).to_numpy(), err_msg=name)
 
 
 @pytest.mark.parametrize("mutate,message", [
@@ -103,7 +113,15 @@ def test_cli_single_wing_prints_a_table():
     res = runner.invoke(app, ["solve", "--c-r", "0.9", "--b", "7", "--taper", "0.45", "--sweep", "2", "--twist", "2",
                               "--dihedral", "3", "--alpha", "3", "--V", "45", "--n-chord", "4", "--n-span", "8"])
     assert res.exit_code == 0, res.output
-    assert "N_beta" in res.output and "C_bend" in res.output
+    wing = dict(c_r=0.9, alpha=3.0, sweep=2.0, b=7.0, twist=2.0, taper=0.45, dihedral=3.0, V=45.0)
+    expected = solve({k: [v] for k, v in wing.items()}, config=SMALL)
+    printed = {}
+    for line in res.output.splitlines():
+        cells = [c.strip() for c in line.strip("│| ").split("│")]
+        if len(cells) == 3:
+            printed[cells[0]] = cells[2]
+    for name in (*INPUT_COLUMNS, *OUTPUT_COLUMNS):  # every value, as printed (6 significant digits)
+        assert printed[name] == f"{float(np.asarray(expected[name])[0]):.6g}", name
 
 
 @pytest.mark.parametrize("suffix", [".csv", ".parquet"])
@@ -117,7 +135,9 @@ def test_cli_file_round_trip(tmp_path, suffix):
     assert table.num_rows == 4
     assert table.column_names == ["id", *INPUT_COLUMNS, *OUTPUT_COLUMNS]
     expected = solve(good_table(4), config=SolverConfig(lattice=LatticeSettings(4, 8)))
-    np.testing.assert_allclose(table.column("M_bend").to_numpy(), expected.column("M_bend").to_numpy(), rtol=1e-12)
+    for name in ("id", *INPUT_COLUMNS, *OUTPUT_COLUMNS):  # CSV text round-trips float64 to 1e-12 here
+        np.testing.assert_allclose(table.column(name).to_numpy(), expected.column(name).to_numpy(), rtol=1e-12,
+                                   err_msg=name)
     assert sorted(p.name for p in tmp_path.iterdir()) == sorted(["cases.csv", dst.name])  # no temp files left
 
 

@@ -186,21 +186,21 @@ def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front
     # the Sobol search's own tables travel beside the archive (issue 22), only here
     assert sobol.sobol_candidates is None and sobol.sobol_front is None
     assert _same(opt.sobol_candidates, sobol.candidates) and _same(opt.sobol_front, sobol.front)
-    if front.any():
-        fp = freeze.FreezeParams(freeze=FreezeSettings(designs=4))
-        out = freeze.run(freeze.FreezeInputs(candidates=opt.candidates, front=opt.front, certificate=opt.certificate,
-                                             intervals=inputs.intervals, sobol_candidates=opt.sobol_candidates,
-                                             sobol_front=opt.sobol_front), fp, Ctx())
-        assert out.designs.num_rows == min(4, int(front.sum()))
-        if sobol.candidates.column("nondominated").to_numpy().any():
-            # the Sobol designs are the ones a faithful study's freeze takes, by the same rule
-            alone = freeze.run(freeze.FreezeInputs(candidates=sobol.candidates, front=sobol.front,
-                                                   certificate=sobol.certificate, intervals=inputs.intervals),
-                               fp, Ctx())
-            assert alone.sobol_designs is None and "sobol" not in alone.metrics
-            assert _same(out.sobol_designs, alone.designs) and _same(out.sobol_bounds, alone.bounds)
-            assert _same(out.sobol_operating_points, alone.operating_points)
-            assert out.metrics["sobol"] == alone.metrics
+    # both fronts must hold designs, or the freeze half below would test nothing
+    assert front.any(), "the optimised search found no feasible front on the smoke study"
+    assert sobol.candidates.column("nondominated").to_numpy().any(), "the Sobol search found no front"
+    fp = freeze.FreezeParams(freeze=FreezeSettings(designs=4))
+    out = freeze.run(freeze.FreezeInputs(candidates=opt.candidates, front=opt.front, certificate=opt.certificate,
+                                         intervals=inputs.intervals, sobol_candidates=opt.sobol_candidates,
+                                         sobol_front=opt.sobol_front), fp, Ctx())
+    assert out.designs.num_rows == min(4, int(front.sum()))
+    # the Sobol designs are the ones a faithful study's freeze takes, by the same rule
+    alone = freeze.run(freeze.FreezeInputs(candidates=sobol.candidates, front=sobol.front,
+                                           certificate=sobol.certificate, intervals=inputs.intervals), fp, Ctx())
+    assert alone.sobol_designs is None and "sobol" not in alone.metrics
+    assert _same(out.sobol_designs, alone.designs) and _same(out.sobol_bounds, alone.bounds)
+    assert _same(out.sobol_operating_points, alone.operating_points)
+    assert out.metrics["sobol"] == alone.metrics
     # same seed, same search
     _, again = _search(smoke, optimizer="nsga2", optimizer_population=16, optimizer_budget=2)
     assert again.metrics["comparison"] == c

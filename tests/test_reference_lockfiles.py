@@ -71,7 +71,16 @@ PAPER_STUDIES = [("paper-full-study.lock", "paper-metrics", "paper-report/summar
                  ("paper-ext-weighted-search/wingopt.lock", "paper-ext-weighted-search/metrics",
                   "paper-ext-weighted-search/summary.md"),
                  ("paper-opt/wingopt.lock", "paper-opt/metrics", "paper-opt/summary.md")]
-COMMITTED = [s for s in PAPER_STUDIES if (LOCKS / s[2]).is_file()]
+
+
+@pytest.mark.parametrize("files", PAPER_STUDIES, ids=[s[0] for s in PAPER_STUDIES])
+def test_every_committed_paper_study_is_there(files):
+    """A committed study whose lock, metrics or summary went missing fails here (the tests
+    below would otherwise have nothing to read)."""
+    lock_name, metrics_dir, summary = files
+    missing = [n for n in (lock_name, summary) if not (LOCKS / n).is_file()]
+    missing += [metrics_dir] if not list((LOCKS / metrics_dir).glob("*.json")) else []
+    assert missing == [], f"missing from lockfiles/: {missing}"
 
 
 def summary_hashes(text: str) -> dict[str, str]:
@@ -87,7 +96,7 @@ def summary_hashes(text: str) -> dict[str, str]:
     return out
 
 
-@pytest.mark.parametrize("lock_name,metrics_dir,summary", COMMITTED, ids=[s[0] for s in COMMITTED])
+@pytest.mark.parametrize("lock_name,metrics_dir,summary", PAPER_STUDIES, ids=[s[0] for s in PAPER_STUDIES])
 def test_committed_paper_studies_are_one_run(lock_name, metrics_dir, summary):
     """Lock, metrics and summary.md of each committed paper-scale study come from one run:
     every metrics file hashes to its lock entry, and the summary's provenance table names
@@ -112,8 +121,6 @@ def test_committed_paper_studies_are_one_run(lock_name, metrics_dir, summary):
 def test_paper_reference_acceptance_of_issue_20():
     """The committed faithful paper study: a three-dimensional certified front (J_dir not
     constant), and the external verification hard-feasible 60/60 with bounds 20/20."""
-    if not (LOCKS / "paper-report/summary.md").is_file():
-        pytest.skip("the paper-scale summary of issue 20 is not committed")
     search = read_json(LOCKS / "paper-metrics/search.json")[0]
     lo, hi = search["front_ranges"]["J_dir"]
     assert hi > lo
@@ -127,8 +134,6 @@ def test_paper_opt_realised_comparison_follows_from_its_own_objectives():
     """The committed paper-opt sibling (issue 22): every dominance count of
     ``verify.metrics.comparison`` recomputed from the frozen bounds and realised objectives
     it lists, for the frozen representatives and for the challengers."""
-    if not (LOCKS / "paper-opt/summary.md").is_file():
-        pytest.skip("the paper-opt sibling is not committed")
     c = read_json(LOCKS / "paper-opt/metrics/verify.json")[0]["comparison"]
     J = lambda rec, kind: np.column_stack([rec[kind][o] for o in ("J_D", "J_B", "J_dir")])  # noqa: E731
     dom = lambda a, b: bool((a <= b).all() and (a < b).any())  # noqa: E731

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, TARGET_COLUMNS, dynamic_pressure, reference_geometry
+from wingopt.conventions import BOUNDS, FEATURE_COLUMNS, TARGET_COLUMNS
 from wingopt.conventions import GEOMETRY_COLUMNS
 from wingopt.search.settings import SearchSettings
 from wingopt.search.mission import Mission, features, sobol_geometries
@@ -211,14 +211,25 @@ def test_features_by_hand():
     assert (col["alpha"], col["V"]) == (3.0, 45.0)
 
 
-def test_features_match_ingest_definitions():
-    G = sobol_geometries(4, seed=0)
-    x = features(G, np.full(16, 3.0), np.full(16, 45.0))
-    S, AR, mac = reference_geometry(G[:, 0], G[:, 2], G[:, 4])
-    assert np.array_equal(x[:, FEATURE_COLUMNS.index("S")], S)
-    assert np.array_equal(x[:, FEATURE_COLUMNS.index("AR")], AR)
-    assert np.array_equal(x[:, FEATURE_COLUMNS.index("mac")], mac)
-    assert np.array_equal(x[:, FEATURE_COLUMNS.index("q")], dynamic_pressure(np.full(16, 45.0)))
+def test_features_match_what_the_solver_reports_for_the_same_wings():
+    """The search's derived features S, AR, mac, q are the solver's own outputs for the same
+    cases (an independent path: the lattice's reference geometry, not ``derived_features``)."""
+    import pyarrow as pa
+
+    from wingopt.conventions import INPUT_COLUMNS
+    from wingopt.search.mission import solver_inputs
+    from wingopt.solver import LatticeSettings, SolverConfig, solve
+
+    G = sobol_geometries(4, seed=0)[:6]
+    alpha, V = np.linspace(-1.0, 6.0, 6), np.linspace(38.0, 52.0, 6)
+    x = features(G, alpha, V)
+    raw = solver_inputs(G, alpha, V)
+    solved = solve(pa.table({c: raw[:, j] for j, c in enumerate(INPUT_COLUMNS)}),
+                   config=SolverConfig(lattice=LatticeSettings(n_chord=2, n_span=4)))
+    for c in ("S", "AR", "mac", "q"):
+        assert np.allclose(x[:, FEATURE_COLUMNS.index(c)], solved.column(c).to_numpy(), rtol=1e-12, atol=0), c
+    for j, c in enumerate(INPUT_COLUMNS):
+        assert np.array_equal(x[:, FEATURE_COLUMNS.index(c)], raw[:, j]), c
 
 
 @pytest.mark.parametrize("kw, msg", [({"speeds": (38.0, 45.0), "speed_weights": (1.0,)}, "one weight"),

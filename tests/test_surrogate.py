@@ -276,17 +276,29 @@ def test_lightgbm_is_deterministic_across_thread_counts():
     assert not any("num_threads" in t for t in one)
 
 
+@pytest.mark.integration
 def test_torch_thread_count_does_not_change_the_weights():
-    before = torch.get_num_threads()
-    try:
-        hashes = []
-        for n in (1, 2):
-            torch.set_num_threads(n)
-            fit, _, _, _ = _fit(4, epochs=2)
-            hashes.append([p.detach().numpy().tobytes() for p in fit.ensemble.parameters()])
-        assert hashes[0] == hashes[1]
-    finally:
-        torch.set_num_threads(before)
+    """The same fit on one and on two torch threads gives the same weights, bit for bit.
+    Each thread count runs in a process of its own: changing torch's thread count back and
+    forth in one process corrupts later multi-threaded torch solves (wingopt.search.optimise)."""
+    import hashlib
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    code = ("import sys, hashlib, torch\n"
+            "torch.set_num_threads(int(sys.argv[1]))\n"
+            f"sys.path.insert(0, {str(Path(__file__).parent)!r})\n"
+            "from test_surrogate import _fit\n"
+            "fit, _, _, _ = _fit(4, epochs=2)\n"
+            "h = hashlib.sha256(b''.join(p.detach().numpy().tobytes() for p in fit.ensemble.parameters()))\n"
+            "print(torch.get_num_threads(), h.hexdigest())\n")
+    runs = [subprocess.run([sys.executable, "-c", code, str(n)], capture_output=True, text=True, timeout=600)
+            for n in (1, 2)]
+    assert all(r.returncode == 0 for r in runs), [r.stderr[-2000:] for r in runs]
+    (n1, h1), (n2, h2) = (r.stdout.split()[-2:] for r in runs)
+    assert (n1, n2) == ("1", "2")  # the thread counts really differed
+    assert h1 == h2 and len(h1) == len(hashlib.sha256().hexdigest())
 
 
 def test_divergence_is_a_clear_error_not_a_traceback():

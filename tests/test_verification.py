@@ -7,8 +7,9 @@ import pytest
 from wingopt.conventions import TARGET_COLUMNS
 from wingopt.search.frozen import bounds_table, design_point_rows
 from wingopt.search.robust import Directional, Limits
+from wingopt.search.pareto import dominated_by
 from wingopt.search.verification import (CONSTRAINTS, ObjectiveCheck, VerifiedSet, coverage_by_method,
-                                         dimensional_accuracy, dominated_by, error_table, frozen_bound_arrays,
+                                         dimensional_accuracy, error_table, frozen_bound_arrays,
                                          hard_constraints, input_mismatch, objective_check, minima,
                                          realised_comparison, target_coverage)
 

@@ -22,9 +22,6 @@ import numpy as np
 #: ISA density at 1200 m, as recovered in the paper (Table 2 / Table A1) [kg/m^3].
 RHO_1200M = 1.089960964052
 
-#: Aircraft weight of the multipoint mission (paper Eq. 4) [N].
-WEIGHT = 5886.0
-
 #: Geometry frame -> body frame (x aft/up -> x forward/down).
 G2B = np.diag([-1.0, 1.0, -1.0])
 

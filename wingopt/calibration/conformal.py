@@ -29,6 +29,7 @@ import math
 import numpy as np
 from scipy.stats import norm
 
+from wingopt.calibration.arrays import finite_matrix
 from wingopt.calibration.support import support_bin, support_thresholds
 from wingopt.conventions import TARGET_COLUMNS
 from wingopt.calibration.settings import CalibrateSettings
@@ -94,15 +95,7 @@ def nonconformity(y, mu, sigma, eps) -> np.ndarray:
 
 
 def _rows(a, what: str, n: int | None = None) -> np.ndarray:
-    a = np.asarray(a, dtype=np.float64)
-    if a.ndim != 2 or a.shape[1] != N_TARGETS:
-        raise ValueError(f"{what} must be an [n, {N_TARGETS}] array (targets in TARGET_COLUMNS order), "
-                         f"got shape {a.shape}")
-    if n is not None and len(a) != n:
-        raise ValueError(f"{what} has {len(a)} rows, expected {n}")
-    if not np.isfinite(a).all():
-        raise ValueError(f"{what} holds NaN or infinite values")
-    return a
+    return finite_matrix(a, what, N_TARGETS, n, note=" (targets in TARGET_COLUMNS order)")
 
 
 def _scores(d, n: int, what: str) -> np.ndarray:

@@ -35,6 +35,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from wingopt.calibration.arrays import finite_matrix
 from wingopt.calibration.conformal import (METHODS, OPT_INDEX, ConformalIntervals, _key, _rows, _scores,
                                            conformal_quantile, nonconformity)
 
@@ -190,13 +191,7 @@ class DensityRatio:
 
 
 def _features(x, what: str, width: int | None = None) -> np.ndarray:
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim != 2 or len(x) == 0 or (width is not None and x.shape[1] != width):
-        want = f"[n, {width}]" if width is not None else "non-empty 2-D"
-        raise ValueError(f"{what} must be a {want} array, got shape {x.shape}")
-    if not np.isfinite(x).all():
-        raise ValueError(f"{what} hold NaN or infinite values")
-    return x
+    return finite_matrix(x, what, width, non_empty=True)
 
 
 @dataclass(frozen=True)

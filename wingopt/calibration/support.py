@@ -19,6 +19,7 @@ from collections.abc import Callable, Mapping
 import numpy as np
 from scipy.spatial import cKDTree
 
+from wingopt.calibration.arrays import finite_matrix
 from wingopt.surrogate.scaling import Standardizer
 
 NEIGHBOURS = 20
@@ -27,13 +28,7 @@ _CHUNK = 65_536
 
 
 def _matrix(x, what: str, width: int | None = None) -> np.ndarray:
-    x = np.asarray(x, dtype=np.float64)
-    if x.ndim != 2 or (width is not None and x.shape[1] != width):
-        want = f"[n, {width}]" if width is not None else "2-D"
-        raise ValueError(f"{what} must be a {want} array, got shape {x.shape}")
-    if not np.isfinite(x).all():
-        raise ValueError(f"{what} holds NaN or infinite values")
-    return x
+    return finite_matrix(x, what, width)
 
 
 class SupportScore:

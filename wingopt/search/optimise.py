@@ -45,6 +45,7 @@ import numpy as np
 
 from wingopt.conventions import BOUNDS, GEOMETRY_COLUMNS, TARGET_COLUMNS
 from wingopt.search.mission import sobol_geometries
+from wingopt.search.pareto import dominated_by
 from wingopt.search.robust import SIGN_TARGETS, lift_error, magnitude_bound
 from wingopt.search.screening import OperatingPoints, Screening, Surrogate
 from wingopt.search.trim import bisect_trim
@@ -132,7 +133,7 @@ def concatenate(parts: list[OperatingPoints]) -> OperatingPoints:
     return OperatingPoints(*[np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(OperatingPoints)])
 
 
-def seed_rows(F: np.ndarray, G: np.ndarray, pop_size: int) -> np.ndarray:
+def seed_rows(G: np.ndarray, pop_size: int) -> np.ndarray:
     """The seed population: every feasible row, topped up with the least-violating others."""
     cv = np.maximum(G, 0.0).sum(axis=1)
     feasible = np.flatnonzero(cv <= 0)
@@ -201,7 +202,7 @@ def optimise(ev: DesignEvaluator, ops0: OperatingPoints, budget: int, pop_size: 
              progress=None) -> tuple[OperatingPoints, int]:
     """NSGA-II seeded with the evaluated batch ``ops0``; the archive ``ops0`` + offspring."""
     scr0, F0, G0 = ev.problem(ops0)
-    rows = seed_rows(F0, G0, pop_size)
+    rows = seed_rows(G0, pop_size)
     parts = [ops0]
 
     def evaluate(U):
@@ -228,11 +229,7 @@ def hypervolume(J: np.ndarray, lo: np.ndarray, span: np.ndarray, reference: floa
 
 def dominated_share(J_ref: np.ndarray, J_new: np.ndarray) -> float:
     """Share of the rows of ``J_ref`` that some row of ``J_new`` dominates (minimising)."""
-    if len(J_ref) == 0 or len(J_new) == 0:
-        return 0.0
-    le = (J_new[None, :, :] <= J_ref[:, None, :]).all(axis=2)
-    lt = (J_new[None, :, :] < J_ref[:, None, :]).any(axis=2)
-    return float((le & lt).any(axis=1).mean())
+    return float(dominated_by(J_ref, J_new).mean()) if len(J_ref) else 0.0
 
 
 @contextmanager

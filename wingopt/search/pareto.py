@@ -138,3 +138,15 @@ def challengers(J_ref, J_front, ids_front) -> np.ndarray:
             margin = np.where(dom, ((r - Jf) / span).min(axis=1), -np.inf)
             out[n] = idf[int(np.argmax(margin))]
     return out
+
+
+def dominated_by(J_ref, J_new) -> np.ndarray:
+    """Mask ``[n]`` of the rows of ``J_ref[n, 3]`` that some row of ``J_new[m, 3]``
+    dominates (no worse in every objective, better in one; minimised). Equal rows do not
+    dominate each other, so a design in both sets does not dominate itself."""
+    J_ref, J_new = np.asarray(J_ref, float), np.asarray(J_new, float)
+    if len(J_ref) == 0 or len(J_new) == 0:
+        return np.zeros(len(J_ref), bool)
+    le = (J_new[None, :, :] <= J_ref[:, None, :]).all(axis=2)
+    lt = (J_new[None, :, :] < J_ref[:, None, :]).any(axis=2)
+    return (le & lt).any(axis=1)

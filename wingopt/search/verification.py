@@ -27,7 +27,7 @@ import numpy as np
 from wingopt.calibration.conformal import OPT_TARGETS
 from wingopt.calibration.evaluation import covered, joint_coverage, marginal_coverage
 from wingopt.conventions import DECODED, OUTPUT_UNITS, TARGET_COLUMNS, decoding_factors, method_key
-from wingopt.search.pareto import KNEE, MINIMUM_ROLES, nondominated
+from wingopt.search.pareto import KNEE, MINIMUM_ROLES, dominated_by, nondominated
 from wingopt.search.robust import (OBJECTIVES, SCREENS, SIGN_TARGETS, Directional, Limits, lift_error,
                                    point_screens, realised_objectives)
 from wingopt.surrogate.selection import nrmse_truth_sd, r2, rmse
@@ -223,18 +223,6 @@ class VerifiedSet:
     def feasible(self) -> np.ndarray:
         """Designs ``[n]`` that pass every hard constraint at every speed."""
         return self.run_ok.all(axis=1)
-
-
-def dominated_by(J_ref, J_new) -> np.ndarray:
-    """Mask ``[n]`` of the rows of ``J_ref[n, 3]`` that some row of ``J_new[m, 3]``
-    dominates (no worse in every objective, better in one; minimised). Equal rows do not
-    dominate each other, so a design in both sets does not dominate itself."""
-    J_ref, J_new = np.asarray(J_ref, float), np.asarray(J_new, float)
-    if len(J_ref) == 0 or len(J_new) == 0:
-        return np.zeros(len(J_ref), bool)
-    le = (J_new[None, :, :] <= J_ref[:, None, :]).all(axis=2)
-    lt = (J_new[None, :, :] < J_ref[:, None, :]).any(axis=2)
-    return (le & lt).any(axis=1)
 
 
 def _set_record(v: VerifiedSet) -> dict:

@@ -53,39 +53,39 @@ def _columns(table: pa.Table, names, what: str) -> dict[str, np.ndarray]:
     return {c: table.column(c).to_numpy(zero_copy_only=False) for c in names}
 
 
-def _weights(ci: ShiftIntervals, cert: SearchCertificate):
+def _weights(intervals: ShiftIntervals, cert: SearchCertificate):
     """``x -> `` the frozen points' weights under the search's density ratio (a
     weighted_joint certificate), else None."""
     if cert.method != "weighted_joint":
         return None
-    return lambda x: ci.weights(DensityRatio.from_dict(cert.density_ratio), x)
+    return lambda x: intervals.weights(DensityRatio.from_dict(cert.density_ratio), x)
 
 
 def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutputs:
     try:
-        ci = ShiftIntervals.from_dict(inputs.intervals)
+        intervals = ShiftIntervals.from_dict(inputs.intervals)
         cert = SearchCertificate.read(inputs.certificate)
     except ValueError as exc:
         raise PipelineError(f"freeze: {exc}") from None
     k = params.freeze.designs
-    designs, points, bounds, metrics = _freeze(inputs.candidates, inputs.front, ci, cert, k, ctx, "search")
+    designs, points, bounds, metrics = _freeze(inputs.candidates, inputs.front, intervals, cert, k, ctx, "search")
     sobol = {}
     if (inputs.sobol_candidates is None) != (inputs.sobol_front is None):
         raise PipelineError("freeze: search wrote only one of sobol_candidates and sobol_front; rerun search")
     if inputs.sobol_candidates is not None:
-        d, p, b, m = _freeze(inputs.sobol_candidates, inputs.sobol_front, ci, cert, k, ctx, "search.sobol")
+        d, p, b, m = _freeze(inputs.sobol_candidates, inputs.sobol_front, intervals, cert, k, ctx, "search.sobol")
         sobol = {"sobol_designs": d, "sobol_operating_points": p, "sobol_bounds": b}
         metrics = {**metrics, "sobol": m}
         matched, metrics["challengers"] = _challengers(inputs.candidates, d)
         if matched:
-            cd, cp, cb, _ = _freeze(inputs.candidates, inputs.front, ci, cert, k, ctx, "search",
+            cd, cp, cb, _ = _freeze(inputs.candidates, inputs.front, intervals, cert, k, ctx, "search",
                                     [(i, ["challenger"]) for i in matched])
             challenged = metrics["challengers"]["pairs"]
             cd = cd.append_column("challenges", pa.array([[int(s) for s, c in challenged.items() if c == i]
                                                           for i in matched], type=pa.list_(pa.int64())))
             sobol.update(challenger_designs=cd, challenger_operating_points=cp, challenger_bounds=cb)
     return FreezeOutputs(designs=designs, operating_points=points, bounds=bounds,
-                         certificate=certificate_record(cert, ci), metrics=metrics, **sobol)
+                         certificate=certificate_record(cert, intervals), metrics=metrics, **sobol)
 
 
 def _challengers(candidates: pa.Table, sobol_designs: pa.Table) -> tuple[list[int], dict]:
@@ -104,7 +104,7 @@ def _challengers(candidates: pa.Table, sobol_designs: pa.Table) -> tuple[list[in
                      "pairs": {str(int(s)): (int(c) if c >= 0 else None) for s, c in zip(s_ids, ch)}}
 
 
-def _freeze(candidates: pa.Table, front_table: pa.Table, ci: ConformalIntervals, cert: SearchCertificate, k: int,
+def _freeze(candidates: pa.Table, front_table: pa.Table, intervals: ConformalIntervals, cert: SearchCertificate, k: int,
             ctx: Context, prefix: str, chosen: list | None = None) -> tuple[pa.Table, pa.Table, pa.Table, dict]:
     """The representatives of one front (``prefix``: ``search`` or ``search.sobol``, whose
     ``_candidates`` and ``_front`` they come from): designs, operating points, bounds and
@@ -115,7 +115,7 @@ def _freeze(candidates: pa.Table, front_table: pa.Table, ci: ConformalIntervals,
     names = (CANDIDATE, "point", "d20", "alpha", "V", *(f"{p}_{t}" for p in ("mu", "sigma") for t in TARGET_COLUMNS))
     front = _columns(front_table, names, what.replace("candidates", "front"))
     try:
-        fs = freeze_front(cand, front, ci, cert, k, chosen, what, weights=_weights(ci, cert))
+        fs = freeze_front(cand, front, intervals, cert, k, chosen, what, weights=_weights(intervals, cert))
     except ValueError as exc:
         raise PipelineError(f"freeze: {exc}") from None
     if chosen is None and fs.n_front < k:

@@ -64,27 +64,27 @@ SearchInputs, SearchParams, SearchOutputs = stage_contract("search")
 def _load(inputs: SearchInputs, s: SearchSettings):
     """The intervals, ensemble, training targets and fitted support score; one-line errors."""
     try:
-        ci = ShiftIntervals.from_dict(inputs.intervals)
+        intervals = ShiftIntervals.from_dict(inputs.intervals)
         bundle = Bundle.from_table(inputs.model)
         y_train = targets_matrix(inputs.train_labels)
         support = SupportScore(int(inputs.intervals["neighbours"])).fit(features_matrix(inputs.train_features))
     except (KeyError, ValueError) as exc:
         raise PipelineError(f"search: {exc}") from None
-    if s.level not in ci.levels:
-        raise PipelineError(f"search.level {s.level} was not calibrated (calibrate.levels: {list(ci.levels)})")
-    if s.method not in ci.methods:
+    if s.level not in intervals.levels:
+        raise PipelineError(f"search.level {s.level} was not calibrated (calibrate.levels: {list(intervals.levels)})")
+    if s.method not in intervals.methods:
         raise PipelineError(f"search.method {s.method} was not calibrated (set calibrate.shift_methods to hold it)")
-    return ci, bundle, y_train, support
+    return intervals, bundle, y_train, support
 
 
-def _shift_target(ci: ShiftIntervals, s: SearchSettings, sur: Surrogate, ops: OperatingPoints,
+def _shift_target(intervals: ShiftIntervals, s: SearchSettings, surrogate: Surrogate, points: OperatingPoints,
                   alpha_floor: float) -> tuple[ShiftIntervals, dict | None, dict]:
     """For ``weighted_joint``: the intervals bound to the weights of the operating points
     (``certificate.shift_target``), the ratio's record and its metrics."""
     if s.method != "weighted_joint":
-        return ci, None, {}
+        return intervals, None, {}
     try:  # the features the bounds are taken at
-        return shift_target(ci, sur.x(np.where(ops.reach, ops.alpha, alpha_floor)))
+        return shift_target(intervals, surrogate.x(np.where(points.reach, points.alpha, alpha_floor)))
     except ValueError as exc:
         raise PipelineError(f"search: {exc}") from None
 
@@ -101,14 +101,14 @@ def _optimise(ctx: Context, s: SearchSettings, seed: int, parts: tuple, elapsed:
     """An optimiser study's certified search from the Sobol one (``optimise.optimised_search``):
     the final operating points and screening, the extra surrogate calls and metrics, the
     optimiser's timing and the Sobol search's own tables (for freeze's Sobol designs)."""
-    bundle, mission, support, ci, base, scales, ops, scr = parts
-    ev = DesignEvaluator(bundle, mission, support, ci, s.method, s.level, base, scales, s.bisection_steps,
+    bundle, mission, support, intervals, base, scales, points, screened = parts
+    evaluator = DesignEvaluator(bundle, mission, support, intervals, s.method, s.level, base, scales, s.bisection_steps,
                          ctx.execution.workers)
-    final, comparison, timing = optimised_search(ev, ops, scr, s, seed, elapsed,
+    final, comparison, timing = optimised_search(evaluator, points, screened, s, seed, elapsed,
                                                  lambda i, n: ctx.progress("optimiser", i, n))
-    sobol = {"sobol_candidates": candidates_table(ops, scr, ops.lift_error(scr, mission.weight)),
-             "sobol_front": front_table(ops, scr.front)}
-    return final.ops, final.screening, ev.calls, {"comparison": comparison}, timing, sobol
+    sobol = {"sobol_candidates": candidates_table(points, screened, points.lift_error(screened, mission.weight)),
+             "sobol_front": front_table(points, screened.front)}
+    return final.ops, final.screening, evaluator.calls, {"comparison": comparison}, timing, sobol
 
 
 def search_scales(inputs: SearchInputs, s: SearchSettings, y_train: np.ndarray) -> dict:
@@ -122,50 +122,50 @@ def search_scales(inputs: SearchInputs, s: SearchSettings, y_train: np.ndarray) 
 
 def _trimmed(ctx: Context, s: SearchSettings, mission: Mission, bundle, seed: int):
     """The Sobol geometries' surrogate and their trim angles at every speed (``bisect_trim``)."""
-    sur = Surrogate(bundle, sobol_geometries(s.log2_geometries, seed), mission.speeds)
+    surrogate = Surrogate(bundle, sobol_geometries(s.log2_geometries, seed), mission.speeds)
     ctx.progress("trim bisection", 0, 1)
-    alpha, reach = bisect_trim(sur.mean_lift, len(sur.V), *mission.alpha_range, mission.weight, s.bisection_steps)
+    alpha, reach = bisect_trim(surrogate.mean_lift, len(surrogate.V), *mission.alpha_range, mission.weight, s.bisection_steps)
     ctx.progress("trim bisection", 1, 1)
-    return sur, alpha, reach
+    return surrogate, alpha, reach
 
 
 def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutputs:
     s = params.search
     mission = Mission.from_settings(s)
-    ci, bundle, y_train, support = _load(inputs, s)
+    intervals, bundle, y_train, support = _load(inputs, s)
     check_memory(s, bundle.ensemble.members)
     scales = search_scales(inputs, s, y_train)
     try:
-        base = base_limits(s, ci, scales)
+        base = base_limits(s, intervals, scales)
     except ValueError as exc:
         raise PipelineError(str(exc)) from None
 
     t0 = time.perf_counter()
-    sur, alpha, reach = _trimmed(ctx, s, mission, bundle, params.study.seed)
+    surrogate, alpha, reach = _trimmed(ctx, s, mission, bundle, params.study.seed)
     t1 = time.perf_counter()
-    ops = OperatingPoints.evaluate(sur, alpha, reach, mission.alpha_range[0], support, ctx.execution.workers)
-    ci, ratio, shift = _shift_target(ci, s, sur, ops, mission.alpha_range[0])
+    points = OperatingPoints.evaluate(surrogate, alpha, reach, mission.alpha_range[0], support, ctx.execution.workers)
+    intervals, ratio, shift = _shift_target(intervals, s, surrogate, points, mission.alpha_range[0])
     t2 = time.perf_counter()
-    scr = ops.screen(ci, s.method, s.level, base, mission, scales)
-    calls, extra, opt_timing, sobol = sur.calls + 1, {}, {}, {}
+    screened = points.screen(intervals, s.method, s.level, base, mission, scales)
+    calls, extra, opt_timing, sobol = surrogate.calls + 1, {}, {}, {}
     if s.optimizer != "sobol":
-        ops, scr, more, extra, opt_timing, sobol = _optimise(ctx, s, params.study.seed, (
-            bundle, mission, support, ci, base, scales, ops, scr), time.perf_counter() - t0)
+        points, screened, more, extra, opt_timing, sobol = _optimise(ctx, s, params.study.seed, (
+            bundle, mission, support, intervals, base, scales, points, screened), time.perf_counter() - t0)
         calls += more
-    sens = sensitivity(ops, ci, scenarios(ci, s, base, scales), mission, scales)
+    sens = sensitivity(points, intervals, scenarios(intervals, s, base, scales), mission, scales)
     t3 = time.perf_counter()
 
-    err = ops.lift_error(scr, mission.weight)
-    if not scr.front.any():
+    err = points.lift_error(screened, mission.weight)
+    if not screened.front.any():
         ctx.log("search: no geometry passes every hard screen; freeze has nothing to choose from")
     timing = {"trim_seconds": round(t1 - t0, 3), "bounds_seconds": round(t2 - t1, 3),
               "screen_seconds": round(t3 - t2, 3), **opt_timing}
-    shift_metrics = not_certifiable(s.method, scr.lo, scr.hi, shift) if s.method in SHIFT_METHODS else {}
-    metrics = {**search_metrics(ops, scr, s, scales, base, mission), "sensitivity": sens, "surrogate_calls": calls,
+    shift_metrics = not_certifiable(s.method, screened.lo, screened.hi, shift) if s.method in SHIFT_METHODS else {}
+    metrics = {**search_metrics(points, screened, s, scales, base, mission), "sensitivity": sens, "surrogate_calls": calls,
                **extra, **shift_metrics, "timing": timing}
     certificate = SearchCertificate(method=s.method, level=s.level, limits=base.as_dict(),
                                     scales={k: scales[k] for k in DIRECTIONAL_KEYS},
                                     mission=mission_record(mission, s.bisection_steps), density_ratio=ratio)
-    return SearchOutputs(candidates=candidates_table(ops, scr, err), points=points_table(ops, err),
-                         front=front_table(ops, scr.front), certificate=certificate.record(),
+    return SearchOutputs(candidates=candidates_table(points, screened, err), points=points_table(points, err),
+                         front=front_table(points, screened.front), certificate=certificate.record(),
                          metrics=metrics, **sobol)
