@@ -186,12 +186,18 @@ def test_point_accuracy_is_recomputed_from_stored_predictions_and_labels(smoke):
             assert np.allclose(rows.r2.to_numpy(), r2, rtol=1e-12)
             assert m["r2_min"][model][key] == pytest.approx(r2.min(), rel=1e-12)
             assert (rows.n == len(y)).all()
+            per_target = m["nrmse_per_target"][model][key]  # committed with the metrics, target by target
+            assert set(per_target) == set(TARGET_COLUMNS)  # (JSON keys are stored sorted)
+            assert np.allclose([per_target[t] for t in TARGET_COLUMNS], per, rtol=1e-12)
         p, _ = stored(smoke, "ood", model)
         y = y_of(smoke, "ood")
         for cat in OOD_CATEGORIES:
             sel = cats == cat
             want = (np.sqrt(((y[sel] - p[sel]) ** 2).mean(axis=0)) / s_train).mean()
             assert m["nrmse_ood_category"][model][cat] == pytest.approx(want, rel=1e-12)
+            got = m["nrmse_per_target"][model]["ood_category"][cat]
+            assert np.allclose([got[t] for t in TARGET_COLUMNS],
+                               np.sqrt(((y[sel] - p[sel]) ** 2).mean(axis=0)) / s_train, rtol=1e-12)
             assert (ev[(ev.model == model) & (ev.subset == f"ood:{cat}")].n == sel.sum()).all()
 
 

@@ -114,10 +114,20 @@ def _interval_qualities(ci: ShiftIntervals, subsets: Subsets, y: dict, preds: St
     return out
 
 
+def _per_target(q: dict) -> dict[str, float]:
+    return {t: float(v) for t, v in zip(TARGET_COLUMNS, q["nrmse_per_target"])}
+
+
 def _point_metrics(points: dict[tuple[str, str], dict]) -> dict:
-    """``nrmse.<model>.{id, ood}``, ``r2_min.<model>.{id, ood}``, ``nrmse_ood_category.<model>.<category>``."""
+    """``nrmse.<model>.{id, ood}``, ``r2_min.<model>.{id, ood}``, ``nrmse_ood_category.<model>.<category>``,
+    and per target ``nrmse_per_target.<model>.{id, ood}.<target>`` and
+    ``nrmse_per_target.<model>.ood_category.<category>.<target>``."""
     short = {"id_test": "id", "ood": "ood"}
+    per_target = {m: {**{short[n]: _per_target(points[(m, n)]) for n in EVALUATED},
+                      "ood_category": {n.split(":", 1)[1]: _per_target(q) for (mm, n), q in points.items()
+                                       if mm == m and n.startswith("ood:")}} for m in SURROGATE_MODELS}
     return {"nrmse": {m: {short[n]: points[(m, n)]["nrmse"] for n in EVALUATED} for m in SURROGATE_MODELS},
+            "nrmse_per_target": per_target,
             "r2_min": {m: {short[n]: float(np.min(points[(m, n)]["r2_per_target"])) for n in EVALUATED}
                        for m in SURROGATE_MODELS},
             "nrmse_ood_category": {m: {n.split(":", 1)[1]: q["nrmse"] for (mm, n), q in points.items()
