@@ -804,7 +804,10 @@ def test_optional_outputs_added_later_leave_studies_locked_before_them_current(t
     d = Definitions.model_validate({"stages": declared})
     gamma = next(s for s in d.stages if s.name == "gamma")
     assert gamma.definition_hash() != gamma.definition_hash(gamma.added_later)
-    assert gamma.compatible_hashes() == {gamma.definition_hash(), gamma.definition_hash(gamma.added_later)}
+    # each earlier definition: without the names from some point of the list on (the order they were added)
+    assert gamma.compatible_hashes() == {gamma.definition_hash(), gamma.definition_hash(["more"]),
+                                         gamma.definition_hash(["beta.extra", "more"])}
+    assert len(gamma.compatible_hashes()) == 3 and gamma.definition_hash(["beta.extra"]) not in gamma.compatible_hashes()
     bad = [dict(s) for s in declared]
     bad[2] = dict(bad[2], added_later=["model"])  # a required output
     with pytest.raises(ValueError, match="added_later names 'model', neither an optional output nor an input"):

@@ -110,8 +110,9 @@ class StageDef(Strict):
 
     def compatible_hashes(self) -> set[str]:
         """The definition hashes a locked entry may hold and still be current: this
-        definition's, and the one without the ``added_later`` outputs and inputs."""
-        return {self.definition_hash(), self.definition_hash(self.added_later)}
+        definition's, and each earlier one, without the ``added_later`` outputs and inputs
+        from some point of that list on (it is kept in the order they were added)."""
+        return {self.definition_hash(self.added_later[k:]) for k in range(len(self.added_later) + 1)}
 
     def output(self, name: str) -> OutputDef:
         return next(o for o in self.outputs if o.name == name)

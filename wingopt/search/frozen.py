@@ -151,6 +151,20 @@ def freeze_metrics(order, roles: dict, J_front, n_points: int) -> dict:
 OBJECTIVE_RTOL = 1e-9
 
 
+def audit_draw(front_ids, frozen_ids, n: int, seed: int) -> list[int]:
+    """The front audit's designs: up to ``n`` of the front's ids ``front_ids`` that are not
+    among ``frozen_ids`` (every design frozen otherwise), drawn uniformly without
+    replacement by ``numpy.random.default_rng(seed)`` from the eligible ids in ascending
+    order; returned ascending. All of them where fewer than ``n`` are eligible."""
+    eligible = np.setdiff1d(np.asarray(front_ids, dtype=np.int64), np.asarray(frozen_ids, dtype=np.int64))
+    if n <= 0 or len(eligible) == 0:
+        return []
+    if len(eligible) <= n:
+        return [int(i) for i in eligible]
+    pick = np.random.default_rng(seed).choice(len(eligible), size=n, replace=False)
+    return [int(i) for i in np.sort(eligible[pick])]
+
+
 @dataclass(frozen=True)
 class FrozenSet:
     """One front's frozen designs (the tables of ``freeze``) and how many it could choose from."""

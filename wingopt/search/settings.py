@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
 from pydantic import Field, model_validator
 
@@ -66,3 +66,10 @@ class FreezeSettings(Strict):
     """The frozen representatives (paper App. E, Eq. E11–E13)."""
 
     designs: int = Field(20, ge=4, le=1000, description="representatives frozen (minima, knee, farthest points)")
+    # beyond the paper: the front audit (docs/search.md, "The front audit"): after the
+    # representatives, up to `audit` front designs that were not frozen, drawn uniformly
+    # without replacement by a generator seeded with `audit_seed`, are frozen as well and
+    # verify runs the solver at their operating points (0: no audit)
+    audit: int = Field(200, ge=0, le=100_000, description="front designs not frozen that verify audits")
+    audit_seed: int = Field(0, ge=0, description="seed of the front audit's draw")
+    later_settings: ClassVar[tuple[str, ...]] = ("audit", "audit_seed")

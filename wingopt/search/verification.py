@@ -225,6 +225,54 @@ class VerifiedSet:
         return self.run_ok.all(axis=1)
 
 
+#: Objectives whose slack is also reported relative to the realised value (J_dir is often 0).
+_RELATIVE_SLACK = ("drag", "bending")
+
+
+def bound_slack(v: VerifiedSet) -> dict:
+    """How far the frozen upper bounds sit above the realised objectives: per objective
+    the median and largest ``J_bound - J_real`` (the objective's units) and, for drag and
+    bending, the median of ``(J_bound - J_real) / |J_real|``. A negative slack is a bound
+    the solver broke."""
+    out = {}
+    for j, (o, name) in enumerate(zip(OBJECTIVES, ("drag", "bending", "directional"))):
+        gap = v.J_bound[:, j] - v.check.J_real[:, j]
+        rec = {"objective": o, "median": float(np.median(gap)), "max": float(gap.max()), "min": float(gap.min())}
+        if name in _RELATIVE_SLACK:
+            rec["relative_median"] = float(np.median(gap / np.abs(v.check.J_real[:, j])))
+        out[name] = rec
+    return out
+
+
+def binomial_band(n: int, level: float, mass: float = 0.95) -> tuple[float, float]:
+    """The central ``mass`` band of the covered share of ``n`` independent points each
+    covered with probability ``level`` (``scipy.stats.binom``), as shares of ``n``."""
+    from scipy.stats import binom
+
+    lo, hi = binom.ppf([(1 - mass) / 2, (1 + mass) / 2], n, level)
+    return float(lo / n), float(hi / n)
+
+
+def front_audit(v: VerifiedSet, coverage: dict, certificate_key: str, level: float) -> dict:
+    """``verify.metrics.front_audit``: the audited front designs (``freeze.audit``) on the
+    solver's outputs. ``n`` designs, ``points`` runs; joint coverage over the 14
+    optimisation outputs of the certificate's bounds (and of every frozen method), with the
+    95% binomial band of the certificate's nominal ``level`` at that many points;
+    hard-feasibility (designs feasible at every speed, and runs), the frozen objective
+    bounds met (shares per objective) and the bound slack (``bound_slack``)."""
+    joint = dict(zip(coverage["method"], coverage["joint_coverage"]))
+    n_points = int(v.run_ok.size)
+    band = binomial_band(n_points, level)
+    return {
+        "n": len(v.ids), "points": n_points, "certificate": certificate_key,
+        "joint_coverage": joint[certificate_key], "joint_coverage_by_method": joint,
+        "nominal": level, "band_95": list(band), "within_band": bool(band[0] <= joint[certificate_key] <= band[1]),
+        "hard_feasible": float(v.feasible.mean()), "hard_feasible_runs": float(v.run_ok.mean()),
+        "bounds_ok": dict(zip(("drag", "bending", "directional"), (float(c) for c in v.check.ok.mean(axis=0)))),
+        "slack": bound_slack(v),
+    }
+
+
 def _set_record(v: VerifiedSet) -> dict:
     return {
         "designs": len(v.ids), "runs": int(v.run_ok.size),

@@ -35,7 +35,7 @@ from wingopt.conventions import GEOMETRY_COLUMNS, TARGET_COLUMNS
 from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate
-from wingopt.search.frozen import certificate_record, freeze_front
+from wingopt.search.frozen import audit_draw, certificate_record, freeze_front
 from wingopt.search.pareto import challengers
 from wingopt.search.robust import OBJECTIVES
 from wingopt.search.screening import CANDIDATE
@@ -84,8 +84,30 @@ def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutpu
             cd = cd.append_column("challenges", pa.array([[int(s) for s, c in challenged.items() if c == i]
                                                           for i in matched], type=pa.list_(pa.int64())))
             sobol.update(challenger_designs=cd, challenger_operating_points=cp, challenger_bounds=cb)
+    audit, metrics["audit"] = _audit(inputs, intervals, cert, params, ctx, [designs, *sobol.values()])
     return FreezeOutputs(designs=designs, operating_points=points, bounds=bounds,
-                         certificate=certificate_record(cert, intervals), metrics=metrics, **sobol)
+                         certificate=certificate_record(cert, intervals), metrics=metrics, **sobol, **audit)
+
+
+def _audit(inputs: FreezeInputs, intervals, cert: SearchCertificate, params: FreezeParams, ctx: Context,
+           frozen: list[pa.Table]) -> tuple[dict, dict]:
+    """The front audit (``freeze.audit``): up to that many front designs of the search
+    that no other set froze, drawn by ``frozen.audit_draw``, frozen like the
+    representatives (role ``audit``); their tables and their record."""
+    f = params.freeze
+    cand = _columns(inputs.candidates, (CANDIDATE, "nondominated"), "search.candidates")
+    front_ids = cand[CANDIDATE][cand["nondominated"].astype(bool)]
+    taken = np.unique(np.concatenate([t.column(CANDIDATE).to_numpy() for t in frozen if CANDIDATE in t.column_names]))
+    drawn = audit_draw(front_ids, taken, f.audit, f.audit_seed)
+    record = {"rule": "front designs not frozen otherwise, drawn uniformly without replacement "
+                      "(numpy default_rng(audit_seed), eligible ids ascending)",
+              "requested": f.audit, "seed": f.audit_seed, "eligible": int(len(np.setdiff1d(front_ids, taken))),
+              "n": len(drawn)}
+    if not drawn:
+        return {}, record
+    d, p, b, _ = _freeze(inputs.candidates, inputs.front, intervals, cert, params.freeze.designs, ctx, "search",
+                         [(i, ["audit"]) for i in drawn])
+    return {"audit_designs": d, "audit_operating_points": p, "audit_bounds": b}, record
 
 
 def _challengers(candidates: pa.Table, sobol_designs: pa.Table) -> tuple[list[int], dict]:

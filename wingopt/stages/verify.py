@@ -41,7 +41,8 @@ from wingopt.errors import PipelineError
 from wingopt.search.robust import OBJECTIVES
 from wingopt.search.screening import CANDIDATE
 from wingopt.search.verification import (VerifiedSet, check_designs, constraints_columns, coverage_by_method,
-                                         coverage_misses, dimensional_accuracy, error_table, frozen_bound_arrays,
+                                         bound_slack, coverage_misses, dimensional_accuracy, error_table,
+                                         front_audit, frozen_bound_arrays,
                                          input_mismatch, minima, objectives_columns, realised_comparison,
                                          target_coverage, verify_metrics)
 from wingopt.solver.batch import check_backend, solve_on_executor
@@ -194,7 +195,9 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
         "timing": {"executor": ctx.executor.kind, "workers": ctx.executor.workers, "solver_pids": v.pids,
                    "stage_pid": os.getpid(), "solve_seconds": round(v.seconds, 3)},
     }
+    metrics["slack"] = bound_slack(v.verified)
     sobol = {} if sobol_in is None else _comparison(v, (sobol_in, challenger_in), params, ctx, cert, K, metrics)
+    audit = _audit(_set_inputs(inputs, "audit"), params, ctx, cert, K, metrics)
     return VerifyOutputs(
         truth=v.truth,
         targets=pa.table({"target": list(TARGET_COLUMNS), "unit": [OUTPUT_UNITS[t] for t in TARGET_COLUMNS],
@@ -203,4 +206,19 @@ def run(inputs: VerifyInputs, params: VerifyParams, ctx: Context) -> VerifyOutpu
         coverage=pa.table(v.coverage),
         constraints=pa.table(constraints_columns(v.run_pass)),
         objectives=v.objectives,
-        metrics=metrics, **sobol)
+        metrics=metrics, **sobol, **audit)
+
+
+def _audit(tables, params: VerifyParams, ctx: Context, cert: dict, K: int, metrics: dict) -> dict:
+    """The front audit's designs (``freeze.audit_*``) through the solver: their output
+    tables; ``metrics`` gains ``front_audit`` (``verification.front_audit``) and the timing.
+    A study frozen without an audit gets ``front_audit = None``."""
+    if tables is None:
+        metrics["front_audit"] = None
+        return {}
+    a = _Solved(tables, params, ctx, cert, K)
+    c = cert["certificate"]
+    metrics["front_audit"] = {**front_audit(a.verified, a.coverage, method_key(c["method"], c["level"]), c["level"]),
+                              "input_mismatch_max": a.mismatch}
+    metrics["timing"].update({"audit_solver_pids": a.pids, "audit_solve_seconds": round(a.seconds, 3)})
+    return {"audit_truth": a.truth, "audit_objectives": a.objectives}

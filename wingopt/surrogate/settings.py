@@ -3,9 +3,9 @@ LightGBM baselines (``[lightgbm]``)."""
 
 from __future__ import annotations
 
-from typing import Literal
+from typing import ClassVar, Literal
 
-from pydantic import Field, model_serializer, model_validator
+from pydantic import Field, model_validator
 
 from wingopt.settingsbase import Strict
 
@@ -34,6 +34,7 @@ class TrainSettings(Strict):
     #: scale (``docs/surrogate.md``). Without priors it changes nothing.
     prior_scaling: Literal["label", "residual"] = Field(
         "label", description="scale of the learned correction with train.priors: label sd or residual sd")
+    later_settings: ClassVar[tuple[str, ...]] = ("prior_scaling",)
 
     @model_validator(mode="after")
     def _distinct_priors(self):
@@ -41,14 +42,6 @@ class TrainSettings(Strict):
             raise ValueError(f"train.priors names a prior twice: {self.priors}")
         return self
 
-    @model_serializer(mode="wrap")
-    def _omit_default_scaling(self, handler):
-        """``prior_scaling`` enters the dump (so the params hash) only away from its default:
-        studies made before it existed, every faithful one included, keep their hashes."""
-        d = handler(self)
-        if d.get("prior_scaling") == "label":
-            d.pop("prior_scaling")
-        return d
 
 
 class LightGBMSettings(Strict):
