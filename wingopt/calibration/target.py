@@ -76,3 +76,41 @@ def quantiles(scores, level: float) -> np.ndarray:
 def design_quantile(scores, level: float) -> float:
     """The quantile of each design's worst score over its speeds (all speeds at once)."""
     return conformal_quantile(np.asarray(scores, float).max(axis=1), 1.0 - level)
+
+
+class TargetIntervals:
+    """The calibrated intervals (a ``ConformalIntervals`` or ``ShiftIntervals``) with the
+    certificate's ``global_joint`` quantile at ``level`` replaced, on the 14 optimisation
+    outputs, by the per-speed target quantiles ``q[K]``; every other method, level and
+    target (the two diagnostic targets keep their marginal quantiles) is the wrapped
+    intervals'. Rows are design-major with the ``K`` speeds of a design together, as
+    everywhere in the search and freeze."""
+
+    def __init__(self, ci, level: float, q, K: int):
+        self._ci, self.level, self.K = ci, float(level), int(K)
+        self.target_quantiles = np.asarray(q, float)
+        if self.target_quantiles.shape != (self.K,) or not np.isfinite(self.target_quantiles).all():
+            raise ValueError(f"target quantiles must be {self.K} finite values, one per speed")
+
+    def __getattr__(self, name):
+        return getattr(self._ci, name)
+
+    def _replaces(self, method: str, level) -> bool:
+        return method == "global_joint" and level is not None and abs(float(level) - self.level) < 1e-12
+
+    def half_width(self, sigma, method: str = "global_joint", level: float = 0.95, support=None, **kw):
+        h = self._ci.half_width(sigma, method, level, support, **kw)
+        if self._replaces(method, level):
+            sigma = np.asarray(sigma, float)
+            if len(sigma) % self.K:
+                raise ValueError(f"{len(sigma)} rows are not {self.K} speeds per design")
+            q = np.tile(self.target_quantiles, len(sigma) // self.K)
+            h[:, OPT_INDEX] = q[:, None] * (sigma + self._ci.floors_)[:, OPT_INDEX]
+        return h
+
+    def predict_interval(self, mu, sigma, method: str = "global_joint", level: float = 0.95, support=None, **kw):
+        if not self._replaces(method, level):
+            return self._ci.predict_interval(mu, sigma, method, level, support, **kw)
+        mu = np.asarray(mu, float)
+        h = self.half_width(sigma, method, level, support, **kw)
+        return mu - h, mu + h

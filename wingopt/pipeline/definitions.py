@@ -85,10 +85,10 @@ class StageDef(Strict):
         if len(set(names)) != len(names):
             raise ValueError(f"stage '{self.name}': duplicate output names")
         optional = {o.name for o in self.outputs if o.optional}
-        stray = [u for u in self.added_later if u not in optional and u not in self.inputs]
+        stray = [u for u in self.added_later if u not in optional and u not in self.inputs and u not in self.params]
         if stray:
-            raise ValueError(f"stage '{self.name}': added_later names {stray[0]!r}, neither an optional output "
-                             "nor an input")
+            raise ValueError(f"stage '{self.name}': added_later names {stray[0]!r}, neither an optional output, "
+                             "an input nor a params section")
         declare.check_stage_access(self)
         return self
 
@@ -99,13 +99,15 @@ class StageDef(Strict):
         """Hash of the whole definition: a change of function, inputs, access or seals
         makes the stage stale. ``optional`` enters only where it is set, so the stages
         without optional outputs keep the hashes they had before it existed, and
-        ``added_later`` does not enter itself. ``without``: outputs and inputs left out."""
+        ``added_later`` does not enter itself. ``without``: outputs, inputs and params
+        sections left out."""
         d = self.model_dump(mode="json")
         d.pop("added_later")
         skip = set(without)
         d["outputs"] = [{k: v for k, v in o.items() if k != "optional" or v} for o in d["outputs"]
                         if o["name"] not in skip]
         d["inputs"] = [i for i in d["inputs"] if i not in skip]
+        d["params"] = [p for p in d["params"] if p not in skip]
         return params_hash(d)
 
     def compatible_hashes(self) -> set[str]:
@@ -113,6 +115,12 @@ class StageDef(Strict):
         definition's, and each earlier one, without the ``added_later`` outputs and inputs
         from some point of that list on (it is kept in the order they were added)."""
         return {self.definition_hash(self.added_later[k:]) for k in range(len(self.added_later) + 1)}
+
+    def later_sections(self, recorded: dict) -> list[str]:
+        """The params sections of ``added_later`` that an entry's recorded ``params`` lack:
+        it was locked before they entered the stage's params, so they are left out when
+        its params hash is compared."""
+        return [p for p in self.added_later if p in self.params and p not in recorded]
 
     def output(self, name: str) -> OutputDef:
         return next(o for o in self.outputs if o.name == name)

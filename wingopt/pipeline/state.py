@@ -211,6 +211,8 @@ class StageStates:
         if e.package_version != __version__:
             return StageState(s.name, "stale", f"wingopt {e.package_version} made it; this is {__version__}", e)
         params = self.params(s)
+        for section in s.later_sections(e.params):
+            params.pop(section)
         if params_hash(params) != e.params_hash:
             changed = sorted(f"{sec}.{k}" for sec, vals in params.items() for k, v in vals.items()
                              if e.params.get(sec, {}).get(k, object()) != v)

@@ -73,14 +73,27 @@ class SearchCertificate(_Record):
     mission: MissionRecord
     #: ``DensityRatio.to_dict`` of weighted_joint's target (the search's operating points); absent otherwise
     density_ratio: dict | None = None
+    #: ``search.target_calibration``: the per-speed quantiles that replace the global-joint
+    #: quantile at ``level`` (``wingopt.calibration.target``); absent otherwise
+    target_quantiles: list[float] | None = None
 
     def record(self) -> dict:
-        """The stored form: ``density_ratio`` only where there is one (the paper's
-        certificate keeps its exact record)."""
+        """The stored form: ``density_ratio`` and ``target_quantiles`` only where there are
+        some (the paper's certificate keeps its exact record)."""
         out = self.model_dump(mode="json")
-        if out["density_ratio"] is None:
-            del out["density_ratio"]
+        for name in ("density_ratio", "target_quantiles"):
+            if out[name] is None:
+                del out[name]
         return out
+
+    def intervals(self, ci):
+        """The intervals the certificate's decisions use: ``ci`` itself, or with the target
+        quantiles (``target.TargetIntervals``)."""
+        if self.target_quantiles is None:
+            return ci
+        from wingopt.calibration.target import TargetIntervals
+
+        return TargetIntervals(ci, self.level, self.target_quantiles, self.n_speeds)
 
     @classmethod
     def read(cls, record: dict) -> "SearchCertificate":
@@ -96,6 +109,9 @@ class SearchCertificate(_Record):
             raise ValueError(f"search.certificate: mission: {exc}") from None
         if (out.method == "weighted_joint") != (out.density_ratio is not None):
             raise ValueError("search.certificate: a density_ratio belongs to the weighted_joint method, and only it")
+        if out.target_quantiles is not None and (out.method != "global_joint"
+                                                 or len(out.target_quantiles) != len(out.mission.speeds)):
+            raise ValueError("search.certificate: target_quantiles belong to global_joint, one per speed")
         return out
 
     @property

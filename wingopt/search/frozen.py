@@ -130,6 +130,8 @@ def _shift_record(cert: SearchCertificate, ci: ConformalIntervals) -> dict:
         return {"support_normalised": {"d_ref": rec["d_ref"], "slope": rec["slope"], "quantiles": rec["quantiles"]}}
     if cert.method == "weighted_joint":
         return {"density_ratio": cert.density_ratio}
+    if cert.target_quantiles is not None:
+        return {"target_quantiles": list(cert.target_quantiles)}
     return {}
 
 

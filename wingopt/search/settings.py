@@ -40,6 +40,13 @@ class SearchSettings(Strict):
     optimizer: Literal["sobol", "nsga2"] = Field("sobol", description="sobol: the paper's sample; nsga2: NSGA-II")
     optimizer_population: int = Field(256, ge=8, le=100_000, description="NSGA-II population size")
     optimizer_budget: int = Field(4, ge=2, le=64, description="final run's budget, in Sobol budgets")
+    # beyond the paper (wingopt.calibration.target; docs/calibration.md, "Calibrated on the
+    # target"): after the search, this many front designs, drawn uniformly (seeded by
+    # study.seed), are run through the solver at their trimmed points and the certificate's
+    # global-joint quantile becomes their per-speed conformal quantile; the front is then
+    # re-screened among the other front designs. 0: the paper's certificate
+    target_calibration: int = Field(0, ge=0, le=100_000, description="front designs the certificate is calibrated on")
+    later_settings: ClassVar[tuple[str, ...]] = ("target_calibration",)
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -56,6 +63,9 @@ class SearchSettings(Strict):
                              ("sensitivity_load_percentiles", self.sensitivity_load_percentiles)):
             if len({round(v, 6) for v in values}) != len(values):
                 raise ValueError(f"search.{name} holds the same value twice: {getattr(self, name)}")
+        if self.target_calibration and self.method != "global_joint":
+            raise ValueError("search.target_calibration replaces the global_joint quantile; it needs "
+                             f"search.method = global_joint, not {self.method}")
         if self.method == "weighted_joint" and self.optimizer != "sobol":
             raise ValueError("search.method = weighted_joint needs search.optimizer = sobol (its density ratio is "
                              "fitted to the Sobol sample's operating points)")

@@ -63,8 +63,8 @@ def _weights(intervals: ShiftIntervals, cert: SearchCertificate):
 
 def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutputs:
     try:
-        intervals = ShiftIntervals.from_dict(inputs.intervals)
         cert = SearchCertificate.read(inputs.certificate)
+        intervals = cert.intervals(ShiftIntervals.from_dict(inputs.intervals))
     except ValueError as exc:
         raise PipelineError(f"freeze: {exc}") from None
     k = params.freeze.designs

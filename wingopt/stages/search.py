@@ -33,24 +33,30 @@ realised comparison by the same rule; with ``"sobol"`` they are not written.
 
 from __future__ import annotations
 
+import dataclasses
 import time
 
 import numpy as np
+import pyarrow as pa
 
+from wingopt.calibration import target
 from wingopt.calibration.shift import SHIFT_METHODS, ShiftIntervals
 from wingopt.calibration.support import SupportScore
+from wingopt.conventions import INPUT_COLUMNS, TARGET_COLUMNS
 from wingopt.pipeline.contract import Context, stage_contract
 from wingopt.search.settings import SearchSettings
 from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate, not_certifiable, shift_target
-from wingopt.search.mission import Mission, sobol_geometries
+from wingopt.search.mission import Mission, sobol_geometries, solver_inputs
 from wingopt.search.optimise import DesignEvaluator, optimised_search
+from wingopt.search.pareto import nondominated
 from wingopt.search.screening import check_memory as check_search_memory
-from wingopt.search.screening import (DIRECTIONAL_KEYS, OperatingPoints, Surrogate, base_limits, candidates_table,
+from wingopt.search.screening import (CANDIDATE, DIRECTIONAL_KEYS, OperatingPoints, Screening, Surrogate, base_limits, candidates_table,
                                       directional_margins, front_table, load_percentiles, mission_record,
                                       points_table, scenarios,
                                       search_metrics, sensitivity, training_scales)
 from wingopt.search.trim import bisect_trim
+from wingopt.solver.batch import check_backend, solve_on_executor
 from wingopt.surrogate.bundle import Bundle, features_matrix, targets_matrix
 
 __all__ = ["SearchInputs", "SearchOutputs", "SearchParams", "run"]
@@ -152,6 +158,11 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
         points, screened, more, extra, opt_timing, sobol = _optimise(ctx, s, params.study.seed, (
             bundle, mission, support, intervals, base, scales, points, screened), time.perf_counter() - t0)
         calls += more
+    target_out, target_q = {}, None
+    if s.target_calibration:
+        intervals, screened, target_out, target_q = _target_calibrate(ctx, params, points, screened, intervals,
+                                                                      (base, mission, scales))
+        extra = {**extra, "target_calibration": target_out.pop("record")}
     sens = sensitivity(points, intervals, scenarios(intervals, s, base, scales), mission, scales)
     t3 = time.perf_counter()
 
@@ -165,7 +176,54 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
                **extra, **shift_metrics, "timing": timing}
     certificate = SearchCertificate(method=s.method, level=s.level, limits=base.as_dict(),
                                     scales={k: scales[k] for k in DIRECTIONAL_KEYS},
-                                    mission=mission_record(mission, s.bisection_steps), density_ratio=ratio)
+                                    mission=mission_record(mission, s.bisection_steps), density_ratio=ratio,
+                                    target_quantiles=target_q)
     return SearchOutputs(candidates=candidates_table(points, screened, err), points=points_table(points, err),
                          front=front_table(points, screened.front), certificate=certificate.record(),
-                         metrics=metrics, **sobol)
+                         metrics=metrics, **sobol, **target_out)
+
+
+def _target_calibrate(ctx: Context, params: SearchParams, points: OperatingPoints, screened: Screening, intervals,
+                      decide: tuple) -> tuple:
+    """``search.target_calibration`` (``wingopt.calibration.target``): that many front
+    designs drawn uniformly (seed ``study.seed``) are run through the solver at their
+    trimmed points; the per-speed conformal quantiles of their global-joint scores replace
+    the certificate's; the points are screened again and the front is the nondominated
+    set of the *other* front designs that still pass (the population the guarantee is
+    for). Returns the intervals, the screening, ``{"target_calibration": table, "record":
+    metrics}`` and the quantiles."""
+    s, K = params.search, points.K
+    base, mission, scales = decide
+    check_backend("search", params.solver)
+    try:
+        cal, rest = target.draw(np.flatnonzero(screened.front), s.target_calibration, params.study.seed)
+    except ValueError as exc:
+        raise PipelineError(f"search.target_calibration: {exc}") from None
+    rows = (cal[:, None] * K + np.arange(K)).ravel()
+    x = solver_inputs(np.repeat(points.G[cal], K, axis=0), points.alpha[rows], points.V[rows])
+    ctx.progress("target calibration: solver runs", 0, len(x))
+    t0 = time.perf_counter()
+    out, pids = solve_on_executor(ctx.executor, x, params.solver, ctx.execution, TARGET_COLUMNS)
+    seconds = time.perf_counter() - t0
+    ctx.progress("target calibration: solver runs", len(x), len(x))
+    y = np.column_stack([out[t] for t in TARGET_COLUMNS])
+    scores = target.joint_scores(y, points.mu[rows], points.sigma[rows], intervals.floors_, K)
+    q = target.quantiles(scores, s.level)
+    ti = target.TargetIntervals(intervals, s.level, q, K)
+    again = points.screen(ti, s.method, s.level, base, mission, scales)
+    eligible = np.zeros(points.n, bool)
+    eligible[rest] = True
+    ok = again.passed["all"] & eligible
+    front = np.zeros(points.n, bool)
+    front[ok] = nondominated(again.J[ok])
+    table = pa.table({CANDIDATE: np.repeat(cal, K).astype(np.int64), "point": np.tile(np.arange(K), len(cal)),
+                      **{c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}, **{t: out[t] for t in TARGET_COLUMNS},
+                      "score": scores.ravel()})
+    record = {"rule": "front designs drawn uniformly without replacement (default_rng(study.seed)); the front "
+                      "is then the nondominated set of the other front designs that pass every screen",
+              "n": len(cal), "population": int(screened.front.sum()), "level": s.level,
+              "quantiles": q.tolist(), "calibration_quantile": float(intervals.quantile("global_joint", s.level)),
+              "design_quantile": target.design_quantile(scores, s.level),
+              "front_before": int(screened.front.sum()), "front_after": int(front.sum()),
+              "timing": {"solver_pids": pids, "solve_seconds": round(seconds, 3)}}
+    return ti, dataclasses.replace(again, front=front), {"target_calibration": table, "record": record}, q

@@ -1,0 +1,82 @@
+"""``search.target_calibration`` in a study (preset ``smoke-acq``): the solver runs at the
+drawn front designs' trimmed points, the per-speed quantiles of their scores become the
+certificate's, freeze's bounds use them, and the certified front is the other front
+designs (``wingopt.calibration.target``)."""
+
+import json
+
+import numpy as np
+import pyarrow.parquet as pq
+import pytest
+
+from tests.conftest import invoke
+from wingopt.calibration.conformal import OPT_INDEX, OPT_TARGETS, conformal_quantile
+from wingopt.conventions import INPUT_COLUMNS, TARGET_COLUMNS
+from wingopt.pipeline.presets import load_preset
+from wingopt.solver.batch import solve_inputs
+
+pytestmark = pytest.mark.integration
+
+
+def _art(ws, artifact):
+    stage, name = artifact.split(".")
+    return pq.read_table(ws / "artifacts" / stage / f"{name}.parquet").to_pydict()
+
+
+@pytest.fixture(scope="module")
+def acq(tmp_path_factory):
+    ws = tmp_path_factory.mktemp("smoke-acq") / "ws"
+    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke-acq")
+    assert res.exit_code == 0, res.output
+    return ws
+
+
+def test_the_faithful_presets_do_not_calibrate_on_the_target():
+    for name in ("smoke", "quick", "paper", "quick-ext", "paper-opt"):
+        s = load_preset(name).search
+        assert s.target_calibration == 0 and "target_calibration" not in s.model_dump()
+    assert load_preset("smoke-acq").search.target_calibration == 12
+
+
+def test_smoke_acq_calibrates_on_solver_runs_at_its_front(acq):
+    m = json.loads((acq / "artifacts/search/metrics.json").read_text())["target_calibration"]
+    cal = _art(acq, "search.target_calibration")
+    K = len(load_preset("smoke-acq").search.speeds)
+    ids = np.array(cal["candidate_id"])
+    assert len(ids) == m["n"] * K == 12 * K and cal["point"] == list(range(K)) * 12
+    # the solver's outputs, as a fresh solve of the same inputs (one design)
+    s = load_preset("smoke-acq").solver
+    x = np.column_stack([cal[c][:K] for c in INPUT_COLUMNS])
+    fresh = solve_inputs(x, s.n_chord, s.n_span, 32)
+    assert all(np.array_equal(fresh[t], cal[t][:K]) for t in TARGET_COLUMNS)
+    # the drawn designs were on the front before, are not on the certified front after
+    cand = _art(acq, "search.candidates")
+    front = {i for i, f in zip(cand["candidate_id"], cand["nondominated"]) if f}
+    assert not front & set(ids) and len(front) == m["front_after"] <= m["front_before"] - 12
+    # the quantiles: each speed's conformal quantile of the stored scores
+    score = np.array(cal["score"]).reshape(-1, K)
+    q = [conformal_quantile(score[:, k], 0.05) for k in range(K)]
+    assert m["quantiles"] == q
+    cert = json.loads((acq / "artifacts/search/certificate.json").read_text())
+    assert cert["target_quantiles"] == q
+    frozen_cert = json.loads((acq / "artifacts/freeze/certificate.json").read_text())
+    assert frozen_cert["target_quantiles"] == q
+    # freeze's certificate bounds: mu -+ q_k (sigma + eps) on the 14 optimisation outputs
+    eps = np.array(frozen_cert["floors"])
+    b = _art(acq, "freeze.bounds")
+    rows = [r for r, (mt, lv) in enumerate(zip(b["method"], b["level"])) if mt == "global_joint" and lv == 0.95]
+    opt = {TARGET_COLUMNS[j] for j in OPT_INDEX}
+    assert opt == set(OPT_TARGETS)
+    for r in rows:
+        if b["target"][r] in opt:
+            j = TARGET_COLUMNS.index(b["target"][r])
+            h = q[b["point"][r]] * (b["sigma"][r] + eps[j])
+            assert b["hi"][r] == pytest.approx(b["mu"][r] + h, rel=1e-12, abs=1e-15)
+            assert b["lo"][r] == pytest.approx(b["mu"][r] - h, rel=1e-12, abs=1e-15)
+    assert (score > 0).all() and m["design_quantile"] == conformal_quantile(score.max(axis=1), 0.05)
+
+
+def test_target_calibration_needs_the_global_joint_certificate(tmp_path):
+    res = invoke("run", "generate", "--workspace", tmp_path / "ws", "--preset", "smoke-ext",
+                 "--set", "search.target_calibration=10")
+    assert res.exit_code != 0 and "target_calibration replaces the global_joint quantile" in res.output
