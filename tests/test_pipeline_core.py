@@ -810,5 +810,5 @@ def test_optional_outputs_added_later_leave_studies_locked_before_them_current(t
     assert len(gamma.compatible_hashes()) == 3 and gamma.definition_hash(["beta.extra"]) not in gamma.compatible_hashes()
     bad = [dict(s) for s in declared]
     bad[2] = dict(bad[2], added_later=["model"])  # a required output
-    with pytest.raises(ValueError, match="added_later names 'model', neither an optional output nor an input"):
+    with pytest.raises(ValueError, match="added_later names 'model', neither an optional output, an input nor a params section"):
         Definitions.model_validate({"stages": bad})

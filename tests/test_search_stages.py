@@ -46,7 +46,7 @@ def test_run_all_leaves_every_stage_done_with_the_declared_seals(smoke):
         assert outs[f"freeze.{name}"] == seals.FROZEN
     assert outs["freeze.metrics"] == seals.OPEN
     assert all(outs[a] == seals.EXTERNAL_RESULTS for a in outs if a.startswith("verify."))
-    assert len([a for a in outs if a.startswith("verify.")]) == 7
+    assert len([a for a in outs if a.startswith("verify.")]) == 9  # 7 and the front audit's 2
     assert status["sealed_by"] == {"frozen": ["freeze"], "external_results": ["verify"]}
     assert status["lineage"]["id"] and status["lineage"]["parent"] is None
     # no test, OOD or hidden labels behind anything the search, freeze or verify wrote
