@@ -80,3 +80,36 @@ def test_target_calibration_needs_the_global_joint_certificate(tmp_path):
     res = invoke("run", "generate", "--workspace", tmp_path / "ws", "--preset", "smoke-ext",
                  "--set", "search.target_calibration=10")
     assert res.exit_code != 0 and "target_calibration replaces the global_joint quantile" in res.output
+
+
+def test_smoke_acq_acquires_at_equal_budget_and_freezes_on_its_final_calibration(acq):
+    s = load_preset("smoke-acq").search
+    K = len(s.speeds)
+    m = json.loads((acq / "artifacts/search/metrics.json").read_text())["acquisition"]
+    got = _art(acq, "search.acquired")
+    budget = s.acquisition_rounds * s.acquisition_batch * K
+    # equal budget: as many training cases dropped as acquired, and the whole budget spent
+    assert m["dropped_training_rows"] == budget == m["acquired_cases"] == len(got["round"])
+    assert sorted(set(got["round"])) == [1, 2]
+    per_round = [set(i for i, r in zip(got["candidate_id"], got["round"]) if r == k) for k in (1, 2)]
+    assert all(len(p) == s.acquisition_batch for p in per_round) and not per_round[0] & per_round[1]
+    # one role per geometry, as declared
+    role = {}
+    for i, r in zip(got["candidate_id"], got["role"]):
+        assert role.setdefault(i, r) == r and r in ("train", "calibration")
+    # the solver's outputs at the first acquired geometry, solved again
+    sv = load_preset("smoke-acq").solver
+    x = np.column_stack([got[c][:K] for c in INPUT_COLUMNS])
+    fresh = solve_inputs(x, sv.n_chord, sv.n_span, 32)
+    assert all(np.array_equal(fresh[t], got[t][:K]) for t in TARGET_COLUMNS)
+    rounds = _art(acq, "search.rounds")
+    assert rounds["round"] == [0, 0, 1, 2] and rounds["equal_budget_start"] == [False, True, False, False]
+    n_train = rounds["n_train"]
+    n_cal_rows = sum(1 for r in got["role"] if r == "calibration")
+    assert n_train[-1] - n_train[1] == budget - n_cal_rows and n_train[1] == n_train[0] - budget
+    # freeze decided with the final calibration, not calibrate's
+    final = json.loads((acq / "artifacts/search/acquisition_intervals.json").read_text())
+    frozen_cert = json.loads((acq / "artifacts/freeze/certificate.json").read_text())
+    calibrated = json.loads((acq / "artifacts/calibrate/intervals.json").read_text())
+    assert frozen_cert["floors"] == final["floors"] != calibrated["floors"]
+    assert _art(acq, "search.acquisition_model") != _art(acq, "train.model")

@@ -46,7 +46,21 @@ class SearchSettings(Strict):
     # global-joint quantile becomes their per-speed conformal quantile; the front is then
     # re-screened among the other front designs. 0: the paper's certificate
     target_calibration: int = Field(0, ge=0, le=100_000, description="front designs the certificate is calibrated on")
-    later_settings: ClassVar[tuple[str, ...]] = ("target_calibration",)
+    # beyond the paper (wingopt.search.acquisition; docs/search.md, "Sequential
+    # acquisition"): rounds of acquisition_batch geometries each, chosen by the declared
+    # rule, solved at their trimmed points and added to the training rows (a share to the
+    # calibration rows), the networks trained again (acquisition_epochs, warm start) and the
+    # search run again; "equal": first drop rounds x batch x speeds training rows (seeded by
+    # study.seed) and train the networks from scratch without them, so the study spends the
+    # one-shot study's solver cases; "extra": keep them. Needs target_calibration > 0
+    acquisition_rounds: int = Field(0, ge=0, le=20, description="acquisition rounds after the one-shot search")
+    acquisition_batch: int = Field(64, ge=1, le=100_000, description="geometries acquired per round")
+    acquisition_calibration_share: float = Field(0.25, ge=0, lt=1, description="share of them to calibration")
+    acquisition_epochs: int = Field(15, ge=1, le=100_000, description="warm-start epochs per round")
+    acquisition_budget: Literal["equal", "extra"] = Field("equal", description="equal: drop as many training cases")
+    later_settings: ClassVar[tuple[str, ...]] = ("target_calibration", "acquisition_rounds", "acquisition_batch",
+                                                 "acquisition_calibration_share", "acquisition_epochs",
+                                                 "acquisition_budget")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -66,6 +80,9 @@ class SearchSettings(Strict):
         if self.target_calibration and self.method != "global_joint":
             raise ValueError("search.target_calibration replaces the global_joint quantile; it needs "
                              f"search.method = global_joint, not {self.method}")
+        if self.acquisition_rounds and (not self.target_calibration or self.optimizer != "sobol"):
+            raise ValueError("search.acquisition_rounds needs search.target_calibration > 0 (a model that chose its "
+                             "data is certified on its own front) and search.optimizer = sobol")
         if self.method == "weighted_joint" and self.optimizer != "sobol":
             raise ValueError("search.method = weighted_joint needs search.optimizer = sobol (its density ratio is "
                              "fitted to the Sobol sample's operating points)")

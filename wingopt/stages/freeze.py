@@ -64,7 +64,9 @@ def _weights(intervals: ShiftIntervals, cert: SearchCertificate):
 def run(inputs: FreezeInputs, params: FreezeParams, ctx: Context) -> FreezeOutputs:
     try:
         cert = SearchCertificate.read(inputs.certificate)
-        intervals = cert.intervals(ShiftIntervals.from_dict(inputs.intervals))
+        # an acquisition study's certificate rests on its final calibration
+        stored = inputs.intervals if inputs.acquisition_intervals is None else inputs.acquisition_intervals
+        intervals = cert.intervals(ShiftIntervals.from_dict(stored))
     except ValueError as exc:
         raise PipelineError(f"freeze: {exc}") from None
     k = params.freeze.designs

@@ -44,6 +44,7 @@ from wingopt.calibration.shift import SHIFT_METHODS, ShiftIntervals
 from wingopt.calibration.support import SupportScore
 from wingopt.conventions import INPUT_COLUMNS, TARGET_COLUMNS
 from wingopt.pipeline.contract import Context, stage_contract
+from wingopt.stages import acquire
 from wingopt.search.settings import SearchSettings
 from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate, not_certifiable, shift_target
@@ -158,6 +159,17 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
         points, screened, more, extra, opt_timing, sobol = _optimise(ctx, s, params.study.seed, (
             bundle, mission, support, intervals, base, scales, points, screened), time.perf_counter() - t0)
         calls += more
+    acquired, t_acq = {}, time.perf_counter()
+    if s.acquisition_rounds:
+        state = acquire.State(bundle, features_matrix(inputs.train_features), y_train,
+                              features_matrix(inputs.calibration_features), targets_matrix(inputs.calibration_labels),
+                              support, intervals, base, points, screened)
+        state, acquired, extra["acquisition"] = acquire.run_rounds(
+            ctx, params, state, (features_matrix(inputs.validation_features), targets_matrix(inputs.validation_labels)),
+            scales, _researcher(ctx, s, mission, scales, params.study.seed), float(inputs.intervals["certificate_level"]))
+        bundle, support, intervals, base, points, screened = (state.bundle, state.support, state.intervals, state.base,
+                                                              state.points, state.screened)
+        opt_timing = {**opt_timing, "acquisition_seconds": round(time.perf_counter() - t_acq, 3)}
     target_out, target_q = {}, None
     if s.target_calibration:
         intervals, screened, target_out, target_q = _target_calibrate(ctx, params, points, screened, intervals,
@@ -180,7 +192,18 @@ def run(inputs: SearchInputs, params: SearchParams, ctx: Context) -> SearchOutpu
                                     target_quantiles=target_q)
     return SearchOutputs(candidates=candidates_table(points, screened, err), points=points_table(points, err),
                          front=front_table(points, screened.front), certificate=certificate.record(),
-                         metrics=metrics, **sobol, **target_out)
+                         metrics=metrics, **sobol, **target_out, **acquired)
+
+
+def _researcher(ctx: Context, s: SearchSettings, mission: Mission, scales: dict, seed: int):
+    """``research(bundle, support, intervals, base) -> (points, screening)``: the same
+    Sobol search with another model and calibration (an acquisition round's)."""
+    def research(bundle, support, intervals, base):
+        surrogate, alpha, reach = _trimmed(ctx, s, mission, bundle, seed)
+        points = OperatingPoints.evaluate(surrogate, alpha, reach, mission.alpha_range[0], support,
+                                          ctx.execution.workers)
+        return points, points.screen(intervals, s.method, s.level, base, mission, scales)
+    return research
 
 
 def _target_calibrate(ctx: Context, params: SearchParams, points: OperatingPoints, screened: Screening, intervals,

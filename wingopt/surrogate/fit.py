@@ -113,13 +113,19 @@ def resolve_device(device: str) -> str:
 
 
 def fit_networks(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray, config: FitConfig,
-                 progress: Callable[[int, int], None] = lambda done, total: None) -> FitResult:
-    """Train both networks on standardised ``x[n, 12]``, ``y[n, 16]``; keep each one's best epoch."""
+                 progress: Callable[[int, int], None] = lambda done, total: None, start=None) -> FitResult:
+    """Train both networks on standardised ``x[n, 12]``, ``y[n, 16]``; keep each one's best epoch.
+    ``start``: ``(ensemble, compact)`` whose weights the networks start from (a warm start;
+    the members must agree), else a fresh seeded initialisation."""
     started = time.perf_counter()
     device = resolve_device(config.device)
     init = torch.Generator().manual_seed(config.seed)
-    ensemble = DualHeadEnsemble(config.members, init).to(device)
-    compact = compact_mlp(init).to(device)
+    ensemble = DualHeadEnsemble(config.members, init)
+    compact = compact_mlp(init)
+    if start is not None:
+        ensemble.load_state_dict(start[0].state_dict())
+        compact.load_state_dict(start[1].state_dict())
+    ensemble, compact = ensemble.to(device), compact.to(device)
     params = list(ensemble.parameters()) + list(compact.parameters())
     opt = torch.optim.AdamW(params, lr=config.lr, weight_decay=config.weight_decay)
     draws = torch.Generator().manual_seed(config.seed + 1)

@@ -7,6 +7,7 @@ one ``Bundle``. ``physics_single`` is member 0 of the ensemble, not a separate f
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -95,3 +96,18 @@ def fit_suite(x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray
     bundle = Bundle(x_scaler=sx, y_scaler=sy, ensemble=networks.ensemble, compact=networks.compact, ridge=ridge,
                     lightgbm=boosters, threads=threads, prior=prior)
     return FittedSuite(bundle=bundle, networks=networks, ridge_seconds=t1 - t0, lightgbm_seconds=t2 - t1)
+
+
+def refit_networks(bundle: Bundle, x: np.ndarray, y: np.ndarray, x_val: np.ndarray, y_val: np.ndarray,
+                   config: FitConfig, warm: bool = True,
+                   progress: Progress = lambda task, done, total: None) -> tuple[Bundle, FitResult]:
+    """The bundle with its two networks trained again on ``x, y`` (sequential acquisition):
+    the scalers and the physics prior stay those of ``bundle`` (fitted on the study's
+    training rows), ridge and LightGBM are kept; ``warm``: start from its networks' weights,
+    else from a fresh seeded initialisation. Returns the new bundle and the fit."""
+    zy, zy_val = learned_targets(y, x, bundle.y_scaler, bundle.prior), learned_targets(y_val, x_val, bundle.y_scaler,
+                                                                                       bundle.prior)
+    fit = fit_networks(bundle.x_scaler.transform(x), zy, bundle.x_scaler.transform(x_val), zy_val, config,
+                       progress=lambda done, total: progress("acquisition: training networks (epochs)", done, total),
+                       start=(bundle.ensemble, bundle.compact) if warm else None)
+    return dataclasses.replace(bundle, ensemble=fit.ensemble, compact=fit.compact), fit
