@@ -69,3 +69,26 @@ def test_interval_width_and_support_limit_share_by_hand():
     front = np.array([True, True, True])
     assert on_support_limit(d20, front, 1.3, 3) == pytest.approx(2 / 3)   # 1.3 and 1.295 >= 0.99 x 1.3
     assert on_support_limit(d20, front, None, 3) == 0.0
+
+
+def test_compare_verified_by_hand():
+    from wingopt.search.comparison import Verified, compare_verified
+    from wingopt.search.optimise import hypervolume
+
+    one = Verified(np.array([1, 2]), np.array([[4.0, 4.0, 0.0], [2.0, 6.0, 0.0]]),
+                   np.array([[3.0, 3.0, 0.0], [1.5, 5.0, 0.0]]), np.array([True, True]))
+    acq = Verified(np.array([10, 11]), np.array([[3.0, 3.0, 0.0], [1.0, 5.0, 0.0]]),
+                   np.array([[2.5, 2.9, 0.0], [0.9, 4.5, 0.0]]), np.array([True, False]))
+    audit = Verified(np.array([12]), np.array([[1.8, 5.5, 0.0]]), np.array([[1.6, 5.4, 0.0]]), np.array([True]))
+    lo, span = np.array([1.0, 3.0, 0.0]), np.array([3.0, 3.0, 1.0])
+    c = compare_verified(one, acq, Verified.of(acq, audit), lo, span)
+    hv_one, hv_acq = hypervolume(one.J_real, lo, span), hypervolume(acq.J_real[:1], lo, span)  # 11 is infeasible
+    assert c["realised_hypervolume"] == {"one_shot": hv_one, "acquisition": hv_acq}
+    assert c["realised_hypervolume_gain"] == pytest.approx(hv_acq / hv_one - 1)
+    # design 1 [4, 4] bounds: dominated by 10 [3, 3] (margins 1/2.0, 1/2.5 over the claimants' span) and 11
+    # [1, 5] (no: 5 > 4); its challenger 10 realises [2.5, 2.9] <= [3, 3]: holds. Design 2 [2, 6]: 10 no
+    # (3 > 2), 11 [1, 5] margins (1/2, 1/2.5) = 0.4, 12 [1.8, 5.5] margins (0.1, 0.2) = 0.1: 11, infeasible
+    assert c["challengers_realised_dominated"] == {"count": 1, "of": 2, "matched": 2, "ids": [1]}
+    # slack medians: one-shot [(1 + 0.5)/2, (1 + 1)/2, 0], acquisition [(0.5 + 0.1)/2, (0.1 + 0.5)/2, 0]
+    assert c["slack_ratio"]["drag"] == pytest.approx(0.3 / 0.75)
+    assert c["slack_ratio"]["bending"] == pytest.approx(0.3 / 1.0) and c["slack_ratio"]["directional"] is None
