@@ -16,8 +16,10 @@ from wingopt.report.study import Study
 
 #: The studies that have an ``only`` item, known from their settings even before the
 #: stage runs: an optimiser study (``search.optimizer`` other than "sobol") and a study
-#: that fits the shift-aware certificates (``calibrate.shift_methods``).
-ONLY = {"optimiser": lambda s: s.optimizer != "sobol", "shift": lambda s: bool(s.shift_methods)}
+#: that fits the shift-aware certificates (``calibrate.shift_methods``) and an
+#: acquisition study (``search.acquisition_rounds``).
+ONLY = {"optimiser": lambda s: s.optimizer != "sobol", "shift": lambda s: bool(s.shift_methods),
+        "acquisition": lambda s: s.acquisition_rounds > 0}
 
 
 @dataclass(frozen=True)

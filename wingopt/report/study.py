@@ -46,6 +46,9 @@ class Study:
     #: ``calibrate.shift_methods`` of the study's settings: the shift-aware certificates'
     #: tables belong to a study that fits them, even before evaluate runs
     shift_methods: tuple[str, ...] = ()
+    #: ``search.acquisition_rounds`` of the study's settings: an acquisition study's report
+    #: has the rounds
+    acquisition_rounds: int = 0
     _cache: dict = field(default_factory=dict, repr=False)
 
     @staticmethod
@@ -77,7 +80,8 @@ class Study:
                    states={k: v.state for k, v in states.items()},
                    stage_order=[s.name for s in runner.definitions.stages], metrics=runner.metrics(),
                    optimizer=runner.preset.search.optimizer,
-                   shift_methods=tuple(runner.preset.calibrate.shift_methods))
+                   shift_methods=tuple(runner.preset.calibrate.shift_methods),
+                   acquisition_rounds=runner.preset.search.acquisition_rounds)
 
     # ----------------------------------------------------------------- stages
 

@@ -162,7 +162,8 @@ def run_rounds(ctx, params, state: State, val: tuple, scales: dict, research,
               "acquired_cases": acquired.num_rows, "dropped_training_rows": dropped,
               "calibration_share": s.acquisition_calibration_share, "per_round": rows,
               "rule": "per round: half the front designs with the widest certified intervals, half drawn uniformly "
-                      "from the designs nondominated once the support limit is lifted; never one acquired before"}
+                      "from the designs nondominated once the support limit is lifted (then from the near-front and "
+                      "the trimmed designs where those run short); never one acquired before"}
     outputs = {"acquired": acquired, "acquisition_model": state.bundle.to_table(),
                "acquisition_intervals": {**state.intervals.to_dict(), "certificate_level": certificate_level,
                                          "neighbours": state.support.k}, "rounds": rounds}

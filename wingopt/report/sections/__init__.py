@@ -4,9 +4,10 @@ every section's items in the order it declares them."""
 
 from __future__ import annotations
 
-from wingopt.report.sections import calibration, database, optimiser, search, surrogates, verification
+from wingopt.report.sections import acquisition, calibration, database, optimiser, search, surrogates, verification
 
-SECTIONS = tuple(m.SECTION for m in (database, surrogates, calibration, search, verification, optimiser))
+SECTIONS = tuple(m.SECTION for m in (database, surrogates, calibration, search, verification, optimiser,
+                                     acquisition))
 ITEMS = tuple(i for section in SECTIONS for i in section.items)
 
 
@@ -24,3 +25,6 @@ OPTIMISER_TABLES = keys("table", "optimiser")
 OPTIMISER_FIGURES = keys("figure", "optimiser")
 #: The tables of a study with ``calibrate.shift_methods`` only.
 SHIFT_TABLES = keys("table", "shift")
+#: The items of an acquisition study only (``search.acquisition_rounds``).
+ACQUISITION_TABLES = keys("table", "acquisition")
+ACQUISITION_FIGURES = keys("figure", "acquisition")
