@@ -113,3 +113,12 @@ def test_smoke_acq_acquires_at_equal_budget_and_freezes_on_its_final_calibration
     calibrated = json.loads((acq / "artifacts/calibrate/intervals.json").read_text())
     assert frozen_cert["floors"] == final["floors"] != calibrated["floors"]
     assert _art(acq, "search.acquisition_model") != _art(acq, "train.model")
+
+
+def test_status_shows_the_rounds(acq):
+    res = invoke("status", "--workspace", acq)
+    assert res.exit_code == 0, res.output
+    rounds = _art(acq, "search.rounds")
+    line = next(x for x in res.output.splitlines() if x.startswith("acquisition in search"))
+    assert f"{max(rounds['round'])} rounds, {sum(rounds['acquired_cases'])} solver cases acquired" in line
+    assert f"2: {rounds['front'][-1]}" in line

@@ -207,6 +207,7 @@ def _print_status(report: StatusReport) -> None:
     lines += [f"{v} and every stage upstream of it are frozen in this study (it has written external results); "
               f"a new study starts with `{new_study_command(report.workspace)}`"
               for v in report.sealed_by["external_results"]]
+    lines += _acquisition_lines(report)
     lineage = report.lineage
     if lineage:
         parent = lineage.get("parent")
@@ -218,6 +219,23 @@ def _print_status(report: StatusReport) -> None:
         err.print(f"[bold red]warning:[/] {shown(report.lock_problem)}", highlight=False, soft_wrap=True)
     if report.ledger_problem:
         err.print(f"[bold red]warning:[/] {shown(report.ledger_problem)}", highlight=False, soft_wrap=True)
+
+
+def _acquisition_lines(report: StatusReport) -> list[str]:
+    """An acquisition study's rounds (``search.rounds``, ``search.acquired``), one line."""
+    outs = {o.artifact: o for r in report.stages for o in r.outputs}
+    if "search.rounds" not in outs or "search.acquired" not in outs:
+        return []
+    import pyarrow.parquet as pq
+
+    try:
+        t = pq.read_table(Path(report.workspace) / outs["search.rounds"].path).to_pydict()
+    except (OSError, ValueError):
+        return []
+    fronts = ", ".join(f"{'start' if k and r == 0 else r}: {f}"
+                       for k, (r, f) in enumerate(zip(t["round"], t["front"])))
+    return [f"acquisition in search: {max(t['round'])} rounds, {sum(t['acquired_cases'])} solver cases acquired "
+            f"(search.acquired {outs['search.acquired'].content_hash[:10]}); front designs by round {fronts}"]
 
 
 @lock_app.command("check")
