@@ -122,3 +122,13 @@ def test_status_shows_the_rounds(acq):
     line = next(x for x in res.output.splitlines() if x.startswith("acquisition in search"))
     assert f"{max(rounds['round'])} rounds, {sum(rounds['acquired_cases'])} solver cases acquired" in line
     assert f"2: {rounds['front'][-1]}" in line
+
+
+@pytest.mark.slow
+def test_smoke_acq_reruns_to_the_same_hashes(acq, tmp_path):
+    """A second smoke-acq study with the same seed: every artifact's content hash equal."""
+    ws = tmp_path / "again"
+    res = invoke("run", "all", "--workspace", ws, "--preset", "smoke-acq")
+    assert res.exit_code == 0, res.output
+    res = invoke("lock", "check", "--workspace", ws, "--against", acq / "wingopt.lock")
+    assert res.exit_code == 0, res.output
