@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 import pyarrow.parquet as pq
 
+from wingopt.pipeline.presets import load_preset
 from wingopt.pipeline.settings import ExecutionSettings, StudySettings
 from wingopt.search.settings import SearchSettings
 from wingopt.search.trim import bisect_trim
@@ -61,9 +62,9 @@ class Ctx:
 
 
 def run_search(inputs: dict, workers: int, **settings):
-    return search.run(search.SearchInputs(**inputs), search.SearchParams(study=StudySettings(seed=SEED),
-                                                                         search=SearchSettings(**settings)),
-                      Ctx(workers))
+    params = search.SearchParams(study=StudySettings(seed=SEED), search=SearchSettings(**settings),
+                                 solver=load_preset("smoke").solver, train=load_preset("smoke").train)
+    return search.run(search.SearchInputs(**inputs), params, Ctx(workers))
 
 
 SMOKE_LIMIT_S = 180.0
@@ -98,7 +99,8 @@ def main():
     art = lambda s, o: pq.read_table(ws / "artifacts" / s / f"{o}.parquet")  # noqa: E731
     inputs = {"train_features": art("split", "train_features"), "train_labels": art("split", "train_labels"),
               "model": art("train", "model"),
-              "intervals": json.loads((ws / "artifacts" / "calibrate" / "intervals.json").read_text())}
+              "intervals": json.loads((ws / "artifacts" / "calibrate" / "intervals.json").read_text()),
+              **{f"{p}_{k}": art("split", f"{p}_{k}") for p in ("validation", "calibration") for k in ("features", "labels")}}
     p = SearchSettings(log2_geometries=a.log2).model_dump()
 
     t0 = time.perf_counter()

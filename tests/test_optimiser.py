@@ -137,6 +137,7 @@ class Ctx:
 def _search(ws, **kw):
     import pyarrow.parquet as pq
 
+    from wingopt.pipeline.presets import load_preset
     from wingopt.pipeline.settings import StudySettings
     from wingopt.search.settings import SearchSettings
     from wingopt.stages import search
@@ -144,9 +145,13 @@ def _search(ws, **kw):
     art = lambda s, o: pq.read_table(ws / "artifacts" / s / f"{o}.parquet")  # noqa: E731
     inputs = search.SearchInputs(train_features=art("split", "train_features"),
                                  train_labels=art("split", "train_labels"), model=art("train", "model"),
-                                 intervals=json.loads((ws / "artifacts/calibrate/intervals.json").read_text()))
+                                 intervals=json.loads((ws / "artifacts/calibrate/intervals.json").read_text()),
+                                 **{f"{p}_{k}": art("split", f"{p}_{k}") for p in ("validation", "calibration")
+                                    for k in ("features", "labels")})
     s = SearchSettings(log2_geometries=7, lift_tolerance=0.15, sensitivity_lift_tolerances=[0.12, 0.15, 0.2], **kw)
-    return inputs, search.run(inputs, search.SearchParams(study=StudySettings(seed=20260612), search=s), Ctx())
+    params = search.SearchParams(study=StudySettings(seed=20260612), search=s, solver=load_preset("smoke").solver,
+                                 train=load_preset("smoke").train)
+    return inputs, search.run(inputs, params, Ctx())
 
 
 def _same(a, b) -> bool:
@@ -200,7 +205,7 @@ def test_the_optimised_search_writes_the_sobol_tables_and_freeze_takes_its_front
     assert alone.sobol_designs is None and "sobol" not in alone.metrics
     assert _same(out.sobol_designs, alone.designs) and _same(out.sobol_bounds, alone.bounds)
     assert _same(out.sobol_operating_points, alone.operating_points)
-    assert out.metrics["sobol"] == alone.metrics
+    assert out.metrics["sobol"] == {k: v for k, v in alone.metrics.items() if k != "audit"}  # the audit is the study's
     # same seed, same search
     _, again = _search(smoke, optimizer="nsga2", optimizer_population=16, optimizer_budget=2)
     assert again.metrics["comparison"] == c

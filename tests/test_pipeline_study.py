@@ -93,6 +93,7 @@ def test_partitions_are_disjoint_complete_and_stratified(smoke):
     assert ar.min() > np.quantile(feats["train"].column("AR").to_numpy(), 0.9)
 
 
+@pytest.mark.slow  # 27 s; `make test-slow` (the suite keeps to 10 minutes on 2 cores)
 def test_same_seed_same_hashes_with_another_executor(smoke, tmp_path):
     ws = tmp_path / "dask"
     res = invoke("run", "all", "--workspace", ws, "--preset", "smoke", "--set", "execution.executor=dask",

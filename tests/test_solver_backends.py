@@ -133,7 +133,7 @@ def test_induced_velocity_is_the_velocity_matrices_applied():
 
 # --- the pipeline option ------------------------------------------------------------
 
-@pytest.mark.integration
+@pytest.mark.slow  # 20 s; `make test-slow` (the suite keeps to 10 minutes on 2 cores)
 def test_generate_with_the_torch_backend_matches_numpy_and_is_hashed(tmp_path, monkeypatch):
     small = ["--preset", "smoke", "--set", "study.n_cases=300", "--set", "execution.executor=inline"]
     calls = []

@@ -276,7 +276,7 @@ def test_lightgbm_is_deterministic_across_thread_counts():
     assert not any("num_threads" in t for t in one)
 
 
-@pytest.mark.integration
+@pytest.mark.slow  # 18 s; `make test-slow` (the suite keeps to 10 minutes on 2 cores)
 def test_torch_thread_count_does_not_change_the_weights():
     """The same fit on one and on two torch threads gives the same weights, bit for bit.
     Each thread count runs in a process of its own: changing torch's thread count back and
