@@ -423,6 +423,7 @@ SECTION_HTML = re.compile(r'<section id="([a-z_]+)"><h2>[^<]*</h2>(.*?)</section
 ITEM = re.compile(r'data-(?:table|figure|missing)="([a-z0-9_]+)"')
 
 
+@pytest.mark.integration  # its studies come through request.getfixturevalue, which the auto-marking cannot see
 @pytest.mark.parametrize("name", ["reported", "reported_opt"])
 def test_each_section_shows_its_registry_in_the_order_it_declares(name, request):
     """The page's sections, in the order of ``sections.SECTIONS``, each with the items its
