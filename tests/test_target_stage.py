@@ -132,3 +132,17 @@ def test_smoke_acq_reruns_to_the_same_hashes(acq, tmp_path):
     assert res.exit_code == 0, res.output
     res = invoke("lock", "check", "--workspace", ws, "--against", acq / "wingopt.lock")
     assert res.exit_code == 0, res.output
+
+
+def test_acquisition_needs_the_target_calibration(tmp_path):
+    res = invoke("run", "generate", "--workspace", tmp_path / "ws", "--preset", "smoke",
+                 "--set", "search.acquisition_rounds=2")
+    assert res.exit_code != 0 and "search.acquisition_rounds needs search.target_calibration > 0" in res.output
+    assert not (tmp_path / "ws" / "artifacts").exists()
+
+
+def test_a_target_calibration_larger_than_the_front_is_one_line(evaluated):
+    res = invoke("run", "search", "--workspace", evaluated, "--set", "search.target_calibration=5000")
+    assert res.exit_code != 0
+    assert "search.target_calibration: the population holds" in res.output and "leave none to certify" in res.output
+    assert not (evaluated / "artifacts" / "search").exists() or not any((evaluated / "artifacts" / "search").iterdir())
