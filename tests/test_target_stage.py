@@ -146,3 +146,25 @@ def test_a_target_calibration_larger_than_the_front_is_one_line(evaluated):
     assert res.exit_code != 0
     assert "search.target_calibration: the population holds" in res.output and "leave none to certify" in res.output
     assert not (evaluated / "artifacts" / "search").exists() or not any((evaluated / "artifacts" / "search").iterdir())
+
+
+def test_the_comparison_script_reads_two_studies(smoke, acq, tmp_path, capsys):
+    """bench/acquisition_compare.py on the faithful smoke study and smoke-acq: the record
+    of wingopt.search.comparison, written where asked."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "bench" / "acquisition_compare.py"
+    spec = importlib.util.spec_from_file_location("acquisition_compare", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    out = tmp_path / "cmp.json"
+    assert mod.main([str(smoke), str(acq), "--out", str(out)]) == 0
+    rec = json.loads(out.read_text())
+    assert rec["one_shot_study"] == str(smoke) and rec["hard_feasible"]["one_shot"] <= 20
+    ch = rec["challengers_realised_dominated"]
+    assert 0 <= ch["count"] <= ch["matched"] <= ch["of"] == 20
+    hv = rec["realised_hypervolume"]
+    assert rec["realised_hypervolume_gain"] == pytest.approx(hv["acquisition"] / hv["one_shot"] - 1)
+    assert set(rec["slack_ratio"]) == {"drag", "bending", "directional"}
+    assert mod.main([str(tmp_path), str(acq)]) == 2      # a folder without verify: refused
