@@ -5,7 +5,7 @@ WORKSPACE ?= workspace
 # the preset of `make run` and `make profile`
 PRESET ?= quick
 
-.PHONY: install run test test-fast test-slow lint bench profile browser clean
+.PHONY: install run test test-fast test-slow lint bench profile browser xfoil clean
 
 install:
 	$(PIP) install -q -e ".[dev]"
@@ -56,6 +56,13 @@ browser:
 	@command -v chromium >/dev/null 2>&1 && echo "chromium: $$(command -v chromium)" || { \
 	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
 	  $$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends chromium; }
+
+# Debian's XFOIL, the reference of the section polars (tests/test_section_polars.py);
+# needs root or sudo. Without it that test is skipped and says why.
+xfoil:
+	@command -v xfoil >/dev/null 2>&1 && echo "xfoil: $$(command -v xfoil)" || { \
+	  SUDO=$$( [ "$$(id -u)" = 0 ] || echo sudo ); \
+	  $$SUDO apt-get update -q && DEBIAN_FRONTEND=noninteractive $$SUDO apt-get install -y -q --no-install-recommends xfoil; }
 
 clean:
 	rm -rf $(WORKSPACE) $(WORKSPACE)-profile-* .pytest_cache build *.egg-info
