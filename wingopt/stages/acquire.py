@@ -73,15 +73,16 @@ def _retrain(ctx, state: State, val: tuple, config: FitConfig, warm: bool, resea
     return new
 
 
-def _solve(ctx, params, points: OperatingPoints, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def solve_at(ctx, params, points: OperatingPoints, ids: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, list]:
     """The solver inputs ``[m, 8]``, features ``[m, 12]`` and outputs ``[m, 16]`` of the
-    geometries ``ids`` at their trimmed points (design-major)."""
+    geometries ``ids`` at their trimmed points (design-major), and the solving pids."""
     K = points.K
     rows = (ids[:, None] * K + np.arange(K)).ravel()
     G = np.repeat(points.G[ids], K, axis=0)
     x8 = solver_inputs(G, points.alpha[rows], points.V[rows])
-    out, _ = solve_on_executor(ctx.executor, x8, params.solver, ctx.execution, TARGET_COLUMNS)
-    return x8, features(G, points.alpha[rows], points.V[rows]), np.column_stack([out[t] for t in TARGET_COLUMNS])
+    out, pids = solve_on_executor(ctx.executor, x8, params.solver, ctx.execution, TARGET_COLUMNS)
+    return (x8, features(G, points.alpha[rows], points.V[rows]), np.column_stack([out[t] for t in TARGET_COLUMNS]),
+            pids)
 
 
 def _acquire_round(ctx, params, state: State, r: int, rng, taken: list, scales) -> tuple[State, dict]:
@@ -94,7 +95,7 @@ def _acquire_round(ctx, params, state: State, r: int, rng, taken: list, scales) 
                                      s.acquisition_batch, rng, taken)
     if len(ids) == 0:
         raise PipelineError(f"search (acquisition): round {r} found no geometry to acquire")
-    x8, x12, y = _solve(ctx, params, pts, ids)
+    x8, x12, y, _ = solve_at(ctx, params, pts, ids)
     to_cal = np.repeat(rng.random(len(ids)) < s.acquisition_calibration_share, pts.K)
     state = dataclasses.replace(state, x_train=np.vstack([state.x_train, x12[~to_cal]]),
                                 y_train=np.vstack([state.y_train, y[~to_cal]]),

@@ -48,7 +48,7 @@ from wingopt.stages import acquire
 from wingopt.search.settings import SearchSettings
 from wingopt.errors import PipelineError
 from wingopt.search.certificate import SearchCertificate, not_certifiable, shift_target
-from wingopt.search.mission import Mission, sobol_geometries, solver_inputs
+from wingopt.search.mission import Mission, sobol_geometries
 from wingopt.search.optimise import DesignEvaluator, optimised_search
 from wingopt.search.pareto import nondominated
 from wingopt.search.screening import check_memory as check_search_memory
@@ -57,7 +57,7 @@ from wingopt.search.screening import (CANDIDATE, DIRECTIONAL_KEYS, OperatingPoin
                                       points_table, scenarios,
                                       search_metrics, sensitivity, training_scales)
 from wingopt.search.trim import bisect_trim
-from wingopt.solver.batch import check_backend, solve_on_executor
+from wingopt.solver.batch import check_backend
 from wingopt.surrogate.bundle import Bundle, features_matrix, targets_matrix
 
 __all__ = ["SearchInputs", "SearchOutputs", "SearchParams", "run"]
@@ -223,13 +223,11 @@ def _target_calibrate(ctx: Context, params: SearchParams, points: OperatingPoint
     except ValueError as exc:
         raise PipelineError(f"search.target_calibration: {exc}") from None
     rows = (cal[:, None] * K + np.arange(K)).ravel()
-    x = solver_inputs(np.repeat(points.G[cal], K, axis=0), points.alpha[rows], points.V[rows])
-    ctx.progress("target calibration: solver runs", 0, len(x))
+    ctx.progress("target calibration: solver runs", 0, len(rows))
     t0 = time.perf_counter()
-    out, pids = solve_on_executor(ctx.executor, x, params.solver, ctx.execution, TARGET_COLUMNS)
+    x, _, y, pids = acquire.solve_at(ctx, params, points, cal)
     seconds = time.perf_counter() - t0
-    ctx.progress("target calibration: solver runs", len(x), len(x))
-    y = np.column_stack([out[t] for t in TARGET_COLUMNS])
+    ctx.progress("target calibration: solver runs", len(rows), len(rows))
     scores = target.joint_scores(y, points.mu[rows], points.sigma[rows], intervals.floors_, K)
     q = target.quantiles(scores, s.level)
     ti = target.TargetIntervals(intervals, s.level, q, K)
@@ -240,7 +238,7 @@ def _target_calibrate(ctx: Context, params: SearchParams, points: OperatingPoint
     front = np.zeros(points.n, bool)
     front[ok] = nondominated(again.J[ok])
     table = pa.table({CANDIDATE: np.repeat(cal, K).astype(np.int64), "point": np.tile(np.arange(K), len(cal)),
-                      **{c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}, **{t: out[t] for t in TARGET_COLUMNS},
+                      **{c: x[:, j] for j, c in enumerate(INPUT_COLUMNS)}, **{t: y[:, j] for j, t in enumerate(TARGET_COLUMNS)},
                       "score": scores.ravel()})
     record = {"rule": "front designs drawn uniformly without replacement (default_rng(study.seed)); the front "
                       "is then the nondominated set of the other front designs that pass every screen",
