@@ -16,6 +16,9 @@ and only the text between them is rewritten. The sources:
 * ``timings``: the stages' ``started`` / ``finished`` of ``lockfiles/paper-full-study.lock``
   and ``lockfiles/quick-full-study.lock``, and ``timing.seconds`` of ``lockfiles/paper-metrics/``;
 * ``external``: the ``verify`` metrics of the four siblings and the weighted-search run;
+* ``fresh-seed`` (``docs/paper-scale.md``), ``acquisition-rounds`` and
+  ``acquisition-comparison`` (``docs/search.md``): the fresh-seed studies of
+  ``lockfiles/seed-20261221/`` (``bench/fresh_seed_tables.py``);
 * ``docs/pipeline.md``, ``stages``: the stage definitions (``stages/stages.toml`` through
   ``wingopt.pipeline.definitions.load_definitions``).
 
@@ -36,9 +39,13 @@ from datetime import datetime
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+sys.path.insert(0, str(ROOT / "bench"))
+import fresh_seed_tables as fresh  # noqa: E402
+from doc_format import DASH, f, hms, n, pct, runs, sec, table  # noqa: E402
 LOCKFILES = ROOT / "lockfiles"
 PAPER_SCALE = ROOT / "docs" / "paper-scale.md"
 PIPELINE = ROOT / "docs" / "pipeline.md"
+SEARCH = ROOT / "docs" / "search.md"
 SCRIPT = "bench/paper_scale_doc.py"
 
 BEGIN = re.compile(r"^<!-- generated: bench/paper_scale_doc\.py (?P<name>[\w-]+) -->$")
@@ -58,8 +65,6 @@ EXTERNAL = {
     "ext": "paper-ext/metrics",
     "weighted": "paper-ext-weighted-search/metrics",
 }
-DASH = "—"
-
 
 # ----------------------------------------------------------------------------- data
 
@@ -78,40 +83,6 @@ def _t(stamp: str) -> datetime:
 def stage_seconds(lk: dict) -> dict[str, float]:
     """Each stage's ``finished - started`` [s] from a lock."""
     return {n: (_t(s["finished"]) - _t(s["started"])).total_seconds() for n, s in lk["stages"].items()}
-
-
-# ----------------------------------------------------------------------------- formats
-
-def f(x: float, d: int) -> str:
-    """``x`` to ``d`` decimals, as Python formats the float (so 0.91775 gives 0.9177)."""
-    return f"{x:.{d}f}"
-
-
-def sec(x: float) -> str:
-    return f"{x:,.1f}"
-
-
-def n(x: float) -> str:
-    return f"{int(round(x)):,}"
-
-
-def pct(x: float) -> str:
-    return f"{100 * x:.1f}%"
-
-
-def runs(share: float, total: int) -> str:
-    return f"{int(round(share * total))}/{total}"
-
-
-def hms(seconds: float) -> str:
-    h, rest = divmod(int(round(seconds)), 3600)
-    return f"{h} h {rest // 60:02d} min" if h else f"{rest // 60} min {rest % 60:02d} s"
-
-
-def table(header: list[str], rows: list[list[str]]) -> list[str]:
-    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
-    out += ["| " + " | ".join(r) + " |" for r in rows]
-    return out
 
 
 # ----------------------------------------------------------------------------- paper-scale.md
@@ -350,8 +321,10 @@ def stages(definitions=None) -> list[str]:
 def generators(lockfiles: Path = LOCKFILES) -> dict[Path, dict[str, callable]]:
     return {
         PAPER_SCALE: {"comparison": lambda: comparison(lockfiles), "timings": lambda: timings(lockfiles),
-                      "external": lambda: external(lockfiles)},
+                      "external": lambda: external(lockfiles), "fresh-seed": lambda: fresh.fresh_seed(lockfiles)},
         PIPELINE: {"stages": stages},
+        SEARCH: {"acquisition-rounds": lambda: fresh.acquisition_rounds(lockfiles),
+                 "acquisition-comparison": lambda: fresh.acquisition_comparison(lockfiles)},
     }
 
 
@@ -420,7 +393,8 @@ COMMITTED_SUMMARIES = (
       for d, label in (("paper-ext", "paper-ext"), ("paper-opt", "paper-opt"),
                        ("paper-ext-five", "paper-ext (the earlier five-group configuration)"),
                        ("paper-ext-seven", "paper-ext (the earlier seven-group configuration)"),
-                       ("paper-ext-weighted-search", "paper-ext with search.method = weighted_joint"))),
+                       ("paper-ext-weighted-search", "paper-ext with search.method = weighted_joint"),
+                       *((f"seed-{fresh.SEED}/{p}", f"{p}, seed {fresh.SEED}") for p in fresh.committed(LOCKFILES)))),
 )
 
 

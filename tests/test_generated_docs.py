@@ -32,11 +32,12 @@ def _load():
 doc = _load()
 PAPER_SCALE = ROOT / "docs" / "paper-scale.md"
 PIPELINE = ROOT / "docs" / "pipeline.md"
+SEARCH = ROOT / "docs" / "search.md"
 
 
 def _gens(path: Path, lockfiles: Path | None = None):
     gens = doc.generators(lockfiles or doc.LOCKFILES)
-    return gens[doc.PAPER_SCALE if path == PAPER_SCALE else doc.PIPELINE]
+    return gens[{PAPER_SCALE: doc.PAPER_SCALE, PIPELINE: doc.PIPELINE, SEARCH: doc.SEARCH}[path]]
 
 
 def _edit_one(text: str, line_start: str, old: str, new: str) -> tuple[str, int]:
@@ -53,8 +54,10 @@ def _edit_one(text: str, line_start: str, old: str, new: str) -> tuple[str, int]
 
 # ----------------------------------------------------------------------------- (a) passes on the committed studies
 
-@pytest.mark.parametrize("path, names", [(PAPER_SCALE, {"comparison", "timings", "external"}),
-                                         (PIPELINE, {"stages"})], ids=["paper-scale", "pipeline"])
+@pytest.mark.parametrize("path, names", [(PAPER_SCALE, {"comparison", "timings", "external", "fresh-seed"}),
+                                         (PIPELINE, {"stages"}),
+                                         (SEARCH, {"acquisition-rounds", "acquisition-comparison"})],
+                         ids=["paper-scale", "pipeline", "search"])
 def test_generated_blocks_equal_the_committed_data(path, names):
     text = path.read_text()
     assert {b[0] for b in doc.blocks(text)} == names
@@ -156,3 +159,4 @@ def test_the_committed_report_pages_hold_the_paper_scale_figures():
         figures = set(re.findall(r'data-figure="([a-z0-9_]+)"><img', html))
         assert {"benchmark_bars", "ood_heatmap", "joint_coverage", "screening_bars",
                 "directional_coexistence"} <= figures, out
+

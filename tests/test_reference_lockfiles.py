@@ -70,7 +70,10 @@ PAPER_STUDIES = [("paper-full-study.lock", "paper-metrics", "paper-report/summar
                  # target distribution), reported beside it
                  ("paper-ext-weighted-search/wingopt.lock", "paper-ext-weighted-search/metrics",
                   "paper-ext-weighted-search/summary.md"),
-                 ("paper-opt/wingopt.lock", "paper-opt/metrics", "paper-opt/summary.md")]
+                 ("paper-opt/wingopt.lock", "paper-opt/metrics", "paper-opt/summary.md"),
+                 # the fresh-seed comparison (one new database; docs/paper-scale.md, "A fresh seed")
+                 *((f"seed-20261221/{p}/wingopt.lock", f"seed-20261221/{p}/metrics", f"seed-20261221/{p}/summary.md")
+                   for p in ("paper-drag",))]
 
 
 @pytest.mark.parametrize("files", PAPER_STUDIES, ids=[s[0] for s in PAPER_STUDIES])
@@ -103,8 +106,10 @@ def test_committed_paper_studies_are_one_run(lock_name, metrics_dir, summary):
     exactly the lock's content hashes (so its tables were written from those artifacts)."""
     lock = lf.load_file(LOCKS / lock_name)
     outs = lock.outputs()
-    # a sibling ingests the faithful study's solver tables (ingest.source): no generate of its own
-    expected = STAGES if lock_name == "paper-full-study.lock" else STAGES - {"generate"}
+    # a sibling ingests the solver tables of its seed's generating study (ingest.source):
+    # no generate of its own
+    generating = ("paper-full-study.lock", "seed-20261221/paper-drag/wingopt.lock")
+    expected = STAGES if lock_name in generating else STAGES - {"generate"}
     assert set(lock.stages) == {k.split(".", 1)[0] for k in outs} == expected
     files = sorted((LOCKS / metrics_dir).glob("*.json"))
     assert {p.stem for p in files} == expected
