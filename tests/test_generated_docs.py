@@ -160,3 +160,32 @@ def test_the_committed_report_pages_hold_the_paper_scale_figures():
         assert {"benchmark_bars", "ood_heatmap", "joint_coverage", "screening_bars",
                 "directional_coexistence"} <= figures, out
 
+
+@pytest.mark.parametrize("path, table, folder, stage, edit", [
+    (PAPER_SCALE, "fresh-seed", "seed-20261221/paper-acq/metrics", "evaluate",
+     lambda m: m["nrmse"]["physics_ensemble"].update(ood=0.5)),
+    (SEARCH, "acquisition-rounds", "seed-20261221/paper-acq/metrics", "search",
+     lambda m: m["acquisition"]["per_round"][-1].update(acquired_cases=12345)),
+], ids=["fresh-seed", "acquisition-rounds"])
+def test_the_fresh_seed_tables_follow_their_metrics(tmp_path, path, table, folder, stage, edit):
+    """The fresh-seed studies' tables (``bench/fresh_seed_tables.py``) are read from their
+    committed metrics: one changed value there makes the committed doc fail its check."""
+    lockfiles = tmp_path / "lockfiles"
+    shutil.copytree(doc.LOCKFILES, lockfiles)
+    p = lockfiles / folder / f"{stage}.json"
+    m = json.loads(p.read_text())
+    edit(m)
+    p.write_text(json.dumps(m))
+    msg = doc.check_text(path.read_text(), _gens(path, lockfiles), path.name)
+    assert msg is not None and f"table '{table}'" in msg
+
+
+def test_the_acquisition_comparison_follows_its_record(tmp_path):
+    lockfiles = tmp_path / "lockfiles"
+    shutil.copytree(doc.LOCKFILES, lockfiles)
+    p = lockfiles / "seed-20261221" / "acquisition-compare.json"
+    c = json.loads(p.read_text())
+    c["challengers_realised_dominated"]["count"] = 21
+    p.write_text(json.dumps(c))
+    msg = doc.check_text(SEARCH.read_text(), _gens(SEARCH, lockfiles), SEARCH.name)
+    assert msg is not None and "table 'acquisition-comparison'" in msg and "21 of 20" in msg
