@@ -73,7 +73,7 @@ PAPER_STUDIES = [("paper-full-study.lock", "paper-metrics", "paper-report/summar
                  ("paper-opt/wingopt.lock", "paper-opt/metrics", "paper-opt/summary.md"),
                  # the fresh-seed comparison (one new database; docs/paper-scale.md, "A fresh seed")
                  *((f"seed-20261221/{p}/wingopt.lock", f"seed-20261221/{p}/metrics", f"seed-20261221/{p}/summary.md")
-                   for p in ("paper-drag", "paper-ext", "paper-acq"))]
+                   for p in ("paper-drag", "paper", "paper-ext", "paper-acq"))]
 
 
 @pytest.mark.parametrize("files", PAPER_STUDIES, ids=[s[0] for s in PAPER_STUDIES])
