@@ -19,8 +19,8 @@ def n(x: float) -> str:
     return f"{int(round(x)):,}"
 
 
-def pct(x: float) -> str:
-    return f"{100 * x:.1f}%"
+def pct(x: float, d: int = 1) -> str:
+    return f"{100 * x:.{d}f}%"
 
 
 def runs(share: float, total: int) -> str:

@@ -16,9 +16,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from wingopt.conventions import method_key
+
 from doc_format import DASH, table
 from doc_format import f as _f
 from doc_format import n as _n
+from doc_format import pct as _pct
 
 #: The fresh seed of the 2026-12-20 comparison.
 SEED = 20261221
@@ -48,18 +51,13 @@ def _load(folder: Path) -> dict[str, dict] | None:
     return {p.stem: json.loads(p.read_text()) for p in sorted(folder.glob("*.json"))}
 
 
-def _pct(x: float, d: int = 1) -> str:
-    return f"{100 * x:.{d}f}%"
-
-
 def _cert(m: dict) -> tuple[str, float]:
     c = m["search"]["certificate"]
     return c["method"], c.get("level", 0.95)
 
 
 def _key(m: dict) -> str:
-    method, level = _cert(m)
-    return f"{method}_{int(round(100 * level))}"
+    return method_key(*_cert(m))
 
 
 def _nrmse(m):
