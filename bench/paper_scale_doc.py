@@ -406,10 +406,18 @@ PAGES = ("lockfiles/paper-report/summary.md", "lockfiles/paper-ext/summary.md", 
 def committed_summary(lock: str, metrics: str, preset: str) -> str:
     """The summary of a committed study, regenerated from its lock and metrics."""
     from wingopt.report.render import build, to_markdown
+
+    return to_markdown(build(committed_study(lock, metrics, preset)))
+
+
+def committed_study(lock: str, metrics: str, preset: str):
+    """A committed study (``Study.committed``), with the artifact tables committed in an
+    ``artifacts/`` folder beside its lock where there is one."""
     from wingopt.report.study import Study
 
-    study = Study.committed(ROOT / lock, ROOT / metrics, preset, f"{preset} ({lock}, {metrics}/)")
-    return to_markdown(build(study))
+    root = (ROOT / lock).parent
+    return Study.committed(ROOT / lock, ROOT / metrics, preset, f"{preset} ({lock}, {metrics}/)",
+                           artifact_root=root if (root / "artifacts").is_dir() else None)
 
 
 def write_pages() -> None:
@@ -417,12 +425,11 @@ def write_pages() -> None:
     figures its metrics give, at paper scale. Not checked byte for byte (the PNGs and the
     package versions depend on the machine that draws them)."""
     from wingopt.report.render import build, to_html
-    from wingopt.report.study import Study
 
     for lock, metrics, preset, out in COMMITTED_SUMMARIES:
         if out not in PAGES:
             continue
-        study = Study.committed(ROOT / lock, ROOT / metrics, preset, f"{preset} ({lock}, {metrics}/)")
+        study = committed_study(lock, metrics, preset)
         path = (ROOT / out).with_name("index.html")
         path.write_text(to_html(build(study)))
         print(f"wrote {path.relative_to(ROOT)}")

@@ -479,3 +479,40 @@ def test_no_report_module_exceeds_450_lines():
     lines = {str(p.relative_to(root)): len(p.read_text(encoding="utf-8").splitlines()) for p in root.rglob("*.py")}
     assert "sections/search.py" in lines
     assert all(n <= 450 for n in lines.values()), {p: n for p, n in lines.items() if n > 450}
+
+
+def _commit_study():
+    """``bench/commit_study.py`` as a module."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("commit_study", Path(__file__).parents[1] / "bench" / "commit_study.py")
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_a_committed_study_reports_from_its_committed_artifact_tables(smoke, tmp_path, capsys):
+    """A study known from its committed lock, metrics and small artifact tables
+    (``bench/commit_study.py``) reports every table the workspace does, value for value;
+    without the artifacts those items are listed as not available; an edited artifact is
+    refused by its sha256, not read."""
+    dest = tmp_path / "committed"
+    assert _commit_study().main([str(smoke), str(dest)]) == 0
+    record = json.loads(capsys.readouterr().out)
+    assert record["left_out"]["split.ood_labels"] == "sealed labels"
+    assert not any((dest / "artifacts" / s).exists() for s in ("generate", "ingest", "split"))
+    full = build(Study.load(smoke))
+    mine = build(Study.committed(dest / "wingopt.lock", dest / "metrics", "smoke", "smoke", artifact_root=dest))
+    assert mine.unavailable == {} and mine.figure_count == full.figure_count
+    assert {k: t.rows for k, t in mine.tables.items()} == {k: t.rows for k, t in full.tables.items()}
+    bare = build(Study.committed(dest / "wingopt.lock", dest / "metrics", "smoke", "smoke"))
+    assert {"representatives", "named_trim", "external_targets", "named_objectives"} <= set(bare.unavailable)
+    designs = dest / "artifacts" / "freeze" / "designs.parquet"
+    designs.write_bytes(designs.read_bytes()[:-1] + b"\0")
+    with pytest.raises(ReportError, match="sha256 differs"):
+        build(Study.committed(dest / "wingopt.lock", dest / "metrics", "smoke", "smoke", artifact_root=dest))
+    # a destination that holds another study's lock is refused
+    other = tmp_path / "other"
+    other.mkdir()
+    (other / "wingopt.lock").write_text("{}")
+    assert _commit_study().main([str(smoke), str(other)]) == 2

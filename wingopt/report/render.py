@@ -350,13 +350,23 @@ def _md_rows(rows, head) -> str:
     return "\n".join(lines)
 
 
+def _committed_line(s: Study) -> str:
+    """The summary's first line for a study known from its committed files."""
+    if s.artifact_root is None:
+        return (f"Preset {s.preset}. Regenerated from the study's committed lock and metrics "
+                "(`python bench/paper_scale_doc.py --write`); the items that need its artifact "
+                "tables, and the figures, are not available.")
+    return (f"Preset {s.preset}. Regenerated from the study's committed lock, metrics and the artifact tables "
+            "committed beside them (each checked against the lock's sha256; `python bench/paper_scale_doc.py "
+            "--write`); the items that need an artifact not committed (the database, the models, the search's "
+            "full candidate tables) are not available.")
+
+
 def to_markdown(rep: Report) -> str:
     s = rep.study
     out = [f"# wingopt design-study report: {s.workspace}", ""]
     out += ([f"Preset {s.preset}; wingopt {__version__}. The HTML page (`index.html`) has the figures.", ""]
-            if s.artifacts else [f"Preset {s.preset}. Regenerated from the study's committed lock and metrics "
-                                 "(`python bench/paper_scale_doc.py --write`); the items that need its artifact "
-                                 "tables, and the figures, are not available.", ""])
+            if s.artifacts else [_committed_line(s), ""])
     out += [f"- **{k}:** {v}" for k, v in rep.headline]
     note = rep.status_note
     if note:

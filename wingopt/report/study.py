@@ -16,6 +16,7 @@ import pyarrow as pa
 from wingopt.pipeline import Runner
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
+from wingopt.pipeline.hashing import sha256_file
 from wingopt.errors import PipelineError, command
 from wingopt.pipeline.seals import SEALED_LABELS
 
@@ -25,7 +26,8 @@ class ReportError(PipelineError):
 
 
 class NotCommitted(KeyError):
-    """An artifact of a study known only from its committed lock and metrics."""
+    """An artifact of a study known only from its committed lock and metrics, and not
+    among the artifact files committed beside them."""
 
 
 @dataclass
@@ -56,8 +58,10 @@ class Study:
     #: ``solver.drag`` of the study's settings: a total-drag study's report has the speed polar
     drag: str = "induced"
     #: False for a study known only from its committed lock and metrics
-    #: (``Study.committed``): every artifact read is ``NotCommitted``
+    #: (``Study.committed``): an artifact read is ``NotCommitted`` unless its file is
+    #: committed under ``artifact_root`` (and re-hashes to the lock's record)
     artifacts: bool = True
+    artifact_root: Path | None = None
     _cache: dict = field(default_factory=dict, repr=False)
 
     @staticmethod
@@ -126,13 +130,16 @@ class Study:
         return out
 
     @classmethod
-    def committed(cls, lock_file: Path, metrics_dir: Path, preset: str, title: str) -> "Study":
+    def committed(cls, lock_file: Path, metrics_dir: Path, preset: str, title: str,
+                  artifact_root: Path | None = None) -> "Study":
         """A study known only from a committed lockfile and its stages' metrics
         (``metrics_dir/<stage>.json``), e.g. ``lockfiles/paper-full-study.lock`` and
         ``lockfiles/paper-metrics/``: the report's items that read artifact tables are
-        listed as not available. ``preset`` is the name the study was run with (a label
-        only: what the report needs of the settings is read from the lock) and ``title``
-        stands for the workspace."""
+        listed as not available, except those whose artifacts are committed under
+        ``artifact_root`` at the lock's relative paths (``artifacts/<stage>/<name>``; each
+        read only if its bytes hash to the lock's sha256). ``preset`` is the name the
+        study was run with (a label only: what the report needs of the settings is read
+        from the lock) and ``title`` stands for the workspace."""
         import json
 
         from wingopt.pipeline.definitions import load_definitions
@@ -150,14 +157,27 @@ class Study:
                    optimizer=setting("search", "search", "optimizer", "sobol"),
                    shift_methods=tuple(setting("calibrate", "calibrate", "shift_methods", ())),
                    acquisition_rounds=setting("search", "search", "acquisition_rounds", 0),
-                   drag=setting("generate", "solver", "drag", "induced"), artifacts=False)
+                   drag=setting("generate", "solver", "drag", "induced"), artifacts=False,
+                   artifact_root=None if artifact_root is None else Path(artifact_root))
+
+    def _file(self, out: lf.Out) -> Path:
+        """Where the artifact's file is: the workspace's, or a committed study's copy
+        (``NotCommitted`` when it is not committed; ``ReportError`` when its bytes do not
+        hash to the lock's record)."""
+        if self.artifacts:
+            return self.workspace / out.path
+        path = None if self.artifact_root is None else self.artifact_root / out.path
+        if path is None or not path.is_file():
+            raise NotCommitted(out.artifact)
+        if sha256_file(path) != out.sha256:
+            raise ReportError(f"{path}: its sha256 differs from the lock's record of {out.artifact}; "
+                              "the committed artifact does not belong to this lock")
+        return path
 
     def _read(self, artifact: str):
-        if not self.artifacts:
-            raise NotCommitted(artifact)
         if artifact not in self._cache:
             out = self._record(artifact)
-            self._cache[artifact] = None if out is None else store.read_artifact(self.workspace / out.path, out.kind)[0]
+            self._cache[artifact] = None if out is None else store.read_artifact(self._file(out), out.kind)[0]
         return self._cache[artifact]
 
     def table(self, artifact: str) -> pa.Table | None:
