@@ -69,11 +69,15 @@ def test_bound_slack_and_front_audit_by_hand():
     assert 0.93 <= lo < 0.95 < hi <= 0.97
 
 
-def test_the_audit_settings_leave_a_faithful_hash_alone():
-    """Studies locked before the audit existed keep freeze's params hash (``later_settings``)."""
-    f = load_preset("smoke").freeze
-    assert f.audit == 200 and "audit" not in f.model_dump() and "audit_seed" not in f.model_dump()
-    assert load_preset("smoke").freeze.model_copy(update={"audit": 50}).model_dump()["audit"] == 50
+def test_the_audit_settings_are_hashed_and_schema_1_left_them_out_at_their_default():
+    """Lock schema 2 hashes the audit settings as they are; schema 1 (studies locked before
+    the audit existed) left them out at their defaults, which ``wingopt lock migrate`` undoes."""
+    from wingopt.pipeline.schema1 import v1_params
+
+    d = load_preset("smoke").freeze.model_dump()
+    assert d["audit"] == 200 and d["audit_seed"] == 0
+    assert v1_params({"freeze": d}) == {"freeze": {"designs": d["designs"]}}
+    assert v1_params({"freeze": {**d, "audit": 50}})["freeze"]["audit"] == 50
 
 
 def test_smoke_study_audits_its_unfrozen_front(smoke):

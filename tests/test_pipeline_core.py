@@ -27,8 +27,8 @@ T0 = 1_800_000_000.0  # 2027-01-15T08:00:00Z: a fixed clock makes the lock byte-
 # The whole lock of the tiny run alpha -> beta -> gamma. Parquet files' sha256 and size
 # depend on the pyarrow version (its name is in the footer) and are checked against the
 # files themselves; everything else, content hashes included, is pinned.
-EXPECTED_LOCK = {'schema_version': 1,
-                 'stages': {'alpha': {'definition_hash': 'b631cd12b809cc172ed5734c412fbebd0e6944ffccc7e666762cf9bb3aae4dd2',
+EXPECTED_LOCK = {'schema_version': 2,
+                 'stages': {'alpha': {'definition_hash': '70a286eaf3438b3a58498a102597b1675542ddbda4e4d708bc9ed53ff10d6f4a',
                                       'deps': [],
                                       'finished': '2027-01-15T08:00:00.000Z',
                                       'outs': [{'ancestry': [],
@@ -57,7 +57,7 @@ EXPECTED_LOCK = {'schema_version': 1,
                                       'resources': {},
                                       'stage': 'alpha',
                                       'started': '2027-01-15T08:00:00.000Z'},
-                            'beta': {'definition_hash': 'b768bc2f0d8bdc6aa467b37a0ba9f04e74864fc7ab8a4abaf2a933985fa27dd2',
+                            'beta': {'definition_hash': 'be486379caa17298dd4da9e7cc7ab9137c03a37ac34e8cd7be90fdbfdb0a1a45',
                                      'deps': [{'artifact': 'alpha.numbers',
                                                'content_hash': 'ac6354c4e7ba33303d2512482fc100bcb1b5b14fee375f3c03b2838084d59dbe',
                                                'path': 'artifacts/alpha/numbers.parquet',
@@ -110,7 +110,7 @@ EXPECTED_LOCK = {'schema_version': 1,
                                      'resources': {},
                                      'stage': 'beta',
                                      'started': '2027-01-15T08:00:00.000Z'},
-                            'gamma': {'definition_hash': '9ee6ce818fc00dce44c309552ad4133ac9ef7ef606a8b9049646c7064f974541',
+                            'gamma': {'definition_hash': 'e5355da13276b93433f50d663652dc97e94382bf9548edc8e27e990ca1c0ff05',
                                       'deps': [{'artifact': 'beta.train_labels',
                                                 'content_hash': 'b1e5019186dd9a96dfcad7c3efd97c2b7ef39a44672a20c5c8945b890a6ab8a5',
                                                 'path': 'artifacts/beta/train_labels.parquet',
@@ -780,35 +780,42 @@ def test_status_is_a_typed_report(tmp_path):
     assert json.loads(json.dumps(doc)) == doc  # plain JSON types
 
 
-def test_optional_outputs_added_later_leave_studies_locked_before_them_current(tmp_path):
-    """``added_later``: a stage that gains an optional output (and a reader that gains the
-    input) stays current for a study locked before; without the declaration it is stale,
-    and an entry that names neither an optional output nor an input is refused."""
-    run_base(tmp_path)
+def test_a_stage_that_gains_an_optional_output_is_stale_and_a_schema_1_lock_is_migrated(tmp_path):
+    """Lock schema 2 hashes a definition as it is: a stage that gains an optional output
+    (and its reader the input) is stale. A schema-1 lock (definition hashes by schema 1's
+    rule, ``optional`` left out where unset) is refused in the workspace, naming ``wingopt
+    lock migrate``; migrated, the entries are those a schema-2 run writes, and current."""
+    from wingopt.pipeline import lockfile as lf
+    from wingopt.pipeline.migrate import migrate
+    from wingopt.pipeline.schema1 import v1_definition_hashes
+
+    r = run_base(tmp_path)
+    v2 = json.loads((tmp_path / "wingopt.lock").read_text())
     grown = [dict(s) for s in ps.BASE]
     grown[2] = dict(grown[2], inputs=grown[2]["inputs"] + ["beta.extra"],
                     outputs=grown[2]["outputs"] + [{"name": "more", "kind": "json", "optional": True}])
     grown[1] = dict(grown[1], outputs=grown[1]["outputs"] + [{"name": "extra", "kind": "json", "labels": [],
                                                               "optional": True}])
-
-    def states(defs):
-        return Runner(tmp_path, preset="smoke", overrides=["study.seed=3"],
-                      definitions=Definitions.model_validate({"stages": defs}), clock=lambda: T0).states()
-
-    assert states(grown)["beta"].state == "stale" and states(grown)["gamma"].state == "stale"
-    declared = [dict(s) for s in grown]
-    declared[1] = dict(declared[1], added_later=["extra"])
-    declared[2] = dict(declared[2], added_later=["beta.extra", "more"])
-    st = states(declared)
-    assert st["beta"].state == "done" and st["gamma"].state == "done"
-    d = Definitions.model_validate({"stages": declared})
-    gamma = next(s for s in d.stages if s.name == "gamma")
-    assert gamma.definition_hash() != gamma.definition_hash(gamma.added_later)
-    # each earlier definition: without the names from some point of the list on (the order they were added)
-    assert gamma.compatible_hashes() == {gamma.definition_hash(), gamma.definition_hash(["more"]),
-                                         gamma.definition_hash(["beta.extra", "more"])}
-    assert len(gamma.compatible_hashes()) == 3 and gamma.definition_hash(["beta.extra"]) not in gamma.compatible_hashes()
-    bad = [dict(s) for s in declared]
-    bad[2] = dict(bad[2], added_later=["model"])  # a required output
-    with pytest.raises(ValueError, match="added_later names 'model', neither an optional output, an input nor a params section"):
-        Definitions.model_validate({"stages": bad})
+    st = Runner(tmp_path, preset="smoke", overrides=["study.seed=3"],
+                definitions=Definitions.model_validate({"stages": grown}), clock=lambda: T0).states()
+    assert st["alpha"].state == "done" and st["beta"].state == st["gamma"].state == "stale"
+    assert "its definition in stages.toml changed" in st["beta"].reason
+    # the same study as schema 1 wrote it (these stages' params have no later settings, so
+    # their params hashes, and the run digests the artifacts embed, are schema 1's too)
+    v1 = json.loads(json.dumps(v2))
+    v1["schema_version"] = 1
+    for name, e in v1["stages"].items():
+        (e["definition_hash"],) = v1_definition_hashes(r.definitions.get(name))
+        assert e["definition_hash"] != v2["stages"][name]["definition_hash"]
+    (tmp_path / "wingopt.lock").write_text(json.dumps(v1, sort_keys=True, indent=2) + "\n")
+    with pytest.raises(LockfileError, match=r"is lock schema 1 .*run `wingopt lock migrate -w .*` once"):
+        runner(tmp_path).states()
+    assert lf.load_file(tmp_path / "wingopt.lock").schema_version == 1  # read to compare or report
+    n, backup = migrate(tmp_path, r.definitions, r.params)
+    assert n == 3 and json.loads(backup.read_text()) == v1
+    got = json.loads((tmp_path / "wingopt.lock").read_text())
+    for name, e in got["stages"].items():
+        assert e.pop("migrated") == {"from_schema": 1, "params_hash": e["params_hash"], "added_sections": []}
+    assert got == v2
+    assert {s.state for s in runner(tmp_path).states().values()} == {"done"} and runner(tmp_path).check() == []
+    assert migrate(tmp_path, r.definitions, r.params) == (0, None)  # already current: left alone

@@ -162,3 +162,72 @@ def test_deleting_the_ledger_and_the_lock_entry_leaves_the_files_as_the_record(e
     assert res.exit_code == 2 and f"[{policy.RULE_READ_ONCE}]" in res.output, res.output
     assert _one_line(res.output) and "artifacts/evaluate/" in res.output
     assert not (evaluated / UNSEAL_LEDGER).exists()
+
+
+# ------------------------------------------------- lock schema 1 -> 2 (lock migrate)
+
+def _as_schema_1(ws: Path, dropped_sections: dict) -> dict:
+    """Rewrite a schema-2 study as schema-1 code wrote it: params without the later settings
+    at their defaults (and without ``dropped_sections``, sections added to a stage later),
+    schema 1's definition hashes, and every artifact embedding the run digest made with
+    those params (so each downstream entry's deps follow the rewritten files)."""
+    from wingopt.pipeline import lockfile as lf
+    from wingopt.pipeline.definitions import load_definitions
+    from wingopt.pipeline.hashing import params_hash
+    from wingopt.pipeline.schema1 import v1_definition_hash, v1_params
+    from wingopt.pipeline.store import JSON_META_KEY
+
+    lock = _lock(ws)
+    lock["schema_version"] = 1
+    files = {}
+    for s in load_definitions().stages:
+        e = lock["stages"][s.name]
+        e["params"] = v1_params(e["params"], dropped_sections.get(s.name, ()))
+        e["params_hash"] = params_hash(e["params"])
+        e["definition_hash"] = v1_definition_hash(s)
+        for d in e["deps"]:
+            d.update(files.get(d["path"], {}))
+        run = lf.run_digest(s.name, e["params_hash"], [lf.Dep(**d) for d in e["deps"]])
+        for o in e["outs"]:
+            p = ws / o["path"]
+            if o["kind"] == "table":
+                table = pq.read_table(p)
+                meta = dict(table.schema.metadata)
+                meta[META_KEY] = json.dumps({**json.loads(meta[META_KEY]), "run": run}, sort_keys=True).encode()
+                pq.write_table(table.replace_schema_metadata(meta), p, **PARQUET_OPTIONS)
+            else:
+                doc = json.loads(p.read_text())
+                doc[JSON_META_KEY]["run"] = run
+                p.write_text(json.dumps(doc, sort_keys=True, indent=2) + "\n")
+            files[o["path"]] = {"sha256": hashlib.sha256(p.read_bytes()).hexdigest(), "size": p.stat().st_size}
+            o.update(files[o["path"]])
+    (ws / "wingopt.lock").write_text(json.dumps(lock, sort_keys=True, indent=2) + "\n")
+    return lock
+
+
+def test_lock_migrate_carries_a_schema_1_study_over_unchanged(copy):
+    """A smoke study as schema 1 wrote it (later settings left out at their defaults, the
+    search locked before its ``solver`` and ``train`` sections): ``status`` refuses it in
+    one line naming ``wingopt lock migrate``; migrated, every stage is done, lock check
+    passes, and each entry records the params, params hash and definition hash of the
+    schema-2 run it came from; the schema-1 lock is kept beside it."""
+    v2 = _lock(copy)
+    v1 = _as_schema_1(copy, {"search": ("solver", "train")})
+    assert "solver" not in v1["stages"]["search"]["params"] and "drag" not in v1["stages"]["generate"]["params"]["solver"]
+    res = invoke("status", "--workspace", copy)
+    assert res.exit_code == 2 and "is lock schema 1" in res.output and "wingopt lock migrate" in res.output
+    assert len(res.output.strip().splitlines()) == 1, res.output
+    res = invoke("lock", "migrate", "--workspace", copy)
+    assert res.exit_code == 0 and "lock check passed" in res.output, res.output
+    assert json.loads((copy / "wingopt.lock.v1").read_text()) == v1
+    got = _lock(copy)
+    assert got["schema_version"] == 2
+    for name, e in got["stages"].items():
+        for key in ("params", "params_hash", "definition_hash"):
+            assert e[key] == v2["stages"][name][key], (name, key)
+        assert e["migrated"]["params_hash"] == v1["stages"][name]["params_hash"]
+    assert got["stages"]["search"]["migrated"]["added_sections"] == ["solver", "train"]
+    res = invoke("status", "--workspace", copy, "--json")
+    assert res.exit_code == 0 and {s["state"] for s in json.loads(res.output)["stages"]} == {"done"}, res.output
+    res = invoke("lock", "migrate", "--workspace", copy)
+    assert res.exit_code == 0 and "nothing to do" in res.output

@@ -173,14 +173,55 @@ def test_paper_opt_realised_comparison_follows_from_its_own_objectives():
 @pytest.mark.parametrize("lock_name,preset", [("paper-full-study.lock", "paper"), ("paper-ext/wingopt.lock", "paper-ext"),
                                                ("paper-opt/wingopt.lock", "paper-opt")])
 def test_committed_paper_studies_record_their_presets_settings(lock_name, preset):
-    """Every settings section a committed study's stages recorded equals what its preset
-    gives now (a sibling's ``ingest.source`` aside), so the params hashes still match: a new
-    setting at its default (``train.prior_scaling = label``) leaves them as they were."""
+    """Every settings section a committed (lock schema 1) study's stages recorded equals
+    what its preset gives now under schema 1's rules (``schema1.v1_params``: a setting added
+    later left out at its default), a sibling's ``ingest.source`` aside; and schema 1's
+    frozen definition rule (``schema1.v1_definition_hashes``) accepts each entry's
+    definition hash under today's stage definitions, so ``wingopt lock migrate`` would carry
+    such a study over as current."""
+    from wingopt.pipeline.definitions import load_definitions
+    from wingopt.pipeline.schema1 import v1_definition_hashes, v1_params
+
     lock = json.loads((LOCKS / lock_name).read_text())
-    p = load_preset(preset)
+    assert lock["schema_version"] == 1
+    p, defs = load_preset(preset), load_definitions()
     for stage, entry in lock["stages"].items():
+        assert entry["definition_hash"] in v1_definition_hashes(defs.get(stage)), stage
         for section, recorded in entry["params"].items():
-            now = p.section(section)
+            now = v1_params({section: p.section(section)})[section]
             if section == "ingest":
                 recorded, now = {**recorded, "source": ""}, {**now, "source": ""}
             assert recorded == now, (stage, section)
+
+
+def test_migrating_the_committed_quick_lock_gives_the_entries_a_schema_2_run_records(tmp_path):
+    """``migrate_entry`` on the committed schema-1 quick study (``lockfiles/quick-full-study.lock``,
+    written by the schema-1 code): each entry's params become what the quick preset dumps
+    now (the later settings at their defaults filled in), its definition hash today's, and
+    it keeps the schema-1 params hash its artifacts' run digests were made with; the lock
+    refuses a migrated entry whose params were edited afterwards."""
+    from wingopt.errors import LockfileError
+    from wingopt.pipeline import lockfile as lf
+    from wingopt.pipeline.definitions import load_definitions
+    from wingopt.pipeline.hashing import params_hash
+    from wingopt.pipeline.migrate import migrate_entry
+
+    old = lf.load_file(LOCKS / "quick-full-study.lock")
+    p, defs = load_preset("quick"), load_definitions()
+    new = {}
+    for name, e in old.stages.items():
+        s = defs.get(name)
+        now = {sec: p.section(sec) for sec in s.params}
+        m = migrate_entry(e, s, now)
+        assert m.params == now and m.params_hash == params_hash(now) and m.definition_hash == s.definition_hash()
+        assert m.migrated.params_hash == e.params_hash and lf.entry_digest(m) == lf.entry_digest(e)
+        new[name] = m
+    assert any(new[n].params_hash != old.stages[n].params_hash for n in new)  # later settings entered
+    doc = json.loads(lf.to_text(lf.Lock(schema_version=2, stages=new)))
+    freeze = doc["stages"]["freeze"]
+    freeze["params"]["freeze"]["audit"] = 7
+    freeze["params_hash"] = params_hash(freeze["params"])
+    forged = tmp_path / "forged.lock"
+    forged.write_text(json.dumps(doc))
+    with pytest.raises(LockfileError, match="do not hash back to the schema-1 hash"):
+        lf.load_file(forged)

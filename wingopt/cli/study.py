@@ -274,6 +274,32 @@ def lock_check_cmd(workspace: str = WORKSPACE,
     out.print(shown(line), highlight=False, soft_wrap=True)
 
 
+@lock_app.command("migrate")
+def lock_migrate_cmd(workspace: str = WORKSPACE):
+    """Rewrite an earlier wingopt's lock at the current lock schema (the old one is kept
+    as wingopt.lock.v1); artifacts are not touched, and the stages' states do not change."""
+    from wingopt.pipeline.migrate import migrate
+    from wingopt.pipeline.runner import Runner
+
+    workspace = _ws(workspace)
+    try:
+        runner = Runner(workspace)
+        n, backup = migrate(runner.workspace, runner.definitions, runner.params)
+        problems = runner.check() if backup is not None else []
+    except PipelineError as exc:
+        _fail(exc)
+    if backup is None:
+        out.print(shown(f"{workspace / 'wingopt.lock'} is already at the current lock schema; nothing to do"),
+                  highlight=False, soft_wrap=True)
+        return
+    for p in problems:
+        err.print(f"[bold red]lock check failed after migrating:[/] {shown(p)}", highlight=False, soft_wrap=True)
+    if problems:
+        raise typer.Exit(1)
+    out.print(shown(f"migrated {n} lock entries of {workspace} to the current schema; lock check passed; the "
+                    f"earlier lock is kept as {backup}"), highlight=False, soft_wrap=True)
+
+
 def report_cmd(workspace: str = WORKSPACE):
     """Write report/index.html (self-contained) and report/summary.md from the locked study."""
     from wingopt.report import write_report

@@ -73,54 +73,22 @@ class StageDef(Strict):
     #: May declare output labels narrower than its inputs' (the partitioner, ``split``).
     declassifies: bool = False
     outputs: list[OutputDef]
-    #: Optional outputs (by name) and inputs (by artifact) added after studies were locked
-    #: with this stage: a recorded hash of the definition without them still counts as
-    #: current (``compatible_hashes``), so those studies stay fresh; they lack only what did
-    #: not exist then (the optimiser's challengers).
-    added_later: list[str] = []
-
     @model_validator(mode="after")
     def _checks(self):
         names = [o.name for o in self.outputs]
         if len(set(names)) != len(names):
             raise ValueError(f"stage '{self.name}': duplicate output names")
-        optional = {o.name for o in self.outputs if o.optional}
-        stray = [u for u in self.added_later if u not in optional and u not in self.inputs and u not in self.params]
-        if stray:
-            raise ValueError(f"stage '{self.name}': added_later names {stray[0]!r}, neither an optional output, "
-                             "an input nor a params section")
         declare.check_stage_access(self)
         return self
 
     def artifact(self, output: str) -> str:
         return f"{self.name}.{output}"
 
-    def definition_hash(self, without=()) -> str:
-        """Hash of the whole definition: a change of function, inputs, access or seals
-        makes the stage stale. ``optional`` enters only where it is set, so the stages
-        without optional outputs keep the hashes they had before it existed, and
-        ``added_later`` does not enter itself. ``without``: outputs, inputs and params
-        sections left out."""
-        d = self.model_dump(mode="json")
-        d.pop("added_later")
-        skip = set(without)
-        d["outputs"] = [{k: v for k, v in o.items() if k != "optional" or v} for o in d["outputs"]
-                        if o["name"] not in skip]
-        d["inputs"] = [i for i in d["inputs"] if i not in skip]
-        d["params"] = [p for p in d["params"] if p not in skip]
-        return params_hash(d)
-
-    def compatible_hashes(self) -> set[str]:
-        """The definition hashes a locked entry may hold and still be current: this
-        definition's, and each earlier one, without the ``added_later`` outputs and inputs
-        from some point of that list on (it is kept in the order they were added)."""
-        return {self.definition_hash(self.added_later[k:]) for k in range(len(self.added_later) + 1)}
-
-    def later_sections(self, recorded: dict) -> list[str]:
-        """The params sections of ``added_later`` that an entry's recorded ``params`` lack:
-        it was locked before they entered the stage's params, so they are left out when
-        its params hash is compared."""
-        return [p for p in self.added_later if p in self.params and p not in recorded]
+    def definition_hash(self) -> str:
+        """Hash of the whole definition, as declared: a change of function, inputs, params
+        sections, outputs, access or seals makes the stage stale (lock schema 2; schema 1's
+        exceptions for additions are in ``wingopt.pipeline.schema1``, for migration only)."""
+        return params_hash(self.model_dump(mode="json"))
 
     def output(self, name: str) -> OutputDef:
         return next(o for o in self.outputs if o.name == name)

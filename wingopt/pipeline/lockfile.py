@@ -6,6 +6,11 @@ execution resources (recorded, not hashed: they do not change results), package 
 and end time. Canonical JSON (sorted keys); validated on load; rewritten atomically and
 only when it changes. An entry is added only after every output has been written and
 re-read.
+
+Schema 2 (``SCHEMA_VERSION``) hashes every stage definition and every setting as it is;
+a schema-1 lock (whose hashing had special cases for additions) is read where it is only
+compared or reported (``load_file``: committed reference locks), and refused in a
+workspace until ``wingopt lock migrate`` rewrites it (``wingopt.pipeline.migrate``).
 """
 
 from __future__ import annotations
@@ -16,12 +21,13 @@ from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from wingopt.errors import LockfileError, first_error
+from wingopt.errors import LockfileError, command, first_error
 from wingopt.pipeline.hashing import canonical_json, params_hash
+from wingopt.pipeline.schema1 import v1_params
 from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 from wingopt.pipeline.store import write_text_atomic
 
-SCHEMA_VERSION = 1
+SCHEMA_VERSION = 2
 LOCK_NAME = "wingopt.lock"
 
 _HEX64 = r"^[0-9a-f]{64}$"
@@ -58,6 +64,15 @@ class Out(Dep):
                     ancestry=tuple(self.ancestry))
 
 
+class Migrated(_Strict):
+    """How an entry came from an earlier schema (``wingopt lock migrate``): its outputs
+    embed the run digest made with ``params_hash`` (that schema's hash of its params);
+    ``added_sections``: params sections it lacked, filled from the study's settings."""
+    from_schema: Literal[1]
+    params_hash: str = Field(pattern=_HEX64)
+    added_sections: list[str] = []
+
+
 class Entry(_Strict):
     stage: str
     #: hash of the stage's definition in stages.toml (function, inputs, access, seals)
@@ -70,6 +85,7 @@ class Entry(_Strict):
     outs: list[Out]
     started: str
     finished: str
+    migrated: Migrated | None = None
 
     @field_validator("deps", "outs")
     @classmethod
@@ -81,7 +97,7 @@ class Entry(_Strict):
 
 
 class Lock(_Strict):
-    schema_version: Literal[1] = SCHEMA_VERSION
+    schema_version: Literal[1, 2] = SCHEMA_VERSION
     stages: dict[str, Entry] = {}
 
     @model_validator(mode="after")
@@ -91,6 +107,10 @@ class Lock(_Strict):
                 raise ValueError(f"entry '{key}' is recorded as stage '{e.stage}'")
             if params_hash(e.params) != e.params_hash:
                 raise ValueError(f"stage '{key}': params_hash is not the hash of its params")
+            m = e.migrated
+            if m is not None and params_hash(v1_params(e.params, m.added_sections)) != m.params_hash:
+                raise ValueError(f"stage '{key}': its params do not hash back to the schema-1 hash it was "
+                                 "migrated from")
         return self
 
     def outputs(self) -> dict[str, tuple[str, Out]]:
@@ -113,8 +133,10 @@ def run_digest(stage: str, params_hash_: str, deps: list[Dep]) -> str:
 
 
 def entry_digest(entry: Entry) -> str:
-    """:func:`run_digest` of a recorded entry."""
-    return run_digest(entry.stage, entry.params_hash, list(entry.deps))
+    """:func:`run_digest` of a recorded entry (of a migrated one: with the parameter hash
+    its outputs were made with)."""
+    phash = entry.params_hash if entry.migrated is None else entry.migrated.params_hash
+    return run_digest(entry.stage, phash, list(entry.deps))
 
 
 def utc(t: float) -> str:
@@ -123,19 +145,30 @@ def utc(t: float) -> str:
 
 
 def to_text(lock: Lock) -> str:
-    return canonical_json(lock.model_dump(mode="json"))
+    d = lock.model_dump(mode="json")
+    for e in d["stages"].values():
+        if e["migrated"] is None:
+            del e["migrated"]  # recorded only for an entry that ``wingopt lock migrate`` carried over
+    return canonical_json(d)
 
 
 def load(workspace: Path) -> Lock:
-    """The workspace's lock (empty if there is none); a malformed one is refused."""
+    """The workspace's lock (empty if there is none); a malformed one, or one of an
+    earlier schema, is refused (the latter naming ``wingopt lock migrate``)."""
     path = workspace / LOCK_NAME
     if not path.exists():
         return Lock()
-    return load_file(path)
+    lock = load_file(path)
+    if lock.schema_version != SCHEMA_VERSION:
+        raise LockfileError(f"{path} is lock schema {lock.schema_version} (an earlier wingopt); this wingopt "
+                            f"writes schema {SCHEMA_VERSION}: run `{command('lock migrate', workspace)}` once "
+                            "(the old lock is kept beside it)")
+    return lock
 
 
 def load_file(path: Path) -> Lock:
-    """A lockfile at any path (e.g. a committed reference lock), validated."""
+    """A lockfile at any path (e.g. a committed reference lock), validated; any schema
+    (read to compare or report, never to run)."""
     if not path.is_file():
         raise LockfileError(f"lockfile {path} not found")
     try:

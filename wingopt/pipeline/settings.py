@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
-from typing import ClassVar, Literal
+from typing import Literal
 
 from pydantic import Field, field_validator
 
@@ -70,9 +70,6 @@ class IngestSettings(Strict):
     #: induced part (its CD_induced), so that a faithful study can run on the solver tables
     #: of a total-drag study (beyond the paper; ``wingopt.data.drag``)
     drag: Literal["as_given", "induced"] = "as_given"
-
-    #: added after studies were locked: hashed only away from its default
-    later_settings: ClassVar[tuple[str, ...]] = ("drag",)
 
 
 class SplitSettings(Strict):

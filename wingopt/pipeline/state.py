@@ -206,13 +206,11 @@ class StageStates:
             problem = self.out_problem(o, e)
             if problem:
                 return StageState(s.name, "tampered", _STATE_REASONS[problem].format(o.path), e)
-        if e.definition_hash not in s.compatible_hashes():
+        if e.definition_hash != s.definition_hash():
             return StageState(s.name, "stale", "its definition in stages.toml changed", e)
         if e.package_version != __version__:
             return StageState(s.name, "stale", f"wingopt {e.package_version} made it; this is {__version__}", e)
         params = self.params(s)
-        for section in s.later_sections(e.params):
-            params.pop(section)
         if params_hash(params) != e.params_hash:
             changed = sorted(f"{sec}.{k}" for sec, vals in params.items() for k, v in vals.items()
                              if e.params.get(sec, {}).get(k, object()) != v)

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -58,9 +58,6 @@ class SearchSettings(Strict):
     acquisition_calibration_share: float = Field(0.25, ge=0, lt=1, description="share of them to calibration")
     acquisition_epochs: int = Field(15, ge=1, le=100_000, description="warm-start epochs per round")
     acquisition_budget: Literal["equal", "extra"] = Field("equal", description="equal: drop as many training cases")
-    later_settings: ClassVar[tuple[str, ...]] = ("target_calibration", "acquisition_rounds", "acquisition_batch",
-                                                 "acquisition_calibration_share", "acquisition_epochs",
-                                                 "acquisition_budget")
 
     @model_validator(mode="after")
     def _consistent(self):
@@ -99,4 +96,3 @@ class FreezeSettings(Strict):
     # verify runs the solver at their operating points (0: no audit)
     audit: int = Field(200, ge=0, le=100_000, description="front designs not frozen that verify audits")
     audit_seed: int = Field(0, ge=0, description="seed of the front audit's draw")
-    later_settings: ClassVar[tuple[str, ...]] = ("audit", "audit_seed")

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -25,9 +25,6 @@ class SolverSettings(Strict):
     #: NeuralFoil's model size for the section polars (used with ``drag = "total"``)
     section_model: Literal["xxsmall", "xsmall", "small", "medium", "large", "xlarge", "xxlarge",
                            "xxxlarge"] = "xlarge"
-
-    #: added after studies were locked: hashed only away from their defaults
-    later_settings: ClassVar[tuple[str, ...]] = ("drag", "section_model")
 
     @model_validator(mode="after")
     def _cuda_needs_torch(self):

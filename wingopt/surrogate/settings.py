@@ -3,7 +3,7 @@ LightGBM baselines (``[lightgbm]``)."""
 
 from __future__ import annotations
 
-from typing import ClassVar, Literal
+from typing import Literal
 
 from pydantic import Field, model_validator
 
@@ -40,7 +40,6 @@ class TrainSettings(Strict):
     #: wing's size against the fixed fuselage and tails; ``wingopt.surrogate.nets.AERO_INPUTS``)
     aero_inputs: Literal["similarity", "viscous"] = Field(
         "similarity", description="inputs of the ensemble's aero/load head: similarity (paper) or viscous")
-    later_settings: ClassVar[tuple[str, ...]] = ("prior_scaling", "aero_inputs")
 
     @model_validator(mode="after")
     def _distinct_priors(self):

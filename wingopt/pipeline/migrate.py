@@ -1,0 +1,69 @@
+"""``wingopt lock migrate``: a workspace's lock from an earlier schema to the current one.
+
+Lock schema 1 kept studies current across additions by special cases in the hashing:
+a stage's ``added_later`` outputs, inputs and params sections left out of its definition
+hash (any prefix of that list counted as current), ``optional`` hashed only where set,
+and settings added later left out of the parameter dump at their default. Schema 2 hashes
+every definition and every setting as they are; the special cases live here only, frozen
+as the data of schema 1 (``wingopt.pipeline.schema1``), to rewrite an old lock
+once (as ``dvc`` migrates its lock) instead of being applied on every status.
+
+A migrated entry records ``migrated``: the schema it came from, the parameter hash its
+outputs' embedded run digest was made with, and the params sections it lacked. Its
+artifacts are not rewritten: the run digest they embed is checked against that recorded
+hash (``lockfile.entry_digest``), and the lock refuses a migrated entry whose params do
+not hash back to it under schema 1's rules (an edited setting is still caught). An entry
+that schema 1 judged stale is migrated unchanged in substance and stays stale.
+"""
+
+from __future__ import annotations
+
+import shutil
+from pathlib import Path
+
+from wingopt.errors import LockfileError, PipelineError
+from wingopt.pipeline import lockfile as lf
+from wingopt.pipeline.hashing import params_hash
+from wingopt.pipeline.schema1 import V1_ADDED_LATER, V1_LATER_SETTINGS, v1_definition_hashes
+
+def migrate_entry(entry: lf.Entry, stage, current: dict) -> lf.Entry:
+    """A schema-1 entry as schema 2 records it. ``stage``: the stage's current definition
+    (None: a stage the definitions no longer have; kept as it is, and stale); ``current``:
+    the study's current params of the stage (the schema-2 dump)."""
+    if stage is None:
+        return entry
+    params = {}
+    for sec, vals in entry.params.items():
+        params[sec] = {**{k: v for k, v in V1_LATER_SETTINGS.get(sec, {}).items() if k not in vals}, **vals}
+    added = [sec for sec in stage.params if sec not in params and sec in V1_ADDED_LATER.get(stage.name, ())]
+    for sec in added:
+        params[sec] = current[sec]
+    definition = (stage.definition_hash() if entry.definition_hash in v1_definition_hashes(stage)
+                  else entry.definition_hash)
+    migrated = lf.Migrated(from_schema=1, params_hash=entry.params_hash, added_sections=added)
+    return entry.model_copy(update={"params": dict(sorted(params.items())), "params_hash": params_hash(params),
+                                    "definition_hash": definition, "migrated": migrated})
+
+
+def migrate(workspace: Path, definitions, params_of) -> tuple[int, Path | None]:
+    """Rewrite ``workspace``'s lock at the current schema; ``(entries migrated, backup)``.
+    ``params_of(stage)``: the study's current params of a stage. A lock already at the
+    current schema is left alone (``(0, None)``). The schema-1 lock is kept beside as
+    ``wingopt.lock.v1``; the new one is written atomically and validated before that."""
+    path = workspace / lf.LOCK_NAME
+    if not path.is_file():
+        raise PipelineError(f"no lock to migrate in {workspace}: it has no {lf.LOCK_NAME}")
+    lock = lf.load_file(path)
+    if lock.schema_version == lf.SCHEMA_VERSION:
+        return 0, None
+    known = {s.name: s for s in definitions.stages}
+    stages = {name: migrate_entry(e, known.get(name), params_of(known[name]) if name in known else {})
+              for name, e in lock.stages.items()}
+    try:
+        new = lf.Lock(schema_version=lf.SCHEMA_VERSION, stages=stages)
+    except ValueError as exc:  # a migrated entry that does not hash back: an edited schema-1 lock
+        raise LockfileError(f"{path} cannot be migrated: {str(exc).splitlines()[0]}") from None
+    backup = path.with_name(lf.LOCK_NAME + ".v1")
+    shutil.copyfile(path, backup)
+    lf.save(workspace, new)
+    return len(stages), backup
