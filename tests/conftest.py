@@ -15,7 +15,7 @@ from wingopt.solver import LatticeSettings, SolverConfig, WingBatch
 #: Fixtures that run a whole study: a test that uses one (directly or through another
 #: fixture) is marked ``integration``, so ``make test-fast`` (``-m "not slow and not
 #: integration"``) leaves it out.
-STUDY_FIXTURES = {"smoke", "smoke_opt"}
+STUDY_FIXTURES = {"smoke", "smoke_opt", "smoke_upstream"}
 
 
 def pytest_collection_modifyitems(config, items):
@@ -50,16 +50,43 @@ def invoke(*args):
     return CliRunner().invoke(app, [str(a) for a in args])
 
 
+#: The stages a smoke, smoke-opt and smoke-acq study share (the presets differ only in
+#: ``[search]``): run once, then each study continues from a copy.
+SHARED_UPSTREAM = ("generate", "ingest", "split", "train", "calibrate")
+
+
 @pytest.fixture(scope="session")
-def smoke(tmp_path_factory) -> Path:
-    """One smoke-preset study (``run all``), shared read-only by every test that needs it.
-    It is run as a new user would, with a relative workspace (``-w ws``) from its folder
-    (issue 28: a relative workspace was nested in itself and every test used absolute paths)."""
-    base = tmp_path_factory.mktemp("smoke")
+def smoke_upstream(tmp_path_factory) -> Path:
+    """A smoke study through ``calibrate`` (``run all --until calibrate``), which the smoke,
+    smoke-opt and smoke-acq studies continue from copies of (read-only)."""
+    base = tmp_path_factory.mktemp("smoke-upstream")
     with chdir(base):
-        res = invoke("run", "all", "--workspace", "ws", "--preset", "smoke")
+        res = invoke("run", "all", "--workspace", "ws", "--preset", "smoke", "--until", SHARED_UPSTREAM[-1])
     assert res.exit_code == 0, res.output
     return base / "ws"
+
+
+def continued_study(upstream: Path, folder: Path, preset: str, relative: bool = False) -> Path:
+    """A whole study of ``preset`` (``run all``) in ``folder/ws``, continued from a copy of
+    ``upstream``: the shared stages must be up to date there (their settings are the
+    same), so only the rest runs. ``relative``: run from ``folder`` with ``-w ws``."""
+    ws = folder / "ws"
+    shutil.copytree(upstream, ws)
+    with chdir(folder):
+        res = invoke("run", "all", "--workspace", "ws" if relative else ws, "--preset", preset)
+    assert res.exit_code == 0, res.output
+    reran = [s for s in SHARED_UPSTREAM if f"{s}: up to date" not in res.output]
+    assert not reran, f"{preset} reran the shared stages {reran}: {res.output}"
+    return ws
+
+
+@pytest.fixture(scope="session")
+def smoke(smoke_upstream, tmp_path_factory) -> Path:
+    """One smoke-preset study (``run all``), shared read-only by every test that needs it.
+    It is run as a new user would, with a relative workspace (``-w ws``) from its folder
+    (issue 28: a relative workspace was nested in itself and every test used absolute
+    paths); its first stages were run the same way (``smoke_upstream``)."""
+    return continued_study(smoke_upstream, tmp_path_factory.mktemp("smoke"), "smoke", relative=True)
 
 
 def run_study(tmp_path_factory, preset: str) -> Path:
@@ -88,10 +115,11 @@ def require_or_skip(modules: tuple[str, ...], what: str) -> None:
 
 
 @pytest.fixture(scope="session")
-def smoke_opt(tmp_path_factory) -> Path:
+def smoke_opt(smoke_upstream, tmp_path_factory) -> Path:
     """One smoke-opt study (``run all``: the smoke preset with the certified NSGA-II
-    search), shared read-only by every test that needs it."""
-    return run_study(tmp_path_factory, "smoke-opt")
+    search), shared read-only by every test that needs it; continued from the smoke
+    study's shared stages."""
+    return continued_study(smoke_upstream, tmp_path_factory.mktemp("smoke-opt"), "smoke-opt")
 
 
 @pytest.fixture

@@ -33,7 +33,7 @@ def test_the_faithful_presets_keep_the_induced_drag():
     for name in ("smoke", "quick", "paper", "quick-ext", "quick-acq"):
         p = load_preset(name)
         assert p.solver.drag == "induced" and p.train.aero_inputs == "similarity"
-        assert "drag" not in p.solver.model_dump() and "aero_inputs" not in p.train.model_dump()
+        assert p.solver.model_dump()["drag"] == "induced" and p.train.model_dump()["aero_inputs"] == "similarity"
     for name in ("smoke-drag", "quick-drag", "paper-drag"):
         p, base = load_preset(name), load_preset(name.removesuffix("-drag"))
         assert p.solver.drag == "total" and p.train.aero_inputs == "viscous"

@@ -9,7 +9,7 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from tests.conftest import invoke, run_study
+from tests.conftest import continued_study, invoke
 from wingopt.calibration.conformal import OPT_INDEX, OPT_TARGETS, conformal_quantile
 from wingopt.conventions import INPUT_COLUMNS, TARGET_COLUMNS
 from wingopt.pipeline.presets import load_preset
@@ -24,14 +24,15 @@ def _art(ws, artifact):
 
 
 @pytest.fixture(scope="module")
-def acq(tmp_path_factory):
-    return run_study(tmp_path_factory, "smoke-acq")
+def acq(smoke_upstream, tmp_path_factory):
+    """A smoke-acq study, continued from the smoke study's shared stages."""
+    return continued_study(smoke_upstream, tmp_path_factory.mktemp("smoke-acq"), "smoke-acq")
 
 
 def test_the_faithful_presets_do_not_calibrate_on_the_target():
     for name in ("smoke", "quick", "paper", "quick-ext", "paper-opt"):
         s = load_preset(name).search
-        assert s.target_calibration == 0 and "target_calibration" not in s.model_dump()
+        assert s.target_calibration == 0 and s.model_dump()["target_calibration"] == 0
     assert load_preset("smoke-acq").search.target_calibration == 12
     # paper-acq: quick-acq's design on paper-ext (the paper database and lattice)
     p, base = load_preset("paper-acq"), load_preset("paper-ext")
