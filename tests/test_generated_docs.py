@@ -65,6 +65,7 @@ def test_generated_blocks_equal_the_committed_data(path, names):
     assert doc.render(text, _gens(path)) == text
 
 
+@pytest.mark.integration  # a subprocess that regenerates every committed summary (about 20 s)
 def test_check_command_passes():
     r = subprocess.run([sys.executable, str(SCRIPT), "--check"], capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
