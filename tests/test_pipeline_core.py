@@ -811,11 +811,20 @@ def test_a_stage_that_gains_an_optional_output_is_stale_and_a_schema_1_lock_is_m
     with pytest.raises(LockfileError, match=r"is lock schema 1 .*run `wingopt lock migrate -w .*` once"):
         runner(tmp_path).states()
     assert lf.load_file(tmp_path / "wingopt.lock").schema_version == 1  # read to compare or report
-    n, backup = migrate(tmp_path, r.definitions, r.params)
+    # a schema-1 study whose files do not match its lock is not migrated: nothing changes
+    victim = tmp_path / v1["stages"]["gamma"]["outs"][0]["path"]
+    good = victim.read_bytes()
+    victim.write_bytes(good + b" ")
+    before = (tmp_path / "wingopt.lock").read_text()
+    with pytest.raises(LockfileError, match="was not migrated .left as it was.: the study does not match its lock"):
+        migrate(tmp_path, r.definitions, r.params, r.check)
+    assert (tmp_path / "wingopt.lock").read_text() == before and not (tmp_path / "wingopt.lock.v1").exists()
+    victim.write_bytes(good)
+    n, backup = migrate(tmp_path, r.definitions, r.params, r.check)
     assert n == 3 and json.loads(backup.read_text()) == v1
     got = json.loads((tmp_path / "wingopt.lock").read_text())
     for name, e in got["stages"].items():
         assert e.pop("migrated") == {"from_schema": 1, "params_hash": e["params_hash"], "added_sections": []}
     assert got == v2
     assert {s.state for s in runner(tmp_path).states().values()} == {"done"} and runner(tmp_path).check() == []
-    assert migrate(tmp_path, r.definitions, r.params) == (0, None)  # already current: left alone
+    assert migrate(tmp_path, r.definitions, r.params, r.check) == (0, None)  # already current: left alone

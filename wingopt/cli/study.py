@@ -284,18 +284,13 @@ def lock_migrate_cmd(workspace: str = WORKSPACE):
     workspace = _ws(workspace)
     try:
         runner = Runner(workspace)
-        n, backup = migrate(runner.workspace, runner.definitions, runner.params)
-        problems = runner.check() if backup is not None else []
+        n, backup = migrate(runner.workspace, runner.definitions, runner.params, runner.check)
     except PipelineError as exc:
         _fail(exc)
     if backup is None:
         out.print(shown(f"{workspace / 'wingopt.lock'} is already at the current lock schema; nothing to do"),
                   highlight=False, soft_wrap=True)
         return
-    for p in problems:
-        err.print(f"[bold red]lock check failed after migrating:[/] {shown(p)}", highlight=False, soft_wrap=True)
-    if problems:
-        raise typer.Exit(1)
     out.print(shown(f"migrated {n} lock entries of {workspace} to the current schema; lock check passed; the "
                     f"earlier lock is kept as {backup}"), highlight=False, soft_wrap=True)
 

@@ -24,7 +24,9 @@ from pathlib import Path
 from wingopt.errors import LockfileError, PipelineError
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline.hashing import params_hash
+from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline.schema1 import V1_ADDED_LATER, V1_LATER_SETTINGS, v1_definition_hashes
+from wingopt.pipeline.store import write_text_atomic
 
 def migrate_entry(entry: lf.Entry, stage, current: dict) -> lf.Entry:
     """A schema-1 entry as schema 2 records it. ``stage``: the stage's current definition
@@ -45,25 +47,36 @@ def migrate_entry(entry: lf.Entry, stage, current: dict) -> lf.Entry:
                                     "definition_hash": definition, "migrated": migrated})
 
 
-def migrate(workspace: Path, definitions, params_of) -> tuple[int, Path | None]:
+def migrate(workspace: Path, definitions, params_of, check) -> tuple[int, Path | None]:
     """Rewrite ``workspace``'s lock at the current schema; ``(entries migrated, backup)``.
-    ``params_of(stage)``: the study's current params of a stage. A lock already at the
-    current schema is left alone (``(0, None)``). The schema-1 lock is kept beside as
-    ``wingopt.lock.v1``; the new one is written atomically and validated before that."""
+    ``params_of(stage)``: the study's current params of a stage; ``check()``: the lock
+    check's problems (``Runner.check``). A lock already at the current schema is left
+    alone (``(0, None)``). Holding the workspace's process lock, the schema-1 lock is kept
+    beside as ``wingopt.lock.v1`` and the new one written atomically; if the lock check
+    of the migrated study fails (a schema-1 study whose files did not match its lock), the
+    schema-1 lock is put back and the first problem is raised: nothing is changed."""
     path = workspace / lf.LOCK_NAME
     if not path.is_file():
         raise PipelineError(f"no lock to migrate in {workspace}: it has no {lf.LOCK_NAME}")
-    lock = lf.load_file(path)
-    if lock.schema_version == lf.SCHEMA_VERSION:
-        return 0, None
-    known = {s.name: s for s in definitions.stages}
-    stages = {name: migrate_entry(e, known.get(name), params_of(known[name]) if name in known else {})
-              for name, e in lock.stages.items()}
-    try:
-        new = lf.Lock(schema_version=lf.SCHEMA_VERSION, stages=stages)
-    except ValueError as exc:  # a migrated entry that does not hash back: an edited schema-1 lock
-        raise LockfileError(f"{path} cannot be migrated: {str(exc).splitlines()[0]}") from None
-    backup = path.with_name(lf.LOCK_NAME + ".v1")
-    shutil.copyfile(path, backup)
-    lf.save(workspace, new)
+    with WorkspaceLock(workspace):
+        lock = lf.load_file(path)
+        if lock.schema_version == lf.SCHEMA_VERSION:
+            return 0, None
+        known = {s.name: s for s in definitions.stages}
+        stages = {name: migrate_entry(e, known.get(name), params_of(known[name]) if name in known else {})
+                  for name, e in lock.stages.items()}
+        try:
+            new = lf.Lock(schema_version=lf.SCHEMA_VERSION, stages=stages)
+        except ValueError as exc:  # a migrated entry that does not hash back: an edited schema-1 lock
+            raise LockfileError(f"{path} cannot be migrated: {str(exc).splitlines()[0]}") from None
+        backup = path.with_name(lf.LOCK_NAME + ".v1")
+        shutil.copyfile(path, backup)
+        lf.save(workspace, new)
+        problems = check()
+        if problems:
+            write_text_atomic(path, backup.read_text(encoding="utf-8"), workspace=workspace)
+            backup.unlink()
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            raise LockfileError(f"{path} was not migrated (left as it was): the study does not match its lock: "
+                                f"{problems[0]}{more}")
     return len(stages), backup
