@@ -51,9 +51,14 @@ def main(argv=None) -> int:
     ap.add_argument("dest", type=Path)
     ap.add_argument("--max-kb", type=int, default=1024, help="largest artifact committed [KB]")
     a = ap.parse_args(argv)
-    problems = Runner(a.workspace).check()
+    runner = Runner(a.workspace)
+    problems = runner.check()
     if problems:
         print(f"commit_study: lock check of {a.workspace} failed: {problems[0]}", file=sys.stderr)
+        return 2
+    undone = [f"{k} ({s.state})" for k, s in runner.states().items() if s.state != "done"]
+    if undone:
+        print(f"commit_study: {a.workspace} is not a finished study: {', '.join(undone)}", file=sys.stderr)
         return 2
     lock = lf.load(a.workspace)
     old = a.dest / lf.LOCK_NAME

@@ -708,7 +708,7 @@ def test_an_optional_output_is_recorded_only_when_written_and_its_reader_gets_no
     assert {k: v.state for k, v in r.states().items() if k in ("maybe", "reader")} == {"maybe": "done",
                                                                                         "reader": "done"}
     assert r.check() == []
-    # a stage without optional outputs keeps its definition hash (``optional`` enters only where set)
+    # adding optional stages to the definitions leaves the other stages' definition hashes alone
     plain = ps.definitions().get("alpha")
     assert plain.definition_hash() == ps.definitions(*ps.OPTIONAL).get("alpha").definition_hash()
 

@@ -211,9 +211,17 @@ def test_lock_migrate_carries_a_schema_1_study_over_unchanged(copy):
     one line naming ``wingopt lock migrate``; migrated, every stage is done, lock check
     passes, and each entry records the params, params hash and definition hash of the
     schema-2 run it came from; the schema-1 lock is kept beside it."""
+    from wingopt.pipeline.rows import study_rows
+
     v2 = _lock(copy)
+    rows = study_rows(copy, "split")
     v1 = _as_schema_1(copy, {"search": ("solver", "train")})
     assert "solver" not in v1["stages"]["search"]["params"] and "drag" not in v1["stages"]["generate"]["params"]["solver"]
+    # read as it is where it is only read: lock check, and a child's view of its sealed and verified cases
+    res = invoke("lock", "check", "--workspace", copy)
+    assert res.exit_code == 0 and "lock check passed" in res.output, res.output
+    old = study_rows(copy, "split")
+    assert old.roles == rows.roles and old.external == rows.external and len(old.roles) > 0 and len(old.external) > 0
     res = invoke("status", "--workspace", copy)
     assert res.exit_code == 2 and "is lock schema 1" in res.output and "wingopt lock migrate" in res.output
     assert len(res.output.strip().splitlines()) == 1, res.output

@@ -508,8 +508,24 @@ def test_a_committed_study_reports_from_its_committed_artifact_tables(smoke, tmp
     bare = build(Study.committed(dest / "wingopt.lock", dest / "metrics", "smoke", "smoke"))
     assert {"representatives", "named_trim", "external_targets", "named_objectives"} <= set(bare.unavailable)
     designs = dest / "artifacts" / "freeze" / "designs.parquet"
-    designs.write_bytes(designs.read_bytes()[:-1] + b"\0")
+    good = designs.read_bytes()
+    designs.write_bytes(good[:-1] + b"\0")
     with pytest.raises(ReportError, match="sha256 differs"):
+        build(Study.committed(dest / "wingopt.lock", dest / "metrics", "smoke", "smoke", artifact_root=dest))
+    designs.write_bytes(good)
+    # so are committed metrics that are not the lock's bytes, and a lock path that leads out of the folder
+    search = dest / "metrics" / "search.json"
+    search.write_text(search.read_text().replace('"nondominated":', '"nondominated": 1, "x":', 1))
+    with pytest.raises(ReportError, match="not the bytes the lock records for search.metrics"):
+        Study.committed(dest / "wingopt.lock", dest / "metrics", "smoke", "smoke", artifact_root=dest)
+    shutil.copyfile(smoke / "artifacts" / "search" / "metrics.json", search)
+    lock = json.loads((dest / "wingopt.lock").read_text())
+    for o in lock["stages"]["freeze"]["outs"]:
+        if o["artifact"] == "freeze.designs":
+            o["path"] = "../outside/designs.parquet"
+    lock["stages"]["freeze"]["outs"].sort(key=lambda o: o["path"])
+    (dest / "wingopt.lock").write_text(json.dumps(lock))
+    with pytest.raises(ReportError, match="leads out of"):
         build(Study.committed(dest / "wingopt.lock", dest / "metrics", "smoke", "smoke", artifact_root=dest))
     # a destination that holds another study's lock is refused
     other = tmp_path / "other"

@@ -258,7 +258,7 @@ def lock_check_cmd(workspace: str = WORKSPACE,
         judge = StageStates(runner.workspace, runner.definitions, runner.preset)
         comparison = judge.compare(against, partial) if against is not None else None  # an unreadable REF: exit 2
         problems = judge.check() + (comparison.problems if comparison else [])
-        n = len(lf.load(runner.workspace).outputs())
+        n = len(lf.read(runner.workspace).outputs())
     except PipelineError as exc:
         _fail(exc)
     if problems:

@@ -23,7 +23,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from wingopt.errors import LockfileError, command, first_error
 from wingopt.pipeline.hashing import canonical_json, params_hash
-from wingopt.pipeline.schema1 import v1_params
+from wingopt.pipeline.schema1 import V1_ADDED_LATER, v1_params
 from wingopt.pipeline.seals import SEAL_CLASSES, Seal
 from wingopt.pipeline.store import write_text_atomic
 
@@ -108,7 +108,14 @@ class Lock(_Strict):
             if params_hash(e.params) != e.params_hash:
                 raise ValueError(f"stage '{key}': params_hash is not the hash of its params")
             m = e.migrated
-            if m is not None and params_hash(v1_params(e.params, m.added_sections)) != m.params_hash:
+            if m is None:
+                continue
+            if self.schema_version == 1:
+                raise ValueError(f"stage '{key}': a schema-1 lock cannot hold a migrated entry")
+            stray = sorted(set(m.added_sections) - set(V1_ADDED_LATER.get(key, ())))
+            if stray:
+                raise ValueError(f"stage '{key}': {stray[0]} is not a params section schema 1 added to it later")
+            if params_hash(v1_params(e.params, m.added_sections)) != m.params_hash:
                 raise ValueError(f"stage '{key}': its params do not hash back to the schema-1 hash it was "
                                  "migrated from")
         return self
@@ -120,7 +127,7 @@ class Lock(_Strict):
     def with_entry(self, entry: Entry) -> "Lock":
         stages = dict(self.stages)
         stages[entry.stage] = entry
-        return Lock(stages=dict(sorted(stages.items())))
+        return Lock(schema_version=self.schema_version, stages=dict(sorted(stages.items())))
 
 
 def run_digest(stage: str, params_hash_: str, deps: list[Dep]) -> str:
@@ -164,6 +171,14 @@ def load(workspace: Path) -> Lock:
                             f"writes schema {SCHEMA_VERSION}: run `{command('lock migrate', workspace)}` once "
                             "(the old lock is kept beside it)")
     return lock
+
+
+def read(workspace: Path) -> Lock:
+    """The workspace's lock of any schema, for reading only (its records, seals and
+    digests: ``lock check``, a parent's or an ancestor's sealed cases); empty if there is
+    none. What runs or judges freshness uses :func:`load`."""
+    path = workspace / LOCK_NAME
+    return load_file(path) if path.exists() else Lock()
 
 
 def load_file(path: Path) -> Lock:

@@ -18,7 +18,7 @@ that schema 1 judged stale is migrated unchanged in substance and stays stale.
 
 from __future__ import annotations
 
-import shutil
+import os
 from pathlib import Path
 
 from wingopt.errors import LockfileError, PipelineError
@@ -26,12 +26,23 @@ from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.proclock import WorkspaceLock
 from wingopt.pipeline.schema1 import V1_ADDED_LATER, V1_LATER_SETTINGS, v1_definition_hashes
-from wingopt.pipeline.store import write_text_atomic
+from wingopt.pipeline.store import atomic_write, safe_path
 
-def migrate_entry(entry: lf.Entry, stage, current: dict) -> lf.Entry:
+def _recorded_section(lock: lf.Lock, section: str, not_of: str):
+    """A params section as another entry of the same lock recorded it (the later settings
+    at their defaults filled in), or None."""
+    for name, e in sorted(lock.stages.items()):
+        if name != not_of and section in e.params:
+            return {**V1_LATER_SETTINGS.get(section, {}), **e.params[section]}
+    return None
+
+
+def migrate_entry(entry: lf.Entry, stage, current: dict, lock: lf.Lock | None = None) -> lf.Entry:
     """A schema-1 entry as schema 2 records it. ``stage``: the stage's current definition
     (None: a stage the definitions no longer have; kept as it is, and stale); ``current``:
-    the study's current params of the stage (the schema-2 dump)."""
+    the study's current params of the stage (the schema-2 dump). A params section the
+    stage gained later is taken from another entry of ``lock`` that recorded it (what the
+    study ran with), else from ``current``."""
     if stage is None:
         return entry
     params = {}
@@ -39,7 +50,8 @@ def migrate_entry(entry: lf.Entry, stage, current: dict) -> lf.Entry:
         params[sec] = {**{k: v for k, v in V1_LATER_SETTINGS.get(sec, {}).items() if k not in vals}, **vals}
     added = [sec for sec in stage.params if sec not in params and sec in V1_ADDED_LATER.get(stage.name, ())]
     for sec in added:
-        params[sec] = current[sec]
+        recorded = None if lock is None else _recorded_section(lock, sec, entry.stage)
+        params[sec] = current[sec] if recorded is None else recorded
     definition = (stage.definition_hash() if entry.definition_hash in v1_definition_hashes(stage)
                   else entry.definition_hash)
     migrated = lf.Migrated(from_schema=1, params_hash=entry.params_hash, added_sections=added)
@@ -50,11 +62,11 @@ def migrate_entry(entry: lf.Entry, stage, current: dict) -> lf.Entry:
 def migrate(workspace: Path, definitions, params_of, check) -> tuple[int, Path | None]:
     """Rewrite ``workspace``'s lock at the current schema; ``(entries migrated, backup)``.
     ``params_of(stage)``: the study's current params of a stage; ``check()``: the lock
-    check's problems (``Runner.check``). A lock already at the current schema is left
-    alone (``(0, None)``). Holding the workspace's process lock, the schema-1 lock is kept
-    beside as ``wingopt.lock.v1`` and the new one written atomically; if the lock check
-    of the migrated study fails (a schema-1 study whose files did not match its lock), the
-    schema-1 lock is put back and the first problem is raised: nothing is changed."""
+    check's problems (``Runner.check``, which reads a lock of any schema). A lock already
+    at the current schema is left alone (``(0, None)``). Holding the workspace's process
+    lock: the schema-1 study must pass its lock check first (else nothing is written);
+    the schema-1 lock is kept beside as ``wingopt.lock.v1`` and the new one written
+    atomically and checked again; on any failure the schema-1 lock is moved back."""
     path = workspace / lf.LOCK_NAME
     if not path.is_file():
         raise PipelineError(f"no lock to migrate in {workspace}: it has no {lf.LOCK_NAME}")
@@ -62,21 +74,27 @@ def migrate(workspace: Path, definitions, params_of, check) -> tuple[int, Path |
         lock = lf.load_file(path)
         if lock.schema_version == lf.SCHEMA_VERSION:
             return 0, None
+        _refuse(path, check(), "the study does not match its lock")
         known = {s.name: s for s in definitions.stages}
-        stages = {name: migrate_entry(e, known.get(name), params_of(known[name]) if name in known else {})
+        stages = {name: migrate_entry(e, known.get(name), params_of(known[name]) if name in known else {}, lock)
                   for name, e in lock.stages.items()}
         try:
             new = lf.Lock(schema_version=lf.SCHEMA_VERSION, stages=stages)
         except ValueError as exc:  # a migrated entry that does not hash back: an edited schema-1 lock
             raise LockfileError(f"{path} cannot be migrated: {str(exc).splitlines()[0]}") from None
-        backup = path.with_name(lf.LOCK_NAME + ".v1")
-        shutil.copyfile(path, backup)
-        lf.save(workspace, new)
-        problems = check()
-        if problems:
-            write_text_atomic(path, backup.read_text(encoding="utf-8"), workspace=workspace)
-            backup.unlink()
-            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-            raise LockfileError(f"{path} was not migrated (left as it was): the study does not match its lock: "
-                                f"{problems[0]}{more}")
+        backup = safe_path(workspace, lf.LOCK_NAME + ".v1")
+        old = path.read_bytes()
+        atomic_write(backup, lambda tmp: tmp.write_bytes(old), workspace=workspace)
+        try:
+            lf.save(workspace, new)
+            _refuse(path, check(), "the migrated lock does not match the study")
+        except BaseException:
+            os.replace(backup, path)  # byte for byte the schema-1 lock, as it was
+            raise
     return len(stages), backup
+
+
+def _refuse(path: Path, problems: list[str], what: str) -> None:
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise LockfileError(f"{path} was not migrated (left as it was): {what}: {problems[0]}{more}")

@@ -205,7 +205,7 @@ def study_rows(workspace: Path, declassifier: str | None) -> StudyRows:
     workspace = Path(workspace)
     out = StudyRows(workspace=workspace)
     try:
-        lock = lf.load(workspace)
+        lock = lf.read(workspace)  # any schema: an ancestor's lock is only read
     except PipelineError:
         return out
     records = lock.outputs()

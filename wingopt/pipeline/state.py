@@ -256,7 +256,7 @@ class StageStates:
             other = lf.load_file(Path(against))  # an unreadable reference: a one-line error first
         if not (self.workspace / lf.LOCK_NAME).is_file():
             raise LockfileError(f"nothing to check: no lockfile in {self.workspace}")
-        lock = lf.load(self.workspace)
+        lock = lf.read(self.workspace)  # any schema: the check only reads (and is migrate's first step)
         problems = []
         for name, e in lock.stages.items():
             for o in e.outs:
@@ -284,7 +284,7 @@ class StageStates:
         and :class:`Comparison` says which). An artifact it records that this workspace
         lacks is always a problem."""
         other = lf.load_file(Path(against))
-        return self._compare(lf.load(self.workspace), other, str(against), partial)
+        return self._compare(lf.read(self.workspace), other, str(against), partial)
 
     def _compare(self, lock: lf.Lock, other: lf.Lock, name: str, partial: bool) -> "Comparison":
         mine, theirs = lock.outputs(), other.outputs()

@@ -151,7 +151,7 @@ def _parent_record(parent: Path) -> tuple[dict, str, list[str]]:
     if problems:
         raise TamperError(f"--from {parent}: its lock does not match its artifacts ({problems[0]}); "
                           f"`{command('lock check', parent)}` lists every mismatch")
-    lock = lf.load(Path(parent))
+    lock = lf.read(Path(parent))  # any schema: the parent is only read
     disagreement = _lock_disagreement(lock, settings)
     if disagreement:
         raise ConfigError(f"--from {parent}: its {STUDY_NAME} disagrees with its lock: {disagreement}; the lock "

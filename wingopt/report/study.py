@@ -146,6 +146,12 @@ class Study:
 
         lock = lf.load_file(Path(lock_file))
         metrics = {p.stem: json.loads(p.read_text()) for p in sorted(Path(metrics_dir).glob("*.json"))}
+        records = lock.outputs()
+        for stage in metrics if artifact_root is not None else ():  # committed with its artifacts: checked too
+            rec = records.get(f"{stage}.metrics")
+            if rec is None or sha256_file(Path(metrics_dir) / f"{stage}.json") != rec[1].sha256:
+                raise ReportError(f"{Path(metrics_dir) / f'{stage}.json'}: not the bytes the lock records for "
+                                  f"{stage}.metrics")
 
         def setting(stage: str, section: str, key: str, default):
             entry = lock.stages.get(stage)
@@ -166,8 +172,13 @@ class Study:
         hash to the lock's record)."""
         if self.artifacts:
             return self.workspace / out.path
-        path = None if self.artifact_root is None else self.artifact_root / out.path
-        if path is None or not path.is_file():
+        if self.artifact_root is None:
+            raise NotCommitted(out.artifact)
+        try:  # under the committed study's folder, without links (the lock is the untrusted input)
+            path = store.safe_path(self.artifact_root, out.path, "read")
+        except PipelineError:
+            raise ReportError(f"{out.path}: the lock's path of {out.artifact} leads out of {self.artifact_root}") from None
+        if not path.is_file():
             raise NotCommitted(out.artifact)
         if sha256_file(path) != out.sha256:
             raise ReportError(f"{path}: its sha256 differs from the lock's record of {out.artifact}; "

@@ -27,7 +27,7 @@ def _written(workspace: Path, lock: lf.Lock, stage: StageDef, outputs) -> bool:
 def sealed_writers(defs: Definitions, workspace: Path, seal: str, lock: lf.Lock | None = None) -> list[str]:
     """Stages with outputs of class ``seal`` that have written them here (a lock entry
     or any of the files)."""
-    lock = lf.load(workspace) if lock is None else lock
+    lock = lf.read(workspace) if lock is None else lock
     out = []
     for v in defs.stages:
         outs = [o for o in v.outputs if o.seal == seal]
@@ -40,7 +40,7 @@ def test_label_readers(defs: Definitions, workspace: Path, lock: lf.Lock | None 
     """Stages that unseal labels ``after:`` a locked artifact and have been handed them
     here: judged from the unseal ledger, the lock and the files, so that deleting one
     of the three does not lift the freeze."""
-    lock = lf.load(workspace) if lock is None else lock
+    lock = lf.read(workspace) if lock is None else lock
     ledger = {e.stage for e in unseal_ledger.load(workspace).unsealed}
     return [v.name for v in defs.stages if unsealed_after(defs, v) and (
         v.name in ledger or _written(workspace, lock, v, v.outputs))]
@@ -48,7 +48,7 @@ def test_label_readers(defs: Definitions, workspace: Path, lock: lf.Lock | None 
 
 def spent_by(defs: Definitions, workspace: Path) -> list[str]:
     """Stages that have spent this study's sealed test labels or frozen or verified designs."""
-    lock = lf.load(workspace)
+    lock = lf.read(workspace)
     return sorted(set(test_label_readers(defs, workspace, lock)) | set(sealed_writers(defs, workspace, FROZEN, lock))
                   | set(sealed_writers(defs, workspace, EXTERNAL_RESULTS, lock)))
 
