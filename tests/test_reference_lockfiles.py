@@ -225,3 +225,14 @@ def test_migrating_the_committed_quick_lock_gives_the_entries_a_schema_2_run_rec
     forged.write_text(json.dumps(doc))
     with pytest.raises(LockfileError, match="do not hash back to the schema-1 hash"):
         lf.load_file(forged)
+    # nor may a migrated entry name a section schema 1 did not add to it, or sit in a schema-1 lock
+    doc = json.loads(lf.to_text(lf.Lock(schema_version=2, stages=new)))
+    doc["stages"]["train"]["migrated"]["added_sections"] = ["study"]
+    forged.write_text(json.dumps(doc))
+    with pytest.raises(LockfileError, match="study is not a params section schema 1 added to it later"):
+        lf.load_file(forged)
+    doc = json.loads(lf.to_text(lf.Lock(schema_version=2, stages=new)))
+    doc["schema_version"] = 1
+    forged.write_text(json.dumps(doc))
+    with pytest.raises(LockfileError, match="a schema-1 lock cannot hold a migrated entry"):
+        lf.load_file(forged)
