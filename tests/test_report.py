@@ -455,7 +455,7 @@ def test_an_item_added_to_a_section_registry_is_shown_in_its_place(reported, mon
                           [["n", "1"]])
 
     sec = sections.calibration.SECTION
-    items = (sec.items[0], registry.table(extra_table, "evaluate"), *sec.items[1:])
+    items = (sec.items[0], registry.item(registry.table("evaluate")(extra_table)), *sec.items[1:])
     monkeypatch.setattr(render, "SECTIONS", tuple(dataclasses.replace(x, items=items) if x is sec else x
                                                   for x in sections.SECTIONS))
     rep = build(Study.load(reported))

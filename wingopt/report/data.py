@@ -12,7 +12,7 @@ import numpy as np
 
 from wingopt.conventions import TARGET_COLUMNS
 from wingopt.report import paper
-from wingopt.report.names import NAMED_ROLES, SHIFT_METHOD_NAMES
+from wingopt.report.names import METHOD_NAMES, NAMED_ROLES, SHIFT_METHOD_NAMES
 from wingopt.report.study import Study
 
 
@@ -30,6 +30,13 @@ def coverage_at_95(s: Study) -> tuple[dict[str, dict], float]:
 def fitted_shift_methods(s: Study) -> list[str]:
     """The shift-aware certificates that evaluate has coverage of (``calibrate.shift_methods``)."""
     return [k for k in SHIFT_METHOD_NAMES if k in s.m("evaluate")["coverage"]]
+
+
+def methods_with_shift(s: Study) -> dict[str, str] | None:
+    """Key -> name of the paper's interval methods and then the fitted shift-aware ones,
+    or None when evaluate has none of the latter."""
+    shift = fitted_shift_methods(s)
+    return {**METHOD_NAMES, **{k: SHIFT_METHOD_NAMES[k] for k in shift}} if shift else None
 
 
 # ----------------------------------------------------------------------- search

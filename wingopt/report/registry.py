@@ -41,14 +41,40 @@ class Item:
         return not self.only or ONLY[self.only](study)
 
 
-def table(builder: Callable, *needs: str, only: str = "") -> Item:
-    """A table item: ``builder(study)`` returns a :class:`~wingopt.report.table.Table`."""
-    return Item(builder, "table", needs, only)
+#: The attribute under which a builder carries its item (set by :func:`table` / :func:`figure`).
+ITEM_ATTRIBUTE = "report_item"
 
 
-def figure(builder: Callable, *needs: str, only: str = "") -> Item:
-    """A figure item: ``builder(study)`` returns a :class:`~wingopt.report.plot.Plot`."""
-    return Item(builder, "figure", needs, only)
+def _declare(kind: str, needs: tuple[str, ...], only: str) -> Callable[[Callable], Callable]:
+    def declare(builder: Callable) -> Callable:
+        setattr(builder, ITEM_ATTRIBUTE, Item(builder, kind, needs, only))
+        return builder
+    return declare
+
+
+def table(*needs: str, only: str = "") -> Callable[[Callable], Callable]:
+    """Declares a table builder (``@R.table("stage", ...)`` above it): ``builder(study)``
+    returns a :class:`~wingopt.report.table.Table`; ``needs``: the stages it reads."""
+    return _declare("table", needs, only)
+
+
+def figure(*needs: str, only: str = "") -> Callable[[Callable], Callable]:
+    """Declares a figure builder (``@R.figure("stage", ...)``): ``builder(study)`` returns a
+    :class:`~wingopt.report.plot.Plot`."""
+    return _declare("figure", needs, only)
+
+
+def item(builder: Callable) -> Item:
+    """The item a declared builder carries (``TypeError`` for an undeclared one)."""
+    found = getattr(builder, ITEM_ATTRIBUTE, None)
+    if not isinstance(found, Item):
+        raise TypeError(f"{builder.__name__} is not declared as a report table or figure (@R.table / @R.figure)")
+    return found
+
+
+def section(anchor: str, title: str, *builders: Callable) -> "Section":
+    """A section of the declared builders, in reading order."""
+    return Section(anchor, title, tuple(item(b) for b in builders))
 
 
 @dataclass(frozen=True)

@@ -13,6 +13,7 @@ from wingopt.report.study import Study
 from wingopt.report.table import DASH, Table, count, make_table, num, pct
 
 
+@R.table("verify")
 def front_audit(s: Study) -> Table | None:
     """The front audit (``freeze.audit``): joint coverage, feasibility, bounds and slack at
     the audited front designs beside the frozen ones; None without an audit."""
@@ -41,6 +42,7 @@ def front_audit(s: Study) -> Table | None:
                       rows, note)
 
 
+@R.table("search", only="acquisition")
 def acquisition_rounds(s: Study) -> Table | None:
     """One row per round (``search.rounds``) and the final target calibration."""
     a = s.m("search").get("acquisition")
@@ -69,6 +71,7 @@ def acquisition_rounds(s: Study) -> Table | None:
                        "Hypervolume", "Front on support limit", "Front width", "Global quantile"], rows, note)
 
 
+@R.figure("search", only="acquisition")
 def acquisition_space(s: Study) -> Plot | None:
     """The acquired geometries in the design space (semi-span b, root chord c_r), by
     round, over the training rows and the final certified front."""
@@ -99,9 +102,6 @@ def acquisition_space(s: Study) -> Plot | None:
                 "dot per geometry), over a sample of the training rows and the final certified front (rings).", fig)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("acquisition", "Where the designs go: front audit and sequential acquisition (beyond the paper)", (
-    R.table(front_audit, "verify"),
-    R.table(acquisition_rounds, "search", only="acquisition"),
-    R.figure(acquisition_space, "search", only="acquisition"),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("acquisition", "Where the designs go: front audit and sequential acquisition (beyond the paper)",
+                    front_audit, acquisition_rounds, acquisition_space)

@@ -10,7 +10,7 @@ import numpy as np
 
 from wingopt.report import paper
 from wingopt.report import registry as R
-from wingopt.report.data import coverage_at_95, fitted_shift_methods
+from wingopt.report.data import coverage_at_95, methods_with_shift
 from wingopt.report.names import METHOD_NAMES, PARTITION_NAMES, SHIFT_METHOD_NAMES
 from wingopt.report.plot import COLOURS, Plot, new_figure
 from wingopt.report.study import Study
@@ -23,6 +23,7 @@ LABEL_SELECTED = ("dynamics_sign_boundaries", "extreme_root_loads")
 
 # ----------------------------------------------------------------------- tables
 
+@R.table("evaluate")
 def coverage(s: Study) -> Table:
     cov, level = coverage_at_95(s)
     rows = []
@@ -37,6 +38,7 @@ def coverage(s: Study) -> Table:
                       "joint interval is the optimisation certificate; support-Mondrian is a diagnosis.")
 
 
+@R.table("evaluate")
 def spread_error(s: Study) -> Table:
     c = s.m("evaluate")["spread_error_correlation"]
     rows = [[t, num(c["pearson"]["per_target"][t], ".3f"), num(c["spearman"]["per_target"][t], ".3f")]
@@ -51,6 +53,7 @@ def spread_error(s: Study) -> Table:
                       f"Paper: {lo:.3f}–{hi:.3f} (a weak correlation: the spread needs calibration).")
 
 
+@R.table("calibrate")
 def calibration_constants(s: Study) -> Table:
     """The conformal quantiles, the support thresholds and the support scores the paper's
     text states (§3.8, §3.9, §4.2, App. D), beside this study's (calibrate.metrics)."""
@@ -82,15 +85,16 @@ def calibration_constants(s: Study) -> Table:
                           "features.")
 
 
+@R.table("evaluate", only="shift")
 def shift_coverage(s: Study) -> Table | None:
     """The paper's four methods beside the shift-aware ones: ID and OOD joint coverage,
     the share declared not certifiable (counted as misses), widths over finite intervals."""
-    shift = fitted_shift_methods(s)
-    if not shift:
+    methods = methods_with_shift(s)
+    if methods is None:
         return None
     cov, level = coverage_at_95(s)
     rows = []
-    for key, name in {**METHOD_NAMES, **{k: SHIFT_METHOD_NAMES[k] for k in shift}}.items():
+    for key, name in methods.items():
         c = cov[key]
         rows.append([name, num(c["id"]), pct(c.get("id_not_certifiable", 0.0)), num(c["ood"]),
                      pct(c.get("ood_not_certifiable", 0.0)), num(c["id_width"]), num(c["ood_width"])])
@@ -104,13 +108,13 @@ def shift_coverage(s: Study) -> Table | None:
                       "under exchangeability, its width grows with d20.")
 
 
+@R.table("evaluate", only="shift")
 def shift_categories(s: Study) -> Table | None:
     """Per OOD category: coverage (and not-certifiable share) and width of every method."""
-    shift = fitted_shift_methods(s)
-    if not shift:
+    methods = methods_with_shift(s)
+    if methods is None:
         return None
     cov = s.m("evaluate")["coverage"]
-    methods = {**METHOD_NAMES, **{k: SHIFT_METHOD_NAMES[k] for k in shift}}
     rows = []
     for cat in sorted(cov["global_joint"]["ood_category"]):
         label = " (by labels)" if cat in LABEL_SELECTED else ""
@@ -131,6 +135,7 @@ def shift_categories(s: Study) -> Table | None:
 
 # ---------------------------------------------------------------------- figures
 
+@R.figure("evaluate")
 def joint_coverage(s: Study) -> Plot:
     cov, level = coverage_at_95(s)
     keys = list(METHOD_NAMES)
@@ -150,6 +155,7 @@ def joint_coverage(s: Study) -> Plot:
                 f"Simultaneous coverage at {level:.0%} nominal on the sealed tests; black bars: the paper.", fig)
 
 
+@R.figure("evaluate")
 def coverage_width(s: Study) -> Plot:
     cov, level = coverage_at_95(s)
     fig = new_figure()
@@ -170,6 +176,7 @@ def coverage_width(s: Study) -> Plot:
                 fig)
 
 
+@R.figure("calibrate")
 def support_ecdf(s: Study) -> Plot:
     t = s.table("calibrate.support").to_pydict()
     part, d20 = np.asarray(t["partition"]), np.asarray(t["d20"])
@@ -191,6 +198,7 @@ def support_ecdf(s: Study) -> Plot:
                 "bound the four support bins.", fig)
 
 
+@R.figure("evaluate")
 def ood_category_coverage(s: Study) -> Plot:
     cov = s.m("evaluate")["coverage"]
     cats = sorted(cov["global_joint"]["ood_category"])
@@ -213,15 +221,7 @@ def ood_category_coverage(s: Study) -> Plot:
                 f"({s.m('evaluate').get('certificate_level', 0.95):.0%}, dashed).", fig)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("calibration", "Calibration and support", (
-    R.table(coverage, "evaluate"),
-    R.table(spread_error, "evaluate"),
-    R.table(calibration_constants, "calibrate"),
-    R.figure(joint_coverage, "evaluate"),
-    R.figure(coverage_width, "evaluate"),
-    R.figure(support_ecdf, "calibrate"),
-    R.figure(ood_category_coverage, "evaluate"),
-    R.table(shift_coverage, "evaluate", only="shift"),
-    R.table(shift_categories, "evaluate", only="shift"),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("calibration", "Calibration and support",
+                    coverage, spread_error, calibration_constants, joint_coverage, coverage_width, support_ecdf,
+                    ood_category_coverage, shift_coverage, shift_categories)

@@ -16,6 +16,7 @@ from wingopt.solver.camber import naca4_camber
 
 # ----------------------------------------------------------------------- tables
 
+@R.table("split")
 def partitions(s: Study) -> Table:
     sizes = s.m("split")["sizes"]
     n = sum(sizes.values())
@@ -29,6 +30,7 @@ def partitions(s: Study) -> Table:
 
 # ---------------------------------------------------------------------- figures
 
+@R.figure()
 def naca2412(s: Study) -> Plot:
     """NACA 2412: the solver's camber line (wingopt.solver.camber) and the standard
     four-digit thickness distribution (12%, closed trailing edge), for display."""
@@ -50,8 +52,6 @@ def naca2412(s: Study) -> Plot:
                 "reference.", fig)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("data", "Data and partitions", (
-    R.table(partitions, "split"),
-    R.figure(naca2412),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("data", "Data and partitions",
+                    partitions, naca2412)

@@ -24,6 +24,7 @@ def _designs(s: Study) -> dict:
                                           s.table("freeze.designs").to_pylist())}
 
 
+@R.table("verify", only="drag")
 def polar_summary(s: Study) -> Table | None:
     """Best glide ratio and minimum sink of the named designs, with their speeds."""
     polar = s.m("verify").get("polar")
@@ -46,6 +47,7 @@ def polar_summary(s: Study) -> Table | None:
                        "at V [m/s]", "Attached range [m/s]"], rows, note)
 
 
+@R.figure("verify", only="drag")
 def speed_polar(s: Study) -> Plot | None:
     """Sink rate and glide ratio against airspeed of the named designs."""
     t = s.table("verify.polar")
@@ -71,6 +73,7 @@ def speed_polar(s: Study) -> Plot | None:
                 "are left out.", fig)
 
 
+@R.table("verify", only="drag")
 def drag_parts(s: Study) -> Table | None:
     """The parts of the total drag at the verification runs, by mission speed."""
     t = s.table("verify.truth")
@@ -91,9 +94,6 @@ def drag_parts(s: Study) -> Table | None:
                        "Runs with strips beyond"], rows, note)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("drag", "Total drag and the speed polar (beyond the paper)", (
-    R.table(polar_summary, "verify", only="drag"),
-    R.figure(speed_polar, "verify", only="drag"),
-    R.table(drag_parts, "verify", only="drag"),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("drag", "Total drag and the speed polar (beyond the paper)",
+                    polar_summary, speed_polar, drag_parts)

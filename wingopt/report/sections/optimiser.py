@@ -14,6 +14,7 @@ from wingopt.report.table import DASH, Table, count, make_table, num, pct
 
 # ----------------------------------------------------------------------- tables
 
+@R.table("search", only="optimiser")
 def optimiser_comparison(s: Study) -> Table | None:
     """The Sobol and the optimised fronts, predicted (``search.metrics.comparison``) and,
     after ``verify``, realised (``verify.metrics.comparison``); None in a faithful study
@@ -72,6 +73,7 @@ def optimiser_comparison(s: Study) -> Table | None:
 
 # ---------------------------------------------------------------------- figures
 
+@R.figure("search", only="optimiser")
 def optimiser_fronts(s: Study) -> Plot | None:
     """The Sobol and the optimised fronts in (J_D, J_B): predicted (the certified fronts
     of ``search.sobol_candidates`` and ``search.candidates``, the frozen designs ringed)
@@ -126,8 +128,6 @@ def optimiser_fronts(s: Study) -> Plot | None:
     return Plot("optimiser_fronts", "Sobol and optimised fronts, predicted and realised", caption, fig)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("optimiser", "Certified optimisation against the Sobol front (beyond the paper)", (
-    R.table(optimiser_comparison, "search", only="optimiser"),
-    R.figure(optimiser_fronts, "search", only="optimiser"),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("optimiser", "Certified optimisation against the Sobol front (beyond the paper)",
+                    optimiser_comparison, optimiser_fronts)

@@ -21,6 +21,7 @@ from wingopt.report.table import DASH, Table, count, make_table, num, num_range,
 
 # ----------------------------------------------------------------------- tables
 
+@R.table("search")
 def screening(s: Study) -> Table:
     m = s.m("search")
     n = m["n_geometries"]
@@ -52,6 +53,7 @@ def _settings_note(s: Study) -> str:
     return (" This study screens with " + ", ".join(diff) + ".") if diff else ""
 
 
+@R.table("search")
 def front_and_limits(s: Study) -> Table:
     """The front's objective ranges (§4.3) and the frozen screening limits (§3.10, Eqs. E4–E6,
     App. G) beside this study's (search.metrics)."""
@@ -79,6 +81,7 @@ def front_and_limits(s: Study) -> Table:
                           "compare.")
 
 
+@R.table("search")
 def directional(s: Study) -> Table:
     """The directional objective: sign coexistence (paper §4.3, Fig. 18), the declared margins, their
     coefficient forms, and how many front designs J_dir keeps."""
@@ -141,6 +144,7 @@ def tie_note(ties: dict, what: str) -> str:
     return (" " + " ".join(out)) if out else ""
 
 
+@R.table("freeze")
 def representatives(s: Study) -> Table:
     named = designs_by_role(s)
     rows = []
@@ -162,6 +166,7 @@ def representatives(s: Study) -> Table:
     return t
 
 
+@R.table("freeze")
 def named_trim(s: Study) -> Table:
     """Trim angles of the named four at each speed and the worst relative lift error of their
     certified lift intervals (§4.4, Fig. 20), from freeze's operating points."""
@@ -191,6 +196,7 @@ def named_trim(s: Study) -> Table:
     return make_table("named_trim", "Trim angles of the named representatives", "§4.4, Fig. 20", cols, rows, note)
 
 
+@R.table("search")
 def sensitivity(s: Study) -> Table:
     sens = s.m("search")["sensitivity"]
     rows = []
@@ -214,6 +220,7 @@ def sensitivity(s: Study) -> Table:
 
 # ---------------------------------------------------------------------- figures
 
+@R.figure("search")
 def screening_bars(s: Study) -> Plot:
     m = s.m("search")
     counts = screening_counts(s)
@@ -258,12 +265,14 @@ def _pareto(s: Study, y_key: str, c_key: str, key: str, name: str, title: str, c
     return Plot(key, name, caption + _flat_note(s, "J_dir"), fig)
 
 
+@R.figure("search")
 def pareto_drag_bending(s: Study) -> Plot:
     return _pareto(s, "J_B", "J_dir", "pareto_drag_bending", "Drag–bending Pareto plot",
                    "Conservative drag versus root bending",
                    "Conservative (certificate) objectives of every hard-feasible geometry; colour: J_dir.")
 
 
+@R.figure("search")
 def pareto_drag_directional(s: Study) -> Plot:
     return _pareto(s, "J_dir", "J_B", "pareto_drag_directional", "Drag–directional Pareto plot",
                    "Conservative drag versus directional deficit",
@@ -276,6 +285,7 @@ def _flat_note(s: Study, objective: str) -> str:
             "carries no information here.") if lo == hi else ""
 
 
+@R.figure("search", "calibrate")
 def directional_coexistence(s: Study) -> Plot:
     d, c, p = s.m("search")["directional"], s.m("calibrate")["directional"], paper.DIRECTIONAL
     groups = (("training,\nsigns", [d["train_share_beta_sign"], d["train_share_r_sign"], d["train_share_both_sign"]],
@@ -315,6 +325,7 @@ def planform_outline(c_r: float, b: float, taper: float, sweep: float,
     return np.array([0.0, y_t, y_t, 0.0, 0.0]), np.array([0.0, le_t, te_t, c_r, 0.0])
 
 
+@R.figure("freeze")
 def planforms(s: Study) -> Plot:
     d = s.table("freeze.designs").to_pylist()
     n = len(d)
@@ -342,6 +353,7 @@ def planforms(s: Study) -> Plot:
                 "projected by the dihedral.", fig)
 
 
+@R.figure("freeze", "search")
 def trim_angles(s: Study) -> Plot:
     op = s.table("freeze.operating_points").to_pydict()
     ids, V, alpha = np.asarray(op["candidate_id"]), np.asarray(op["V"]), np.asarray(op["alpha"])
@@ -366,18 +378,8 @@ def trim_angles(s: Study) -> Plot:
                 "Mean-prediction trim (bisection on the aero head's CL); the named designs.", fig)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("search", "Robust three-speed search", (
-    R.table(screening, "search"),
-    R.figure(screening_bars, "search"),
-    R.table(front_and_limits, "search"),
-    R.figure(pareto_drag_bending, "search"),
-    R.figure(pareto_drag_directional, "search"),
-    R.table(directional, "search"),
-    R.figure(directional_coexistence, "search", "calibrate"),
-    R.table(representatives, "freeze"),
-    R.figure(planforms, "freeze"),
-    R.figure(trim_angles, "freeze", "search"),
-    R.table(named_trim, "freeze"),
-    R.table(sensitivity, "search"),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("search", "Robust three-speed search",
+                    screening, screening_bars, front_and_limits, pareto_drag_bending, pareto_drag_directional,
+                    directional, directional_coexistence, representatives, planforms, trim_angles, named_trim,
+                    sensitivity)

@@ -17,6 +17,7 @@ from wingopt.report.table import Table, make_table, num
 
 # ----------------------------------------------------------------------- tables
 
+@R.table("train", "evaluate")
 def benchmark(s: Study) -> Table:
     models, nr = s.m("train")["models"], s.m("evaluate")["nrmse"]
     selected = s.m("train").get("selected")
@@ -39,6 +40,7 @@ def benchmark(s: Study) -> Table:
 
 # ---------------------------------------------------------------------- figures
 
+@R.figure("train")
 def history(s: Study) -> Plot:
     h = s.table("train.history").to_pydict()
     fig = new_figure()
@@ -61,6 +63,7 @@ def history(s: Study) -> Plot:
                 fig)
 
 
+@R.figure("evaluate")
 def benchmark_bars(s: Study) -> Plot:
     nr = s.m("evaluate")["nrmse"]
     keys = list(MODEL_NAMES)
@@ -82,6 +85,7 @@ def benchmark_bars(s: Study) -> Plot:
                 "Mean NRMSE on the sealed ID and structured-OOD tests; black ticks: the paper's values.", fig)
 
 
+@R.figure("evaluate")
 def ood_heatmap(s: Study) -> Plot:
     cat = s.m("evaluate")["nrmse_ood_category"]
     keys = list(MODEL_NAMES)
@@ -103,6 +107,7 @@ def ood_heatmap(s: Study) -> Plot:
     return Plot("ood_heatmap", "OOD-category heat map", "Mean NRMSE of each model on each OOD category.", fig)
 
 
+@R.figure("evaluate")
 def ood_map(s: Study) -> Plot:
     t = s.table("evaluate.ood_map").to_pydict()
     cat, AR, M = np.asarray(t["category"]), np.asarray(t["AR"]), np.abs(np.asarray(t["M_bend"])) * 1e-3
@@ -123,11 +128,6 @@ def ood_map(s: Study) -> Plot:
                 "categories hold 2,000 rows each).", fig)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("surrogates", "Surrogates", (
-    R.table(benchmark, "train", "evaluate"),
-    R.figure(history, "train"),
-    R.figure(benchmark_bars, "evaluate"),
-    R.figure(ood_heatmap, "evaluate"),
-    R.figure(ood_map, "evaluate"),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("surrogates", "Surrogates",
+                    benchmark, history, benchmark_bars, ood_heatmap, ood_map)

@@ -27,6 +27,7 @@ DECODED_FORMATS = {"L": ".3f", "D": ".3f", "F_root": ".3f", "M_bend": ".2f", "M_
 
 # ----------------------------------------------------------------------- tables
 
+@R.table("verify")
 def external_targets(s: Study) -> Table:
     t = s.table("verify.targets").to_pylist()
     rows = [[r["target"], r["unit"], num(r["mae"], ".4g"), num(r["rmse"], ".4g"), num(r["nrmse"], ".4f"),
@@ -43,6 +44,7 @@ def external_targets(s: Study) -> Table:
                       note)
 
 
+@R.table("verify")
 def dimensional(s: Study) -> Table:
     rows = []
     for r in s.table("verify.dimensional").to_pylist():
@@ -59,6 +61,7 @@ def dimensional(s: Study) -> Table:
                       "only its relative figures compare.")
 
 
+@R.table("verify")
 def external_coverage(s: Study) -> Table:
     rows = []
     for r in sorted(s.table("verify.coverage").to_pylist(), key=lambda r: method_order(r["method"])):
@@ -118,6 +121,7 @@ def miss_side(target: str, truth: float, lo: float, hi: float) -> tuple[str, str
     return "safe", f"{where}: {_WITHIN.get(target, 'more stable or damped than certified')}"
 
 
+@R.table("verify")
 def external_misses(s: Study) -> Table:
     misses = s.m("verify")["joint_misses"]
     rows = []
@@ -157,6 +161,7 @@ def external_misses(s: Study) -> Table:
     return t
 
 
+@R.table("verify")
 def constraints(s: Study) -> Table:
     tol = s.json("freeze.certificate")["limits"]["lift_tolerance"] if s.has("freeze") else None
     rows = []
@@ -175,6 +180,7 @@ def constraints(s: Study) -> Table:
                       ["Constraint", "Passing runs", "Success", "paper passing", "paper success"], rows, note)
 
 
+@R.table("freeze", "verify")
 def named_objectives(s: Study) -> Table:
     obj = {r["candidate_id"]: r for r in s.table("verify.objectives").to_pylist()}
     named = designs_by_role(s)
@@ -219,6 +225,7 @@ def _realised_minima_note(v: dict) -> str:
     return (" Realised: " + "; ".join(parts) + ".") if parts else ""
 
 
+@R.table("verify")
 def objective_bounds(s: Study) -> Table:
     rows = []
     yes = lambda b: "yes" if b else "NO"  # noqa: E731
@@ -246,6 +253,7 @@ def objective_bounds(s: Study) -> Table:
 
 # ---------------------------------------------------------------------- figures
 
+@R.figure("verify")
 def external_nrmse(s: Study) -> Plot:
     t = s.table("verify.targets").to_pylist()
     fig = new_figure(7.2, 3.4)
@@ -260,6 +268,7 @@ def external_nrmse(s: Study) -> Plot:
     return Plot("external_nrmse", "External NRMSE per target", "NRMSE of each target on the new runs.", fig)
 
 
+@R.figure("verify", "freeze")
 def parity(s: Study) -> Plot:
     truth, mu, lo, hi = external_bounds(s)
     factor = decoding_factors(*(np.asarray(truth[k]) for k in ("q", "S", "b", "mac")))
@@ -291,6 +300,7 @@ def parity(s: Study) -> Plot:
     return Plot("parity", "External parity plots", "Predicted mean against the new solver outputs.", fig)
 
 
+@R.figure("verify")
 def external_coverage_bars(s: Study) -> Plot:
     t = sorted(s.table("verify.coverage").to_pylist(), key=lambda r: method_order(r["method"]))
     fig = new_figure(6.4, 3.4)
@@ -309,6 +319,7 @@ def external_coverage_bars(s: Study) -> Plot:
                 fig)
 
 
+@R.figure("verify", "freeze")
 def lift_error(s: Study) -> Plot:
     truth = s.table("verify.truth").to_pydict()
     cert = s.json("freeze.certificate")
@@ -330,6 +341,7 @@ def lift_error(s: Study) -> Plot:
     return Plot("lift_error", "Lift error per design and speed", "Dashed: the hard lift tolerance.", fig)
 
 
+@R.figure("verify")
 def realised_vs_bound(s: Study) -> Plot:
     t = s.table("verify.objectives").to_pydict()
     fig = new_figure(9.0, 3.3)
@@ -352,6 +364,7 @@ def realised_vs_bound(s: Study) -> Plot:
     return Plot("realised_vs_bound", "Realised versus bound objectives", "All frozen designs.", fig)
 
 
+@R.figure("verify")
 def realised_pareto(s: Study) -> Plot:
     t = s.table("verify.objectives").to_pydict()
     bD, bB = np.asarray(t["J_D_bound"]), np.asarray(t["J_B_bound"]) * 1e-3
@@ -378,19 +391,8 @@ def realised_pareto(s: Study) -> Plot:
                 "joined; crosses: dominated among the frozen designs in all three realised objectives.", fig)
 
 
-#: The section's items in reading order, with the stages each needs.
-SECTION = R.Section("verification", "Verification on new solver runs", (
-    R.table(external_targets, "verify"),
-    R.figure(external_nrmse, "verify"),
-    R.table(dimensional, "verify"),
-    R.figure(parity, "verify", "freeze"),
-    R.table(external_coverage, "verify"),
-    R.figure(external_coverage_bars, "verify"),
-    R.table(external_misses, "verify"),
-    R.table(constraints, "verify"),
-    R.figure(lift_error, "verify", "freeze"),
-    R.table(named_objectives, "freeze", "verify"),
-    R.table(objective_bounds, "verify"),
-    R.figure(realised_vs_bound, "verify"),
-    R.figure(realised_pareto, "verify"),
-))
+#: The section's items in reading order (each builder declares above it its kind and the stages it needs).
+SECTION = R.section("verification", "Verification on new solver runs",
+                    external_targets, external_nrmse, dimensional, parity, external_coverage, external_coverage_bars,
+                    external_misses, constraints, lift_error, named_objectives, objective_bounds, realised_vs_bound,
+                    realised_pareto)
