@@ -67,7 +67,8 @@ class Out(Dep):
 class Migrated(_Strict):
     """How an entry came from an earlier schema (``wingopt lock migrate``): its outputs
     embed the run digest made with ``params_hash`` (that schema's hash of its params);
-    ``added_sections``: params sections it lacked, filled from the study's settings."""
+    ``added_sections``: params sections it lacked, filled from another entry of the same
+    lock that recorded them, else from the study's settings."""
     from_schema: Literal[1]
     params_hash: str = Field(pattern=_HEX64)
     added_sections: list[str] = []
@@ -162,12 +163,9 @@ def to_text(lock: Lock) -> str:
 def load(workspace: Path) -> Lock:
     """The workspace's lock (empty if there is none); a malformed one, or one of an
     earlier schema, is refused (the latter naming ``wingopt lock migrate``)."""
-    path = workspace / LOCK_NAME
-    if not path.exists():
-        return Lock()
-    lock = load_file(path)
+    lock = read(workspace)
     if lock.schema_version != SCHEMA_VERSION:
-        raise LockfileError(f"{path} is lock schema {lock.schema_version} (an earlier wingopt); this wingopt "
+        raise LockfileError(f"{workspace / LOCK_NAME} is lock schema {lock.schema_version} (an earlier wingopt); this wingopt "
                             f"writes schema {SCHEMA_VERSION}: run `{command('lock migrate', workspace)}` once "
                             "(the old lock is kept beside it)")
     return lock
