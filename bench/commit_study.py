@@ -32,14 +32,15 @@ def plan(lock: lf.Lock, workspace: Path, max_bytes: int) -> tuple[list[lf.Out], 
     """The artifacts to commit, and those left out with why."""
     keep, left = [], []
     for name, (stage, out) in sorted(lock.outputs().items()):
-        if out.path.endswith("metrics.json"):
+        if name == f"{stage}.metrics":
             continue  # committed as metrics/<stage>.json
+        size = (workspace / out.path).stat().st_size
         if out.seal == SEALED_LABELS:
             left.append((name, "sealed labels"))
         elif stage in DATA_STAGES:
             left.append((name, "the study's data"))
-        elif (workspace / out.path).stat().st_size > max_bytes:
-            left.append((name, f"{(workspace / out.path).stat().st_size / 1024:.0f} KB, over the cap"))
+        elif size > max_bytes:
+            left.append((name, f"{size / 1024:.0f} KB, over the cap"))
         else:
             keep.append(out)
     return keep, left
@@ -68,10 +69,9 @@ def main(argv=None) -> int:
     keep, left = plan(lock, a.workspace, a.max_kb * 1024)
     (a.dest / "metrics").mkdir(parents=True, exist_ok=True)
     shutil.copyfile(a.workspace / lf.LOCK_NAME, old)
-    for stage in lock.stages:
-        src = a.workspace / "artifacts" / stage / "metrics.json"
-        if src.is_file():
-            shutil.copyfile(src, a.dest / "metrics" / f"{stage}.json")
+    for name, (stage, out) in lock.outputs().items():
+        if name == f"{stage}.metrics":
+            shutil.copyfile(a.workspace / out.path, a.dest / "metrics" / f"{stage}.json")
     for out in keep:
         target = a.dest / out.path
         target.parent.mkdir(parents=True, exist_ok=True)

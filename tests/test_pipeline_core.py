@@ -828,3 +828,9 @@ def test_a_stage_that_gains_an_optional_output_is_stale_and_a_schema_1_lock_is_m
     assert got == v2
     assert {s.state for s in runner(tmp_path).states().values()} == {"done"} and runner(tmp_path).check() == []
     assert migrate(tmp_path, r.definitions, r.params, r.check) == (0, None)  # already current: left alone
+
+
+def test_first_of_several_problems_is_one_line():
+    from wingopt.errors import first_of
+
+    assert first_of(["a"]) == "a" and first_of(["a", "b", "c"]) == "a (and 2 more)"

@@ -76,6 +76,12 @@ def os_error_message(exc: OSError) -> str:
     return (" -> ".join(paths) + ": " if paths else "") + reason
 
 
+def first_of(problems) -> str:
+    """The first of several problems, for a one-line message: ``"x (and 2 more)"``."""
+    more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+    return f"{problems[0]}{more}"
+
+
 def first_error(exc) -> str:
     """A pydantic ValidationError as one line: ``'where.it.is': what is wrong``."""
     e = exc.errors()[0]

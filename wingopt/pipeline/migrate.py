@@ -21,19 +21,18 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from wingopt.errors import LockfileError, PipelineError
+from wingopt.errors import LockfileError, PipelineError, first_of
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline.hashing import params_hash
 from wingopt.pipeline.proclock import WorkspaceLock
-from wingopt.pipeline.schema1 import V1_ADDED_LATER, V1_LATER_SETTINGS, v1_definition_hashes
+from wingopt.pipeline.schema1 import V1_ADDED_LATER, v1_definition_hashes, v2_section
 from wingopt.pipeline.store import atomic_write, safe_path
 
 def _recorded_section(lock: lf.Lock, section: str, not_of: str):
-    """A params section as another entry of the same lock recorded it (the later settings
-    at their defaults filled in), or None."""
+    """A params section as another entry of the same lock recorded it (at schema 2), or None."""
     for name, e in sorted(lock.stages.items()):
         if name != not_of and section in e.params:
-            return {**V1_LATER_SETTINGS.get(section, {}), **e.params[section]}
+            return v2_section(section, e.params[section])
     return None
 
 
@@ -45,9 +44,7 @@ def migrate_entry(entry: lf.Entry, stage, current: dict, lock: lf.Lock | None = 
     study ran with), else from ``current``."""
     if stage is None:
         return entry
-    params = {}
-    for sec, vals in entry.params.items():
-        params[sec] = {**{k: v for k, v in V1_LATER_SETTINGS.get(sec, {}).items() if k not in vals}, **vals}
+    params = {sec: v2_section(sec, vals) for sec, vals in entry.params.items()}
     added = [sec for sec in stage.params if sec not in params and sec in V1_ADDED_LATER.get(stage.name, ())]
     for sec in added:
         recorded = None if lock is None else _recorded_section(lock, sec, entry.stage)
@@ -96,5 +93,4 @@ def migrate(workspace: Path, definitions, params_of, check) -> tuple[int, Path |
 
 def _refuse(path: Path, problems: list[str], what: str) -> None:
     if problems:
-        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-        raise LockfileError(f"{path} was not migrated (left as it was): {what}: {problems[0]}{more}")
+        raise LockfileError(f"{path} was not migrated (left as it was): {what}: {first_of(problems)}")

@@ -44,6 +44,12 @@ def v1_params(params: dict, added_sections=()) -> dict:
     return out
 
 
+def v2_section(section: str, recorded: dict) -> dict:
+    """A params section as schema 1 recorded it, at schema 2: each later setting it left
+    out at its default filled in (the inverse of :func:`v1_params` for one section)."""
+    return {**V1_LATER_SETTINGS.get(section, {}), **recorded}
+
+
 def v1_definition_hash(stage, skip=()) -> str:
     """Schema 1's definition hash of ``stage`` (a ``StageDef``) without the outputs, inputs
     and params sections ``skip``; ``optional`` hashed only where set."""

@@ -17,7 +17,7 @@ from wingopt.pipeline import Runner
 from wingopt.pipeline import lockfile as lf
 from wingopt.pipeline import store
 from wingopt.pipeline.hashing import sha256_file
-from wingopt.errors import PipelineError, command
+from wingopt.errors import PipelineError, command, first_of
 from wingopt.pipeline.seals import SEALED_LABELS
 
 
@@ -84,8 +84,7 @@ class Study:
         runner = Runner(workspace)
         problems = runner.check()
         if problems:
-            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-            raise ReportError(f"lock check failed, so no report is written: {problems[0]}{more}; "
+            raise ReportError(f"lock check failed, so no report is written: {first_of(problems)}; "
                               f"see `{command('lock check', workspace)}`")
         states = runner.states()
         return cls(workspace=workspace, lock=lf.load(workspace), preset=runner.preset_name,

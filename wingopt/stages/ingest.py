@@ -17,7 +17,7 @@ from wingopt.data.drag import induced_part
 from wingopt.data.tornado import from_tornado
 from wingopt.data.validation import REQUIRED, check_tables, database_table, schema_errors
 from wingopt.pipeline.contract import Context, stage_contract
-from wingopt.errors import StageFailed, printable
+from wingopt.errors import StageFailed, first_of, printable
 from wingopt.pipeline.rows import TOLERANCE, near_pairs, normalise
 
 
@@ -44,8 +44,7 @@ def run(inputs: IngestInputs, params: IngestParams, ctx: Context) -> IngestOutpu
     tables = {name: getattr(inputs, name) for name in REQUIRED}
     errors = schema_errors(tables)
     if errors:
-        more = f" (and {len(errors) - 1} more)" if len(errors) > 1 else ""
-        raise StageFailed(f"ingest refused: {errors[0]}{more}", errors)
+        raise StageFailed(f"ingest refused: {first_of(errors)}", errors)
     if p.format == "tornado":
         tables = from_tornado(tables)
     if p.drag == "induced":
